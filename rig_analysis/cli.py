@@ -1,0 +1,182 @@
+"""``spinrig``: the command line. Every SpinrigError becomes a one-line message and exit code 2."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+from typing import Any, Callable, Sequence
+
+from rig_sim.config import RigConfig, parse_assignment
+from rig_sim.errors import SpinrigError
+from rig_sim.presets import PRESET_DESCRIPTIONS, load_config
+
+from rig_analysis.progress import ProgressLine, note
+
+EXIT_USAGE = 2
+EXIT_INTERRUPTED = 130
+
+
+def load_with_overrides(source: str, assignments: Sequence[str] = (), duration_s: float | None = None) -> RigConfig:
+    """Preset or TOML file, then ``--set key=value`` overrides, then ``--duration``."""
+    overrides = dict(parse_assignment(a) for a in assignments)
+    if duration_s is not None:
+        overrides["run.duration_s"] = duration_s
+    return load_config(source).replace(overrides)
+
+
+def _print_json(obj: Any) -> None:
+    print(json.dumps(obj, indent=2, default=_json_default))
+
+
+def _json_default(obj: Any) -> Any:
+    if hasattr(obj, "tolist"):
+        return obj.tolist()
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    raise TypeError(f"not JSON serialisable: {type(obj).__name__}")
+
+
+# ---- simulate ------------------------------------------------------------------------------
+
+
+def cmd_simulate(args: argparse.Namespace) -> int:
+    from rig_sim.study import summarize
+
+    config = load_with_overrides(args.config, args.set, args.duration)
+    progress = ProgressLine(f"simulate {config.name}")
+    summary = summarize(config, progress)
+    progress.close()
+    if args.json:
+        _print_json(summary)
+        return 0
+    paper = summary["paper_t_nut_s"]
+    first, second = summary["t_nut_half_s"]
+    lines = [
+        f"case            {config.name} ({config.run.environment}, {config.liquid.name}, "
+        f"{config.run.spin_rps:g} rps, C*_a = {config.friction.cstar_a:.4g}, C*_s = {config.friction.cstar_s:.4g})",
+        f"T_nut           {summary['t_nut_s']:.1f} s" + (f"   (paper {paper:g} s, ratio {summary['t_nut_s'] / paper:.4f})"
+                                                         if paper else ""),
+        f"C               {summary['c_deg']:.4f} deg",
+        f"half-data T_nut {first:.1f} s / {second:.1f} s"
+        + ("" if summary["exponential"] else "   WARNING: halves disagree, growth not exponential"),
+        f"fit window      {summary['fit_window_s'][0]:.1f} .. {summary['fit_window_s'][1]:.1f} s "
+        f"(stopped by {summary['stop_reason']}, theta_nut = {summary['final_nutation_deg']:.2f} deg)",
+        "equilibrium     " + ", ".join(f"q_{k}x = {q:.3f} deg" for k, q in
+                                       zip(range(2, 2 + len(summary["equilibrium_deg"])), summary["equilibrium_deg"])),
+        f"slosh frequency {summary['slosh_hz']:.3f} Hz",
+    ]
+    if config.is_space:
+        lines.append(f"|H| drift       {summary['h_drift_rel']:.2e} (relative)")
+    lines.append(f"wall time       {summary['wall_s']:.2f} s for {summary['simulated_s']:.0f} simulated s")
+    print("\n".join(lines))
+    return 0
+
+
+# ---- study ---------------------------------------------------------------------------------
+
+
+def cmd_study(args: argparse.Namespace) -> int:
+    from rig_sim.study import closed_form_rows, run_cases, simulated_rows, study_cases
+
+    cases = study_cases()
+    note(f"study paper: {len(cases)} simulations on {args.jobs} processes")
+
+    def on_done(name: str, summary: dict[str, Any], done: int, total: int) -> None:
+        note(f"[{done}/{total}] {name}: T_nut = {summary['t_nut_s']:.1f} s "
+             f"({summary['simulated_s']:.0f} s simulated in {summary['wall_s']:.1f} s)")
+
+    summaries = run_cases(cases, args.jobs, on_done)
+    rows = closed_form_rows() + simulated_rows(summaries)
+    if args.json:
+        _print_json({"rows": [r.as_dict() for r in rows], "cases": summaries})
+        return 0
+    print(format_rows(rows))
+    return 0
+
+
+def format_rows(rows: list) -> str:
+    """Markdown table: quantity | section | spinrig | paper | ratio."""
+    out = ["| quantity | paper section | spinrig | paper | ratio |", "|---|---|---|---|---|"]
+    for r in rows:
+        unit = f" {r.unit}" if r.unit else ""
+        out.append(f"| {r.quantity} | {r.section} | {r.value:.4g}{unit} | {r.paper:.4g}{unit} | {r.ratio:.4f} |")
+    return "\n".join(out)
+
+
+# ---- presets -------------------------------------------------------------------------------
+
+
+def cmd_presets(args: argparse.Namespace) -> int:
+    if args.show:
+        print(load_config(args.show).to_toml(), end="")
+        return 0
+    width = max(map(len, PRESET_DESCRIPTIONS))
+    for name, text in PRESET_DESCRIPTIONS.items():
+        print(f"{name:<{width}}  {text}")
+    return 0
+
+
+# ---- params --------------------------------------------------------------------------------
+
+
+def cmd_params(args: argparse.Namespace) -> int:
+    from rig_sim.config import parameter_rows
+
+    config = load_config(args.config)
+    print("| key | value | unit | range | description |\n|---|---|---|---|---|")
+    for key, value, spec in parameter_rows(config):
+        shown = list(value) if isinstance(value, tuple) else value
+        print(f"| `{key}` | {shown} | {spec.unit} | {spec.range_text()} | {spec.doc} |")
+    return 0
+
+
+# ---- entry point ---------------------------------------------------------------------------
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="spinrig", description=__doc__.split("\n")[0].strip("`: "))
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    def add(name: str, func: Callable[[argparse.Namespace], int], help_text: str) -> argparse.ArgumentParser:
+        p = sub.add_parser(name, help=help_text, description=help_text)
+        p.set_defaults(func=func)
+        return p
+
+    p = add("simulate", cmd_simulate, "simulate one case and fit T_nut")
+    p.add_argument("config", metavar="PRESET_OR_TOML")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a parameter, e.g. friction.cstar_a=4e-3 (repeatable)")
+    p.add_argument("--duration", type=float, metavar="S", help="longest simulated time [s]")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+
+    p = add("study", cmd_study, "recompute every numerical result of the seed paper")
+    p.add_argument("which", choices=["paper"])
+    p.add_argument("--jobs", type=int, default=os.cpu_count() or 1, metavar="N", help="parallel processes")
+    p.add_argument("--json", action="store_true")
+
+    p = add("params", cmd_params, "print every configuration key with unit, range and description (Markdown)")
+    p.add_argument("config", metavar="PRESET_OR_TOML", nargs="?", default="nominal")
+
+    p = add("presets", cmd_presets, "list the named presets, or print one as TOML")
+    p.add_argument("--show", metavar="PRESET", help="print this preset as a complete TOML file")
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return args.func(args)
+    except SpinrigError as exc:
+        print(f"spinrig {args.command}: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    except KeyboardInterrupt:
+        print(f"spinrig {args.command}: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,436 @@
+"""One configuration model for the rig: frozen dataclasses, validated on construction.
+
+Every physical and modelling parameter is declared once here, with its unit, range and
+description. The same declarations drive TOML files, ``--set key=value`` overrides, the ROS
+parameters of the rig node and the README's parameter table. Flat keys are dotted paths such as
+``main_body.mass_kg``, ``tank2.radius_m`` (tanks are numbered like the paper's liquid bodies,
+2 and 3) or ``friction.cstar_a``. SI units, except angles in degrees and spin in rev/s at the edges.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Iterator, get_type_hints
+
+from rig_sim.errors import ConfigError
+from rig_sim.liquid import paper_shape_min_fill_ratio, shape_functions
+
+Vector3 = tuple[float, float, float]
+
+FIRST_TANK_NUMBER = 2
+"""Tanks carry the paper's body numbers: the liquids are bodies 2 and 3 (body 1 is the stage)."""
+
+
+@dataclass(frozen=True)
+class Spec:
+    """Declaration of one field: unit, description and admissible values."""
+
+    unit: str
+    doc: str
+    gt: float | None = None
+    ge: float | None = None
+    lt: float | None = None
+    le: float | None = None
+    choices: tuple[str, ...] | None = None
+    runtime: bool = False
+    """True if the rig node may change it while running (otherwise read-only there)."""
+
+    def range_text(self) -> str:
+        """Human-readable admissible range, e.g. ``> 0`` or ``[0, 90)``."""
+        if self.choices:
+            return " / ".join(self.choices)
+        low = f"> {self.gt:g}" if self.gt is not None else f">= {self.ge:g}" if self.ge is not None else ""
+        high = f"< {self.lt:g}" if self.lt is not None else f"<= {self.le:g}" if self.le is not None else ""
+        return ", ".join(part for part in (low, high) if part) or "any"
+
+
+def param(default: Any, unit: str, doc: str, **rules: Any) -> Any:
+    """A dataclass field with its :class:`Spec` attached as metadata."""
+    return field(default=default, metadata={"spec": Spec(unit, doc, **rules)})
+
+
+def spec_of(cls: type, name: str) -> Spec:
+    return next(f for f in dataclasses.fields(cls) if f.name == name).metadata["spec"]
+
+
+class Section:
+    """Base of the leaf sections: checks every field against its :class:`Spec` on construction."""
+
+    def __post_init__(self) -> None:
+        hints = get_type_hints(type(self))
+        for f in dataclasses.fields(self):
+            value = _coerce(getattr(self, f.name), hints[f.name], f.name)
+            object.__setattr__(self, f.name, value)
+            _check_range(f.metadata["spec"], f.name, value)
+
+
+def _coerce(value: Any, hint: Any, name: str) -> Any:
+    """Return ``value`` converted to the declared type, or raise a ConfigError naming it."""
+    if hint is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ConfigError(f"{name} = {value!r} must be a number")
+        if not math.isfinite(value):
+            raise ConfigError(f"{name} = {value!r} must be finite")
+        return float(value)
+    if hint is str:
+        if not isinstance(value, str):
+            raise ConfigError(f"{name} = {value!r} must be a string")
+        return value
+    if hint == Vector3:
+        if isinstance(value, (str, bytes)) or not hasattr(value, "__len__") or len(value) != 3:
+            raise ConfigError(f"{name} = {value!r} must be a list of 3 numbers")
+        return tuple(_coerce(v, float, f"{name}[{i}]") for i, v in enumerate(value))
+    raise TypeError(f"unsupported field type {hint!r} for {name}")
+
+
+def _check_range(spec: Spec, name: str, value: Any) -> None:
+    values = value if isinstance(value, tuple) else (value,)
+    if spec.choices is not None and value not in spec.choices:
+        raise ConfigError(f"{name} = {value!r} must be one of {', '.join(spec.choices)}")
+    for v in values:
+        if isinstance(v, str):
+            continue
+        unit = f" {spec.unit}" if spec.unit and spec.unit != "1" else ""
+        for bound, ok, op in (
+            (spec.gt, lambda b: v > b, ">"),
+            (spec.ge, lambda b: v >= b, ">="),
+            (spec.lt, lambda b: v < b, "<"),
+            (spec.le, lambda b: v <= b, "<="),
+        ):
+            if bound is not None and not ok(bound):
+                raise ConfigError(f"{name} = {v:g}{unit} must be {op} {bound:g}{unit}")
+
+
+@dataclass(frozen=True)
+class MainBody(Section):
+    """Body 1, the third stage (Table 1)."""
+
+    mass_kg: float = param(61.4, "kg", "main body mass m_1", gt=0.0)
+    inertia_kgm2: Vector3 = param(
+        (7.89, 7.89, 4.99), "kg m^2", "principal moments (I_xx, I_yy, I_zz) about the main body c.m.", gt=0.0
+    )
+    products_kgm2: Vector3 = param((0.0, 0.0, 0.0), "kg m^2", "products of inertia (I_xy, I_yz, I_zx)")
+    com_m: Vector3 = param(
+        (0.0, 0.0, 0.0), "m", "b_1: main body c.m. relative to the bearing, body frame (Z up the spin axis)"
+    )
+
+
+@dataclass(frozen=True)
+class Tank(Section):
+    """One spherical tank and its liquid fill (Table 1, Fig. 4)."""
+
+    center_m: Vector3 = param(
+        (0.0, 0.155, 0.145), "m", "a_i: tank centre relative to the main body c.m. (see model.tank_reference)"
+    )
+    radius_m: float = param(0.0975, "m", "tank inner radius R", gt=0.0)
+    fill_height_m: float = param(0.0975, "m", "liquid height H above the tank bottom, 0 < H < 2R", gt=0.0)
+
+
+@dataclass(frozen=True)
+class Liquid(Section):
+    """Liquid properties (Table 1, Eq. 23)."""
+
+    name: str = param("glycerin", "", "label used in reports")
+    density_kgm3: float = param(1264.0, "kg/m^3", "density rho", gt=0.0)
+    kinematic_viscosity_m2s: float = param(7.48e-4, "m^2/s", "kinematic viscosity nu (Eq. 22 only)", gt=0.0)
+
+
+@dataclass(frozen=True)
+class Friction(Section):
+    """Nondimensional liquid friction parameters (Eq. 12)."""
+
+    cstar_a: float = param(5.5e-3, "1", "C*_a, agitation friction", ge=0.0)
+    cstar_s: float = param(5.5e-3, "1", "C*_s, sloshing friction", ge=0.0)
+    n_a: float = param(1.0, "1", "N_a, agitation velocity exponent", ge=0.0)
+    n_s: float = param(1.0, "1", "N_s, sloshing velocity exponent", ge=0.0)
+
+
+@dataclass(frozen=True)
+class Model(Section):
+    """Modelling conventions of paper-notes.md; the defaults reproduce the paper's numbers."""
+
+    inertia_reference: str = param(
+        "paper", "", "Eqs. (1d)-(1e) used as the c.m. inertia, or shifted to the c.m.",
+        choices=("paper", "center_of_mass"),
+    )
+    friction_torque: str = param(
+        "paper_results", "", "Eq. (9b) without the lever arm R (reproduces the paper), or as printed",
+        choices=("paper_results", "as_printed"),
+    )
+    shape_functions: str = param(
+        "paper", "", "s(H), a(H): Eq. (10) as printed, or integrated over the wetted cap",
+        choices=("paper", "integrated"),
+    )
+    tank_reference: str = param(
+        "main_body_cm", "", "tank centres given relative to the main body c.m. (they move with it) or the bearing",
+        choices=("main_body_cm", "bearing"),
+    )
+
+
+@dataclass(frozen=True)
+class Run(Section):
+    """Environment, spin, release disturbance and how long to run."""
+
+    environment: str = param(
+        "ground", "", "ground: gas bearing with gravity; space: free joint, no gravity", choices=("ground", "space")
+    )
+    gravity_mps2: float = param(9.8, "m/s^2", "gravitational acceleration (ground only)", ge=0.0)
+    spin_rps: float = param(2.0, "rev/s", "spin rate omega_sp at release", gt=0.0)
+    initial_nutation_deg: float = param(0.1, "deg", "theta_nut(0), the release disturbance", gt=0.0, lt=90.0)
+    duration_s: float = param(
+        9000.0, "s", "longest simulated time after release (every paper case reaches stop_nutation_deg first)", gt=0.0
+    )
+    stop_nutation_deg: float = param(
+        15.0, "deg", "stop when theta_nut exceeds this (growth is no longer exponential beyond ~15 deg)",
+        gt=0.0, le=90.0,
+    )
+    fit_start_s: float = param(20.0, "s", "start of the T_nut fit window, after the release transient", ge=0.0)
+    sample_period_s: float = param(0.05, "s", "output sampling period of the result time series", gt=0.0)
+
+
+@dataclass(frozen=True)
+class Solver(Section):
+    """Integrator and tolerances (SciPy's odeint/LSODA or solve_ivp/DOP853)."""
+
+    method: str = param("lsoda", "", "LSODA (scipy.integrate.odeint) or DOP853 (solve_ivp)", choices=("lsoda", "dop853"))
+    rtol: float = param(1e-8, "1", "relative tolerance", gt=0.0, lt=1.0)
+    atol: float = param(1e-10, "1", "absolute tolerance on the state (rad, rad/s, m/s)", gt=0.0)
+
+
+SECTIONS: dict[str, type[Section]] = {
+    "main_body": MainBody,
+    "liquid": Liquid,
+    "friction": Friction,
+    "model": Model,
+    "run": Run,
+    "solver": Solver,
+}
+
+
+@dataclass(frozen=True)
+class RigConfig:
+    """The whole rig: bodies, liquid, friction, modelling options, run and solver settings."""
+
+    name: str = "custom"
+    main_body: MainBody = field(default_factory=MainBody)
+    tanks: tuple[Tank, ...] = (Tank(center_m=(0.0, -0.155, 0.145)), Tank(center_m=(0.0, 0.155, 0.145)))
+    liquid: Liquid = field(default_factory=Liquid)
+    friction: Friction = field(default_factory=Friction)
+    model: Model = field(default_factory=Model)
+    run: Run = field(default_factory=Run)
+    solver: Solver = field(default_factory=Solver)
+
+    def __post_init__(self) -> None:
+        if not self.tanks:
+            raise ConfigError("a rig needs at least one tank (tank2)")
+        _check_inertia_matrix(self.main_body)
+        for number, tank in self.numbered_tanks():
+            _check_tank(number, tank, self)
+        if self.run.initial_nutation_deg >= self.run.stop_nutation_deg:
+            raise ConfigError(
+                f"run.initial_nutation_deg = {self.run.initial_nutation_deg:g} deg must be < "
+                f"run.stop_nutation_deg = {self.run.stop_nutation_deg:g} deg"
+            )
+
+    def numbered_tanks(self) -> Iterator[tuple[int, Tank]]:
+        """(paper body number, tank) pairs: (2, first tank), (3, second tank), ..."""
+        return enumerate(self.tanks, start=FIRST_TANK_NUMBER)
+
+    @property
+    def is_space(self) -> bool:
+        return self.run.environment == "space"
+
+    # ---- flat keys -------------------------------------------------------------------------
+
+    def flat(self) -> dict[str, Any]:
+        """Every parameter as ``{dotted.key: value}`` (vectors as tuples), ``name`` excluded."""
+        out: dict[str, Any] = {}
+        for section_name, section in self._sections():
+            for f in dataclasses.fields(section):
+                out[f"{section_name}.{f.name}"] = getattr(section, f.name)
+        return out
+
+    def replace(self, overrides: dict[str, Any]) -> "RigConfig":
+        """A new, validated config with ``{dotted.key: value}`` overrides applied."""
+        tree = self.to_dict()
+        for key, value in overrides.items():
+            section, _, name = key.partition(".")
+            if section not in tree or not isinstance(tree[section], dict) or name not in tree[section]:
+                raise ConfigError(_unknown_key_message(key, self.flat()))
+            tree[section][name] = value
+        return RigConfig.from_dict(tree)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Nested plain dict, the same layout as the TOML schema."""
+        tree: dict[str, Any] = {"name": self.name}
+        for section_name, section in self._sections():
+            tree[section_name] = {f.name: _plain(getattr(section, f.name)) for f in dataclasses.fields(section)}
+        return tree
+
+    def to_toml(self) -> str:
+        """This configuration as a complete TOML document (loads back to an equal config)."""
+        lines = [f"name = {_toml_value(self.name)}"]
+        for section_name, body in self.to_dict().items():
+            if section_name == "name":
+                continue
+            lines.append(f"\n[{section_name}]")
+            lines += [f"{k} = {_toml_value(v)}" for k, v in body.items()]
+        return "\n".join(lines) + "\n"
+
+    @classmethod
+    def from_dict(cls, tree: dict[str, Any], base: "RigConfig | None" = None) -> "RigConfig":
+        """Build from a nested dict (TOML layout); missing keys keep ``base``'s values."""
+        base = base or cls()
+        known = base.to_dict()
+        unknown = [k for k in tree if k not in known and not _is_tank_key(k)]
+        for k in unknown:
+            raise ConfigError(_unknown_key_message(k, known))
+        kwargs: dict[str, Any] = {"name": tree.get("name", base.name)}
+        if not isinstance(kwargs["name"], str):
+            raise ConfigError(f"name = {kwargs['name']!r} must be a string")
+        for section_name, section_cls in SECTIONS.items():
+            kwargs[section_name] = _build_section(
+                section_cls, section_name, tree.get(section_name, {}), getattr(base, section_name)
+            )
+        kwargs["tanks"] = _build_tanks(tree, base)
+        return cls(**kwargs)
+
+    def _sections(self) -> Iterator[tuple[str, Section]]:
+        yield "main_body", self.main_body
+        for number, tank in self.numbered_tanks():
+            yield f"tank{number}", tank
+        for section_name in list(SECTIONS)[1:]:
+            yield section_name, getattr(self, section_name)
+
+
+def read_toml(path: Path) -> dict[str, Any]:
+    """Parse a TOML file into a dict, with errors that name the file."""
+    try:
+        return tomllib.loads(path.read_text())
+    except FileNotFoundError as exc:
+        raise ConfigError(f"config file {path} does not exist") from exc
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{path} is not valid TOML: {exc}") from exc
+
+
+def parameter_rows(config: "RigConfig") -> list[tuple[str, Any, Spec]]:
+    """(flat key, value in ``config``, spec) for every parameter, in schema order."""
+    rows = []
+    for section_name, section in config._sections():
+        for f in dataclasses.fields(section):
+            rows.append((f"{section_name}.{f.name}", getattr(section, f.name), f.metadata["spec"]))
+    return rows
+
+
+def _is_tank_key(key: str) -> bool:
+    return key.startswith("tank") and key[4:].isdigit()
+
+
+def _build_section(cls: type[Section], section_name: str, given: Any, base: Section) -> Section:
+    if not isinstance(given, dict):
+        raise ConfigError(f"[{section_name}] must be a table, got {given!r}")
+    names = {f.name for f in dataclasses.fields(cls)}
+    for key in given:
+        if key not in names:
+            raise ConfigError(_unknown_key_message(f"{section_name}.{key}", {f"{section_name}.{n}": 0 for n in names}))
+    values = {n: given.get(n, getattr(base, n)) for n in names}
+    try:
+        return cls(**values)
+    except ConfigError as exc:
+        raise ConfigError(f"{section_name}.{exc}") from None
+
+
+def _build_tanks(tree: dict[str, Any], base: RigConfig) -> tuple[Tank, ...]:
+    numbers = sorted(int(k[4:]) for k in tree if _is_tank_key(k))
+    count = max(numbers[-1] - FIRST_TANK_NUMBER + 1 if numbers else 0, len(base.tanks))
+    if numbers and numbers[0] < FIRST_TANK_NUMBER:
+        raise ConfigError(f"tank{numbers[0]}: tanks are numbered from tank{FIRST_TANK_NUMBER} (the paper's body 2)")
+    missing = [n for n in range(FIRST_TANK_NUMBER, FIRST_TANK_NUMBER + count) if n not in numbers]
+    tanks = []
+    for index in range(count):
+        number = FIRST_TANK_NUMBER + index
+        if index >= len(base.tanks) and number in missing:
+            raise ConfigError(f"tank{number} is missing: tanks must be numbered consecutively from tank2")
+        fallback = base.tanks[index] if index < len(base.tanks) else Tank()
+        tanks.append(_build_section(Tank, f"tank{number}", tree.get(f"tank{number}", {}), fallback))
+    return tuple(tanks)
+
+
+def _check_inertia_matrix(body: MainBody) -> None:
+    ixx, iyy, izz = body.inertia_kgm2
+    ixy, iyz, izx = body.products_kgm2
+    matrix = ((ixx, -ixy, -izx), (-ixy, iyy, -iyz), (-izx, -iyz, izz))
+    minors = (
+        matrix[0][0],
+        matrix[0][0] * matrix[1][1] - matrix[0][1] ** 2,
+        _det3(matrix),
+    )
+    if min(minors) <= 0.0:
+        raise ConfigError("main_body inertia (inertia_kgm2 with products_kgm2) must be positive definite")
+    for a, b, c, label in ((ixx, iyy, izz, "I_xx + I_yy >= I_zz"), (iyy, izz, ixx, "I_yy + I_zz >= I_xx"),
+                           (izz, ixx, iyy, "I_zz + I_xx >= I_yy")):
+        if a + b < c:
+            raise ConfigError(f"main_body.inertia_kgm2 = {body.inertia_kgm2} breaks the triangle rule {label}")
+
+
+def _det3(m: tuple[tuple[float, ...], ...]) -> float:
+    return (
+        m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1])
+        - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0])
+        + m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0])
+    )
+
+
+def _check_tank(number: int, tank: Tank, cfg: RigConfig) -> None:
+    key = f"tank{number}"
+    if tank.fill_height_m >= 2.0 * tank.radius_m:
+        raise ConfigError(
+            f"{key}.fill_height_m = {tank.fill_height_m:g} m must be < 2*radius_m = {2 * tank.radius_m:g} m"
+        )
+    if math.hypot(tank.center_m[0], tank.center_m[1]) <= tank.radius_m:
+        raise ConfigError(
+            f"{key}.center_m = {tank.center_m} m: the tank must lie off the spin axis "
+            f"(horizontal distance > radius_m = {tank.radius_m:g} m)"
+        )
+    s, a = shape_functions(tank.radius_m, tank.fill_height_m, cfg.model.shape_functions)
+    if cfg.model.shape_functions == "paper" and (s >= 0.0 or a >= 0.0):
+        raise ConfigError(
+            f"{key}.fill_height_m = {tank.fill_height_m:g} m makes the printed s(H) = {s:.3g} non-negative "
+            f"(friction would feed energy in below H = {paper_shape_min_fill_ratio():.3f} R); "
+            "set model.shape_functions = \"integrated\""
+        )
+
+
+def _unknown_key_message(key: str, known: dict[str, Any]) -> str:
+    close = difflib.get_close_matches(key, list(known), n=1)
+    hint = f"; did you mean {close[0]!r}?" if close else ""
+    return f"unknown key {key!r}{hint}"
+
+
+def _plain(value: Any) -> Any:
+    return list(value) if isinstance(value, tuple) else value
+
+
+def _toml_value(value: Any) -> str:
+    if isinstance(value, str):
+        return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+    return repr(float(value))
+
+
+def parse_assignment(text: str) -> tuple[str, Any]:
+    """Parse a ``--set key=value`` argument; the value is read as a TOML value (number, string, list)."""
+    key, sep, raw = text.partition("=")
+    if not sep or not key.strip():
+        raise ConfigError(f"--set {text!r} must look like key=value, e.g. friction.cstar_a=5.5e-3")
+    try:
+        value = tomllib.loads(f"v = {raw.strip()}")["v"]
+    except tomllib.TOMLDecodeError:
+        value = raw.strip()
+    return key.strip(), value

@@ -1,0 +1,78 @@
+"""Allocation-free 3-vector and 3x3-matrix algebra on tuples, for the compiled right-hand side.
+
+Vectors are 3-tuples, matrices are 3-tuples of rows. Numba keeps tuples in registers, so the
+equations of motion run without heap allocation in their inner loops.
+"""
+
+from __future__ import annotations
+
+from numba import njit
+
+
+@njit(cache=True, inline="always")
+def add(a, b):
+    return (a[0] + b[0], a[1] + b[1], a[2] + b[2])
+
+
+@njit(cache=True, inline="always")
+def sub(a, b):
+    return (a[0] - b[0], a[1] - b[1], a[2] - b[2])
+
+
+@njit(cache=True, inline="always")
+def scale(a, s):
+    return (a[0] * s, a[1] * s, a[2] * s)
+
+
+@njit(cache=True, inline="always")
+def dot(a, b):
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
+@njit(cache=True, inline="always")
+def cross(a, b):
+    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+
+
+@njit(cache=True, inline="always")
+def mul(m, v):
+    """m v."""
+    return (dot(m[0], v), dot(m[1], v), dot(m[2], v))
+
+
+@njit(cache=True, inline="always")
+def tmul(m, v):
+    """m^T v."""
+    return (
+        m[0][0] * v[0] + m[1][0] * v[1] + m[2][0] * v[2],
+        m[0][1] * v[0] + m[1][1] * v[1] + m[2][1] * v[2],
+        m[0][2] * v[0] + m[1][2] * v[1] + m[2][2] * v[2],
+    )
+
+
+@njit(cache=True, inline="always")
+def column(m, j):
+    return (m[0][j], m[1][j], m[2][j])
+
+
+@njit(cache=True, inline="always")
+def matmul(a, b):
+    """a b."""
+    c0, c1, c2 = column(b, 0), column(b, 1), column(b, 2)
+    return (
+        (dot(a[0], c0), dot(a[0], c1), dot(a[0], c2)),
+        (dot(a[1], c0), dot(a[1], c1), dot(a[1], c2)),
+        (dot(a[2], c0), dot(a[2], c1), dot(a[2], c2)),
+    )
+
+
+@njit(cache=True, inline="always")
+def quat_matrix(w, x, y, z):
+    """Rotation matrix of quaternion (w, x, y, z), normalised first."""
+    n = (w * w + x * x + y * y + z * z) ** 0.5
+    w, x, y, z = w / n, x / n, y / n, z / n
+    return (
+        (1.0 - 2.0 * (y * y + z * z), 2.0 * (x * y - w * z), 2.0 * (x * z + w * y)),
+        (2.0 * (x * y + w * z), 1.0 - 2.0 * (x * x + z * z), 2.0 * (y * z - w * x)),
+        (2.0 * (x * z - w * y), 2.0 * (y * z + w * x), 1.0 - 2.0 * (x * x + y * y)),
+    )
