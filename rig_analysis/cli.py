@@ -3,40 +3,19 @@
 from __future__ import annotations
 
 import argparse
-import json
-import math
 import os
 import sys
 from typing import Any, Callable, Sequence
 
-from rig_sim.config import RigConfig, parse_assignment
 from rig_sim.errors import SpinrigError
 from rig_sim.presets import PRESET_DESCRIPTIONS, load_config
 
+from rig_analysis import calibration_cli, recording_cli
+from rig_analysis.cli_common import load_with_overrides, print_json
 from rig_analysis.progress import ProgressLine, note
 
 EXIT_USAGE = 2
 EXIT_INTERRUPTED = 130
-
-
-def load_with_overrides(source: str, assignments: Sequence[str] = (), duration_s: float | None = None) -> RigConfig:
-    """Preset or TOML file, then ``--set key=value`` overrides, then ``--duration``."""
-    overrides = dict(parse_assignment(a) for a in assignments)
-    if duration_s is not None:
-        overrides["run.duration_s"] = duration_s
-    return load_config(source).replace(overrides)
-
-
-def _print_json(obj: Any) -> None:
-    print(json.dumps(obj, indent=2, default=_json_default))
-
-
-def _json_default(obj: Any) -> Any:
-    if hasattr(obj, "tolist"):
-        return obj.tolist()
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None
-    raise TypeError(f"not JSON serialisable: {type(obj).__name__}")
 
 
 # ---- simulate ------------------------------------------------------------------------------
@@ -50,7 +29,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     summary = summarize(config, progress)
     progress.close()
     if args.json:
-        _print_json(summary)
+        print_json(summary)
         return 0
     paper = summary["paper_t_nut_s"]
     first, second = summary["t_nut_half_s"]
@@ -91,7 +70,7 @@ def cmd_study(args: argparse.Namespace) -> int:
     summaries = run_cases(cases, args.jobs, on_done)
     rows = closed_form_rows() + simulated_rows(summaries)
     if args.json:
-        _print_json({"rows": [r.as_dict() for r in rows], "cases": summaries})
+        print_json({"rows": [r.as_dict() for r in rows], "cases": summaries})
         return 0
     print(format_rows(rows))
     return 0
@@ -137,7 +116,10 @@ def cmd_params(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="spinrig", description=__doc__.split("\n")[0].strip("`: "))
+    parser = argparse.ArgumentParser(
+        prog="spinrig",
+        description="Nutation time constants of spinning bodies with sloshing liquid: simulate the paper's rig, "
+                    "analyse and replay recordings, calibrate liquid friction and extrapolate to orbit.")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     def add(name: str, func: Callable[[argparse.Namespace], int], help_text: str) -> argparse.ArgumentParser:
@@ -156,6 +138,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("which", choices=["paper"])
     p.add_argument("--jobs", type=int, default=os.cpu_count() or 1, metavar="N", help="parallel processes")
     p.add_argument("--json", action="store_true")
+
+    recording_cli.register(add)
+    calibration_cli.register(add)
 
     p = add("params", cmd_params, "print every configuration key with unit, range and description (Markdown)")
     p.add_argument("config", metavar="PRESET_OR_TOML", nargs="?", default="nominal")
