@@ -77,6 +77,10 @@ def _coerce(value: Any, hint: Any, name: str) -> Any:
         if not math.isfinite(value):
             raise ConfigError(f"{name} = {value!r} must be finite")
         return float(value)
+    if hint is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(f"{name} = {value!r} must be an integer")
+        return value
     if hint is str:
         if not isinstance(value, str):
             raise ConfigError(f"{name} = {value!r} must be a string")
@@ -202,6 +206,22 @@ class Solver(Section):
     atol: float = param(1e-10, "1", "absolute tolerance on the state (rad, rad/s, m/s)", gt=0.0)
 
 
+@dataclass(frozen=True)
+class Sensor(Section):
+    """The rig's visual attitude sensor. Errors are small rotations about the axes of the
+    inertial (sensor) frame: measured = exp(error) * true, error = white + bias + drift."""
+
+    rate_hz: float = param(100.0, "Hz", "frame rate", gt=0.0, le=1000.0)
+    noise_deg: Vector3 = param((0.02, 0.02, 0.05), "deg", "white noise standard deviation about X, Y, Z", ge=0.0)
+    bias_deg: Vector3 = param((0.03, -0.02, 0.1), "deg", "constant bias about X, Y, Z")
+    drift_sigma_deg: float = param(0.01, "deg", "Gauss-Markov drift: stationary standard deviation per axis", ge=0.0)
+    drift_tau_s: float = param(60.0, "s", "Gauss-Markov drift: correlation time", gt=0.0)
+    quantization_deg: float = param(0.001, "deg", "resolution of each rotation-vector component (0: none)", ge=0.0)
+    latency_s: float = param(0.02, "s", "exposure to publication delay (the stamp is the exposure time)", ge=0.0)
+    dropout_prob: float = param(0.01, "1", "probability that a frame is lost", ge=0.0, lt=1.0)
+    seed: int = param(0, "", "random seed: the same seed gives the same measurements, bit for bit", ge=0)
+
+
 SECTIONS: dict[str, type[Section]] = {
     "main_body": MainBody,
     "liquid": Liquid,
@@ -209,6 +229,7 @@ SECTIONS: dict[str, type[Section]] = {
     "model": Model,
     "run": Run,
     "solver": Solver,
+    "sensor": Sensor,
 }
 
 
@@ -224,6 +245,7 @@ class RigConfig:
     model: Model = field(default_factory=Model)
     run: Run = field(default_factory=Run)
     solver: Solver = field(default_factory=Solver)
+    sensor: Sensor = field(default_factory=Sensor)
 
     def __post_init__(self) -> None:
         if not self.tanks:
@@ -250,7 +272,7 @@ class RigConfig:
     def flat(self) -> dict[str, Any]:
         """Every parameter as ``{dotted.key: value}`` (vectors as tuples), ``name`` excluded."""
         out: dict[str, Any] = {}
-        for section_name, section in self._sections():
+        for section_name, section in self.sections():
             for f in dataclasses.fields(section):
                 out[f"{section_name}.{f.name}"] = getattr(section, f.name)
         return out
@@ -268,7 +290,7 @@ class RigConfig:
     def to_dict(self) -> dict[str, Any]:
         """Nested plain dict, the same layout as the TOML schema."""
         tree: dict[str, Any] = {"name": self.name}
-        for section_name, section in self._sections():
+        for section_name, section in self.sections():
             tree[section_name] = {f.name: _plain(getattr(section, f.name)) for f in dataclasses.fields(section)}
         return tree
 
@@ -300,12 +322,14 @@ class RigConfig:
         kwargs["tanks"] = _build_tanks(tree, base)
         return cls(**kwargs)
 
-    def _sections(self) -> Iterator[tuple[str, Section]]:
+    def sections(self) -> Iterator[tuple[str, Section]]:
+        """(name, section) in schema order: main_body, the tanks, then the other sections."""
         yield "main_body", self.main_body
         for number, tank in self.numbered_tanks():
             yield f"tank{number}", tank
-        for section_name in list(SECTIONS)[1:]:
-            yield section_name, getattr(self, section_name)
+        for section_name in SECTIONS:
+            if section_name != "main_body":
+                yield section_name, getattr(self, section_name)
 
 
 def read_toml(path: Path) -> dict[str, Any]:
@@ -321,7 +345,7 @@ def read_toml(path: Path) -> dict[str, Any]:
 def parameter_rows(config: "RigConfig") -> list[tuple[str, Any, Spec]]:
     """(flat key, value in ``config``, spec) for every parameter, in schema order."""
     rows = []
-    for section_name, section in config._sections():
+    for section_name, section in config.sections():
         for f in dataclasses.fields(section):
             rows.append((f"{section_name}.{f.name}", getattr(section, f.name), f.metadata["spec"]))
     return rows
@@ -421,6 +445,8 @@ def _toml_value(value: Any) -> str:
         return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
     if isinstance(value, (list, tuple)):
         return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+    if isinstance(value, int):
+        return str(value)
     return repr(float(value))
 
 
