@@ -1,7 +1,105 @@
-"""``spinrig replay | play`` (issue: analysis node, recordings and replay)."""
+"""``spinrig replay | play | view | pipeline``: recordings, the Rerun viewer and the live pipeline."""
 
 from __future__ import annotations
+
+import argparse
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+from rig_analysis.cli_common import print_json
+from rig_analysis.progress import ProgressLine, note
+from rig_analysis.replay import ReplayError
+
+
+def cmd_replay(args: argparse.Namespace) -> int:
+    from rig_analysis.replay import analyze_recording
+
+    result = analyze_recording(args.recording, args.rrd)
+    for warning in result.warnings:
+        note(f"spinrig replay: warning: {warning}")
+    if args.json:
+        print_json({**result.summary, "recording": str(result.path), "recorded_fit": result.recorded_fit,
+                    "rrd": args.rrd, "warnings": result.warnings})
+        return 0
+    fit = result.fit
+    print(f"recording   {result.path} ({result.summary['inputs']['attitude']} attitude messages, "
+          f"rig: {result.summary['config'] or 'unknown'})")
+    if fit is None:
+        print("T_nut       no fit: too few nutation windows")
+        return 0
+    lo, hi = fit.interval_s
+    print(f"T_nut       {fit.t_nut_s:.1f} s, {100 * fit.confidence:.0f} % interval [{lo:.1f}, {hi:.1f}] s "
+          f"({fit.verdict}: {fit.message})")
+    print(f"C           {fit.c_deg:.4f} deg; fit window {fit.fit_start_s:.0f} .. {fit.fit_end_s:.0f} s after release; "
+          f"halves {fit.t_nut_half_s[0]:.1f} / {fit.t_nut_half_s[1]:.1f} s")
+    if result.summary["truth_t_nut_s"] is not None:
+        print(f"truth       {result.summary['truth_t_nut_s']:.1f} s over the same window "
+              f"(estimate error {100 * result.summary['error_vs_truth']:+.2f} %)")
+    if result.recorded_fit:
+        print(f"live node   T_nut {float(result.recorded_fit['t_nut_s']):.1f} s ({result.recorded_fit['verdict']})")
+    if args.rrd:
+        print(f"rerun       {args.rrd}   (open: spinrig view {args.rrd})")
+    return 0
+
+
+def cmd_play(args: argparse.Namespace) -> int:
+    from rig_analysis.play import play
+
+    progress = ProgressLine(f"play {Path(args.recording).name}")
+    stats = play(args.recording, args.rate, args.topic or None, progress)
+    progress.close()
+    note(f"played {stats.messages} messages ({stats.duration_s:.1f} s recorded) in {stats.wall_s:.1f} s")
+    return 0
+
+
+def cmd_view(args: argparse.Namespace) -> int:
+    rerun = shutil.which("rerun") or str(Path(sys.executable).with_name("rerun"))
+    if not Path(args.rrd).is_file():
+        raise ReplayError(f"{args.rrd} does not exist")
+    command = [rerun, "--bind", "127.0.0.1"]
+    if args.web:
+        command += ["--serve-web", "--web-viewer-port", str(args.port)]
+        note(f"web viewer on http://127.0.0.1:{args.port} (Ctrl-C stops it)")
+    command.append(args.rrd)
+    try:
+        return subprocess.call(command)
+    except KeyboardInterrupt:
+        return 0
+
+
+def cmd_pipeline(args: argparse.Namespace) -> int:
+    from rig_analysis.pipeline import run_pipeline
+
+    summary = run_pipeline(args.config, Path(args.out_dir), args.time_scale, args.timeout, args.set)
+    if args.json:
+        print_json(summary)
+    return 0
 
 
 def register(add) -> None:
     """Add this module's subcommands with ``add(name, func, help) -> ArgumentParser``."""
+    p = add("replay", cmd_replay, "analyse an MCAP recording offline (no ROS graph needed)")
+    p.add_argument("recording", metavar="REC.mcap")
+    p.add_argument("--rrd", metavar="OUT.rrd", help="also write the analysis to a Rerun file")
+    p.add_argument("--json", action="store_true")
+
+    p = add("play", cmd_play, "publish a recording back onto its topics with /clock, like ros2 bag play")
+    p.add_argument("recording", metavar="REC.mcap")
+    p.add_argument("--rate", type=float, default=1.0, metavar="X", help="playback speed factor")
+    p.add_argument("--topic", action="append", metavar="TOPIC", help="play only this topic (repeatable)")
+
+    p = add("view", cmd_view, "open an .rrd file in the Rerun viewer (bound to 127.0.0.1)")
+    p.add_argument("rrd", metavar="REC.rrd")
+    p.add_argument("--web", action="store_true", help="serve the web viewer instead of the native one")
+    p.add_argument("--port", type=int, default=9090, help="web viewer port")
+
+    p = add("pipeline", cmd_pipeline,
+            "run the rig node and the analysis node (separate processes, localhost DDS) to T_nut convergence")
+    p.add_argument("config", metavar="PRESET_OR_TOML", nargs="?", default="nominal")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="rig parameter override")
+    p.add_argument("--time-scale", type=float, default=20.0, metavar="X", help="simulated seconds per wall second")
+    p.add_argument("--out-dir", default="out", metavar="DIR", help="where the .mcap, .rrd and summary go")
+    p.add_argument("--timeout", type=float, default=600.0, metavar="S", help="give up after this many wall seconds")
+    p.add_argument("--json", action="store_true")

@@ -1,0 +1,97 @@
+"""``spinrig play``: publish a recording back onto its topics with ``/clock``, like ``ros2 bag play``.
+
+Messages go out in log-time order, paced by the wall clock divided by ``rate``; ``/clock`` carries
+the recording's log time, so ``use_sim_time`` nodes (the analysis node among them) follow it.
+Recorded ``/clock`` messages are not replayed: this player is the clock.
+"""
+
+from __future__ import annotations
+
+import heapq
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable
+
+from rig_analysis.mcap_io import read_recording
+from rig_analysis.replay import ReplayError
+from rig_sim.ros_env import ensure_localhost_dds
+
+CLOCK_PERIOD_S = 0.01
+"""Wall-clock period of /clock messages."""
+
+
+@dataclass(frozen=True)
+class PlayStats:
+    messages: int
+    duration_s: float
+    """Recorded time span played [s]."""
+    wall_s: float
+
+
+def _message_class(type_name: str) -> type:
+    package, _, name = type_name.split("/")
+    module = __import__(f"{package}.msg", fromlist=[name])
+    return getattr(module, name)
+
+
+def play(path: str | Path, rate: float = 1.0, topics: list[str] | None = None,
+         progress: Callable[[float, float], None] | None = None) -> PlayStats:
+    """Publish the recording; returns when done or on SIGINT/SIGTERM (rclpy's handlers)."""
+    import rclpy
+    from rclpy.executors import ExternalShutdownException
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+    from rosgraph_msgs.msg import Clock
+
+    if not rate > 0.0:
+        raise ReplayError(f"--rate = {rate:g} must be > 0")
+    recording = read_recording(path)
+    chosen = [t for t in recording.messages if t != "/clock" and (topics is None or t in topics)]
+    if not chosen:
+        raise ReplayError(f"{path} has no messages on {', '.join(topics) if topics else 'any topic'}")
+    queue = heapq.merge(*[[(m.log_time_ns, i, m) for i, m in enumerate(recording.messages[t])] for t in chosen])
+    first_ns = min(recording.messages[t][0].log_time_ns for t in chosen)
+    last_ns = max(recording.messages[t][-1].log_time_ns for t in chosen)
+    ensure_localhost_dds()
+    rclpy.init()
+    node = rclpy.create_node("spinrig_play")
+    sent = 0
+    start = time.monotonic()
+    try:
+        publishers = {}
+        for topic in chosen:
+            latched = topic == "/rig/config"
+            qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
+            publishers[topic] = node.create_publisher(_message_class(recording.topic_types[topic]), topic, qos)
+        clock_pub = node.create_publisher(Clock, "/clock", QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE))
+        next_clock = 0.0
+        for log_ns, _, message in queue:
+            due = (log_ns - first_ns) * 1e-9 / rate
+            while True:
+                now = time.monotonic() - start
+                if now >= next_clock:
+                    clock_ns = first_ns + int(min(now, due) * rate * 1e9)
+                    clock_pub.publish(Clock(clock=_time_msg(clock_ns)))
+                    next_clock = now + CLOCK_PERIOD_S
+                if now >= due:
+                    break
+                time.sleep(min(due - now, max(next_clock - now, 0.0)))
+            publishers[message.topic].publish(message.data)
+            sent += 1
+            if progress is not None and sent % 500 == 0:
+                progress((log_ns - first_ns) * 1e-9, (last_ns - first_ns) * 1e-9)
+        clock_pub.publish(Clock(clock=_time_msg(last_ns)))
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return PlayStats(sent, (last_ns - first_ns) * 1e-9, time.monotonic() - start)
+
+
+def _time_msg(ns: int):
+    from builtin_interfaces.msg import Time
+
+    sec, nsec = divmod(ns, 1_000_000_000)
+    return Time(sec=sec, nanosec=nsec)
