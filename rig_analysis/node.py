@@ -8,6 +8,7 @@ window) and ``/analysis/tnut`` (the current fit). SIGINT/SIGTERM finalize both f
 
 from __future__ import annotations
 
+import faulthandler
 import json
 import sys
 import time
@@ -245,6 +246,7 @@ class AnalysisNode(Node):
 
 
 def main(args: list[str] | None = None) -> int:
+    faulthandler.enable()  # a crash in native code prints the Python stack
     ensure_localhost_dds()
     rclpy.init(args=sys.argv if args is None else args)
     node = executor = None

@@ -19,6 +19,9 @@ from rig_sim.ros_env import ensure_localhost_dds
 
 CLOCK_PERIOD_S = 0.01
 """Wall-clock period of /clock messages."""
+MATCH_WAIT_S = 3.0
+"""Longest wait for subscribers to match before the first message goes out (discovery takes
+a moment on localhost; messages published before it would be lost)."""
 
 
 @dataclass(frozen=True)
@@ -39,6 +42,7 @@ def play(path: str | Path, rate: float = 1.0, topics: list[str] | None = None,
          progress: Callable[[float, float], None] | None = None) -> PlayStats:
     """Publish the recording; returns when done or on SIGINT/SIGTERM (rclpy's handlers)."""
     import rclpy
+    from rclpy._rclpy_pybind11 import RCLError
     from rclpy.executors import ExternalShutdownException
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
     from rosgraph_msgs.msg import Clock
@@ -49,7 +53,7 @@ def play(path: str | Path, rate: float = 1.0, topics: list[str] | None = None,
     chosen = [t for t in recording.messages if t != "/clock" and (topics is None or t in topics)]
     if not chosen:
         raise ReplayError(f"{path} has no messages on {', '.join(topics) if topics else 'any topic'}")
-    queue = heapq.merge(*[[(m.log_time_ns, i, m) for i, m in enumerate(recording.messages[t])] for t in chosen])
+    queue = heapq.merge(*[recording.messages[t] for t in chosen], key=lambda m: m.log_time_ns)
     first_ns = min(recording.messages[t][0].log_time_ns for t in chosen)
     last_ns = max(recording.messages[t][-1].log_time_ns for t in chosen)
     ensure_localhost_dds()
@@ -65,8 +69,13 @@ def play(path: str | Path, rate: float = 1.0, topics: list[str] | None = None,
                              durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
             publishers[topic] = node.create_publisher(_message_class(recording.topic_types[topic]), topic, qos)
         clock_pub = node.create_publisher(Clock, "/clock", QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE))
+        deadline = time.monotonic() + MATCH_WAIT_S
+        while time.monotonic() < deadline and not all(p.get_subscription_count() for p in publishers.values()):
+            time.sleep(0.05)
+        start = time.monotonic()
         next_clock = 0.0
-        for log_ns, _, message in queue:
+        for message in queue:
+            log_ns = message.log_time_ns
             due = (log_ns - first_ns) * 1e-9 / rate
             while True:
                 now = time.monotonic() - start
@@ -84,6 +93,9 @@ def play(path: str | Path, rate: float = 1.0, topics: list[str] | None = None,
         clock_pub.publish(Clock(clock=_time_msg(last_ns)))
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except RCLError:  # a signal shut the context down mid-publish
+        if rclpy.ok():
+            raise
     finally:
         node.destroy_node()
         rclpy.try_shutdown()
