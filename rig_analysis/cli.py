@@ -11,7 +11,7 @@ from rig_sim.errors import SpinrigError
 from rig_sim.presets import PRESET_DESCRIPTIONS, load_config
 
 from rig_analysis import calibration_cli, recording_cli
-from rig_analysis.cli_common import load_with_overrides, print_json
+from rig_analysis.cli_common import load_with_overrides, positive_int, print_json
 from rig_analysis.progress import ProgressLine, note
 
 EXIT_USAGE = 2
@@ -136,7 +136,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = add("study", cmd_study, "recompute every numerical result of the seed paper")
     p.add_argument("which", choices=["paper"])
-    p.add_argument("--jobs", type=int, default=os.cpu_count() or 1, metavar="N", help="parallel processes")
+    p.add_argument("--jobs", type=positive_int, default=os.cpu_count() or 1, metavar="N", help="parallel processes")
     p.add_argument("--json", action="store_true")
 
     recording_cli.register(add)

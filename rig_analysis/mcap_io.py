@@ -6,6 +6,7 @@ metadata ``offered_qos_profiles`` (YAML list) and ``topic_type_hash``; the ``ros
 record (bag metadata version 9) at the start and, with final counts, at the end. Crash safety:
 the open chunk is closed and handed to the OS at least every ``flush_period_s`` of wall time, so
 a SIGKILL loses at most that much (rosbag2's default 768 KiB chunks would lose everything).
+Chunks are zstd-compressed by default (as rosbag2's ``zstd_fast`` storage preset does).
 
 Reader: streams the records in file order and stops at the first damaged one, so a truncated or
 corrupt file gives back everything before the damage, with a message saying what happened.
@@ -27,11 +28,14 @@ from mcap.exceptions import McapError
 from mcap.records import Channel, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
+from zstandard import ZstdError
 
 from rig_analysis import __version__
 
 CHUNK_SIZE = 768 * 1024
 """rosbag2's default chunk size."""
+COMPRESSION = {"none": CompressionType.NONE, "zstd": CompressionType.ZSTD}
+"""Chunk compression: rosbag2's default (none) or its zstd storage presets (3-4x smaller here)."""
 FLUSH_PERIOD_S = 1.0
 ROSBAG2_METADATA = "rosbag2"
 SPINRIG_METADATA = "spinrig"
@@ -158,11 +162,13 @@ class Ros2McapWriter:
     """Write ROS 2 messages (already CDR-serialized) to a rosbag2-compatible MCAP file."""
 
     def __init__(self, path: str | Path, metadata: dict[str, dict[str, str]] | None = None,
-                 flush_period_s: float = FLUSH_PERIOD_S) -> None:
+                 flush_period_s: float = FLUSH_PERIOD_S, compression: str = "zstd") -> None:
+        if compression not in COMPRESSION:
+            raise RecordingError(f"compression {compression!r} must be one of {', '.join(COMPRESSION)}")
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._file = open(self.path, "wb")
-        self._writer = Writer(self._file, chunk_size=CHUNK_SIZE, compression=CompressionType.NONE)
+        self._writer = Writer(self._file, chunk_size=CHUNK_SIZE, compression=COMPRESSION[compression])
         self._writer.start(profile="ros2", library=f"spinrig {__version__}")
         self._topics: dict[str, _Topic] = {}
         self._schemas: dict[str, int] = {}
@@ -305,7 +311,7 @@ def read_recording(path: str | Path, topics: Iterable[str] | None = None) -> Rec
                 elif isinstance(record, Metadata):
                     recording.metadata[record.name] = dict(record.metadata)
             seen_footer = True
-        except (McapError, struct.error, ValueError, EOFError, OSError) as exc:
+        except (McapError, struct.error, ValueError, EOFError, OSError, ZstdError) as exc:
             recording.complete = False
             recording.problem = f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
     if not seen_footer and not recording.problem:

@@ -1,4 +1,6 @@
-"""``spinrig replay | play | view | pipeline``: recordings, the Rerun viewer and the live pipeline."""
+"""``spinrig replay | play | view | pipeline``: recordings, the Rerun viewer and the live pipeline.
+
+The heavy modules (rerun, rclpy) are imported inside the commands, so ``spinrig --help`` is fast."""
 
 from __future__ import annotations
 
@@ -10,7 +12,7 @@ from pathlib import Path
 
 from rig_analysis.cli_common import print_json
 from rig_analysis.progress import ProgressLine, note
-from rig_analysis.replay import ReplayError
+from rig_sim.errors import SpinrigError
 
 
 def cmd_replay(args: argparse.Namespace) -> int:
@@ -57,7 +59,7 @@ def cmd_play(args: argparse.Namespace) -> int:
 def cmd_view(args: argparse.Namespace) -> int:
     rerun = shutil.which("rerun") or str(Path(sys.executable).with_name("rerun"))
     if not Path(args.rrd).is_file():
-        raise ReplayError(f"{args.rrd} does not exist")
+        raise SpinrigError(f"{args.rrd} does not exist")
     command = [rerun, "--bind", "127.0.0.1"]
     if args.web:
         command += ["--serve-web", "--web-viewer-port", str(args.port)]

@@ -97,6 +97,21 @@ PAPER_TNUT_S: dict[str, float] = {
 }
 
 
+RUN_SETTINGS = ("run.duration_s", "run.stop_nutation_deg", "run.fit_start_s", "run.sample_period_s")
+"""Keys that change how a case is run and sampled, not the physical system."""
+
+
+def paper_t_nut_s(config: RigConfig) -> float | None:
+    """The paper's T_nut if ``config`` is a paper preset's physical system (run, solver and sensor
+    settings aside), else None."""
+    preset = PRESETS.get(config.name)
+    if config.name not in PAPER_TNUT_S or preset is None:
+        return None
+    flat = config.flat()
+    settings = {k: v for k, v in flat.items() if k in RUN_SETTINGS or k.startswith(("solver.", "sensor."))}
+    return PAPER_TNUT_S[config.name] if preset.replace(settings) == config else None
+
+
 def load_config(preset_or_path: str) -> RigConfig:
     """A preset by name, or a TOML file.
 

@@ -163,22 +163,27 @@ def rigid_state(model: RigModel, equilibrium: Equilibrium, omega1: np.ndarray) -
     return y
 
 
+def rigid_inertia(model: RigModel, equilibrium: Equilibrium) -> np.ndarray:
+    """(3, 3) inertia of the whole system frozen at equilibrium, about O (ground) or the system
+    c.m. (space), body frame [kg m^2]: its columns are H for unit rates about X_1, Y_1, Z_1."""
+    columns = [invariants(rigid_state(model, equilibrium, axis)[None, :], model.packed)[2][0] for axis in np.eye(3)]
+    return np.column_stack(columns)
+
+
 def release_state(config: RigConfig, model: RigModel, equilibrium: Equilibrium) -> np.ndarray:
-    """Release: rigid spin omega_sp about Z_1 plus the transverse rate about X_1 that makes
-    theta_nut(0) equal run.initial_nutation_deg."""
+    """Release: rigid spin omega_sp about Z_1 plus the transverse rate (omega_x, omega_y) that puts
+    H in the X_1-Z_1 plane at theta_nut(0) = run.initial_nutation_deg from Z_1. For a rig symmetric
+    about Z_1 (every preset) omega_y = 0: the paper's transverse rate about X_1."""
     spin = config.run.spin_rps * RPS_TO_RAD_S
-    target = math.radians(config.run.initial_nutation_deg)
-
-    def nutation_error(omega_x: float) -> float:
-        y = rigid_state(model, equilibrium, np.array([omega_x, 0.0, spin]))
-        h = invariants(y[None, :], model.packed)[2][0]
-        return math.atan2(math.hypot(h[0], h[1]), h[2]) - target
-
-    upper = spin
-    if nutation_error(upper) <= 0.0:
+    t = math.tan(math.radians(config.run.initial_nutation_deg))
+    inertia = rigid_inertia(model, equilibrium)
+    # H = I omega with omega = (w_x, w_y, spin): H_x = t H_z and H_y = 0 are linear in (w_x, w_y).
+    lhs = np.array([inertia[0, :2] - t * inertia[2, :2], inertia[1, :2]])
+    rhs = -spin * np.array([inertia[0, 2] - t * inertia[2, 2], inertia[1, 2]])
+    omega_xy = np.linalg.solve(lhs, rhs)
+    if np.hypot(*omega_xy) > spin:
         raise SimulationError(
-            f"run.initial_nutation_deg = {config.run.initial_nutation_deg:g} deg cannot be reached "
-            "by a transverse rate up to the spin rate"
+            f"run.initial_nutation_deg = {config.run.initial_nutation_deg:g} deg needs a transverse rate "
+            f"above the spin rate ({np.hypot(*omega_xy):.3g} rad/s)"
         )
-    omega_x = brentq(nutation_error, 0.0, upper, xtol=1e-16, rtol=1e-14)
-    return rigid_state(model, equilibrium, np.array([omega_x, 0.0, spin]))
+    return rigid_state(model, equilibrium, np.array([omega_xy[0], omega_xy[1], spin]))

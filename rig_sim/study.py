@@ -9,7 +9,7 @@ from typing import Any, Callable
 
 from rig_sim.config import RigConfig
 from rig_sim.liquid import RPS_TO_RAD_S, plate_flow_cstar, scale_cstar_to_spin
-from rig_sim.presets import GLYCERIN, HYDRAZINE, PAPER_TNUT_S, PRESETS, WATER, WATER_CSTAR
+from rig_sim.presets import GLYCERIN, HYDRAZINE, PAPER_TNUT_S, PRESETS, WATER, WATER_CSTAR, paper_t_nut_s
 from rig_sim.rig import solve_equilibrium
 from rig_sim.simulation import simulate
 
@@ -65,7 +65,7 @@ def summarize(config: RigConfig, progress: Callable[[float, float], None] | None
         "final_nutation_deg": math.degrees(float(result.theta_nut_rad[-1])),
         "n_rhs": result.n_rhs,
         "wall_s": result.wall_s,
-        "paper_t_nut_s": PAPER_TNUT_S.get(config.name),
+        "paper_t_nut_s": paper_t_nut_s(config),
     }
 
 
