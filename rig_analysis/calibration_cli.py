@@ -2,6 +2,252 @@
 
 from __future__ import annotations
 
+import argparse
+import json
+import os
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, Sequence
+
+from rig_sim.config import RigConfig
+
+from rig_analysis.cli_common import load_with_overrides, print_json
+from rig_analysis.progress import ProgressLine, note
+
+if TYPE_CHECKING:
+    from rig_analysis.calibration import Calibration, Extrapolation, RunRecord
+
+# The command modules import SciPy, Numba and matplotlib; they load inside the commands so that
+# every other `spinrig` command starts fast.
+
+DEFAULT_JOBS = os.cpu_count() or 1
+
 
 def register(add) -> None:
     """Add this module's subcommands with ``add(name, func, help) -> ArgumentParser``."""
+    p = add("calibrate", cmd_calibrate, "find the liquid friction C* that reproduces a measured ground T_nut")
+    p.add_argument("config", metavar="GROUND_PRESET_OR_TOML")
+    source = p.add_mutually_exclusive_group(required=True)
+    source.add_argument("--tnut", metavar="S|LO..HI", help="measured T_nut [s], or the interval it lies in")
+    source.add_argument("--measurement", action="append", metavar="SPIN_RPS:TNUT[:SIGMA]",
+                        help="a measurement at a spin rate, TNUT a number or LO..HI (repeatable; two or more "
+                             "spin rates also fit k in C* ~ spin^-k, else Eq. 25's k = 1/2 is used)")
+    source.add_argument("--recording", metavar="REC.mcap", help="the T_nut fit of a recorded ground test")
+    p.add_argument("--tnut-sigma", type=float, metavar="S", help="standard deviation of --tnut [s]")
+    p.add_argument("--cstar-range", metavar="LO:HI",
+                   help="C* search range (default 1e-4:0.1, where T_nut falls monotonically with C* for N = 1)")
+    p.add_argument("--out", metavar="FILE", help="write the calibration (JSON) for extrapolate --from-calibration")
+    _jobs(p, "processes for several measurements")
+    _common(p)
+
+    p = add("extrapolate", cmd_extrapolate,
+            "predict T_nut of the calibrated system in free space or at another spin rate")
+    p.add_argument("config", metavar="GROUND_PRESET_OR_TOML", nargs="?",
+                   help="the ground case (optional with --from-calibration, which records it)")
+    source = p.add_mutually_exclusive_group(required=True)
+    source.add_argument("--cstar", type=float, metavar="VALUE", help="C* of the ground case at its spin rate")
+    source.add_argument("--from-calibration", metavar="FILE", help="a file written by calibrate --out")
+    p.add_argument("--to", choices=("space", "ground"), default="space", help="target (default %(default)s)")
+    p.add_argument("--spin-rps", type=float, metavar="W", help="target spin rate [rev/s] (C* scaled by Eq. 25)")
+    _jobs(p, "parallel simulations")
+    _common(p)
+
+    p = add("sweep", cmd_sweep, "simulate a case over the values of one configuration key or alias")
+    p.add_argument("config", metavar="PRESET_OR_TOML")
+    p.add_argument("--key", required=True, metavar="KEY",
+                   help="a configuration key (spinrig params) or an alias: friction.cstar, friction.n, "
+                        "tank.fill_height_m, tank.fill_ratio, tank.radius_m, tank.offset_m, run.spin_rps_eq25")
+    values = p.add_mutually_exclusive_group(required=True)
+    values.add_argument("--values", metavar="V1,V2,...", help="values; vectors in brackets: [0,-0.11,0.145],[...]")
+    values.add_argument("--range", metavar="START:STOP:COUNT", help="COUNT evenly spaced values")
+    p.add_argument("--log", action="store_true", help="geometric spacing for --range; log x axis in the plot")
+    p.add_argument("--out-dir", default="out/sweep", metavar="DIR", help="CSV and PNG go here (default %(default)s)")
+    _jobs(p, "parallel processes")
+    _common(p)
+
+    p = add("report", cmd_report, "PNG figures (Figs. 6-7, Table 2, calibration curve) and a Markdown summary")
+    p.add_argument("--out-dir", default="out/report", metavar="DIR", help="default %(default)s")
+    _jobs(p, "parallel processes")
+    p.add_argument("--duration", type=float, metavar="S", help="cap every run at S simulated seconds (quick look)")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+
+
+def _jobs(p: argparse.ArgumentParser, text: str) -> None:
+    p.add_argument("--jobs", type=_positive_int, default=DEFAULT_JOBS, metavar="N",
+                   help=f"{text} (default %(default)s)")
+
+
+def _positive_int(text: str) -> int:
+    if not text.isdigit() or int(text) < 1:
+        raise argparse.ArgumentTypeError(f"{text!r} must be a whole number >= 1")
+    return int(text)
+
+
+def _common(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a parameter or an alias, e.g. friction.n=0.5 (repeatable)")
+    p.add_argument("--duration", type=float, metavar="S", help="longest simulated time per run [s]")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+
+
+def load_case(source: str, assignments: Sequence[str], duration_s: float | None) -> RigConfig:
+    """Preset or TOML, ``--set`` (keys and aliases), then ``--duration``, as ``spinrig simulate``."""
+    from rig_analysis.sweep import apply_settings, parse_settings
+
+    config = apply_settings(load_with_overrides(source), parse_settings(assignments))
+    return config.replace({"run.duration_s": duration_s}) if duration_s is not None else config
+
+
+# ---- calibrate -----------------------------------------------------------------------------
+
+
+def cmd_calibrate(args: argparse.Namespace) -> int:
+    from rig_analysis.calibration import (
+        CalibrationError, calibrate, measurement_from_recording, parse_cstar_range, parse_measurement, parse_tnut,
+    )
+
+    config = load_case(args.config, args.set, args.duration)
+    if args.tnut_sigma is not None and args.tnut is None:
+        raise CalibrationError("--tnut-sigma goes with --tnut (--measurement takes SPIN_RPS:TNUT:SIGMA)")
+    if args.recording:
+        measurements = [measurement_from_recording(args.recording)]
+    elif args.tnut is not None:
+        measurements = [parse_tnut(args.tnut, args.tnut_sigma)]
+    else:
+        measurements = [parse_measurement(m) for m in args.measurement]
+    progress = ProgressLine(f"calibrate {config.name}")
+
+    def on_run(run: RunRecord) -> None:
+        progress.close()
+        note(f"run: {format_run(run)}")
+
+    calibration = calibrate(config, measurements, parse_cstar_range(args.cstar_range), args.jobs, progress, on_run)
+    progress.close()
+    record = calibration.to_dict()
+    if args.out:
+        Path(args.out).write_text(json.dumps(record, indent=2) + "\n")
+    if args.json:
+        print_json(record)
+        return 0
+    print(format_calibration(calibration, args.out))
+    return 0
+
+
+def format_run(run: RunRecord) -> str:
+    """One line: role, environment, spin, C*, T_nut, simulated and wall time."""
+    flag = "" if run.exponential else "  (halves disagree: not exponential)"
+    return (f"{run.role:<8} {run.environment:<6} {run.spin_rps:g} rps  C* = {run.cstar:.4e}  "
+            f"T_nut = {run.t_nut_s:8.2f} s  ({run.simulated_s:.0f} s simulated, {run.wall_s:.1f} s wall){flag}")
+
+
+def format_calibration(calibration: Calibration, out: str | None) -> str:
+    from rig_analysis.calibration import format_interval
+
+    f = calibration.config.friction
+    ratio = f.cstar_a / f.cstar_s
+    lines = [f"calibrated      {calibration.config.name} (ground, {calibration.config.liquid.name}, "
+             f"N_a = {f.n_a:g}, N_s = {f.n_s:g}, C*_a/C*_s = {ratio:g})"]
+    for p in calibration.points:
+        m = p.measurement
+        lines += [
+            f"measured        T_nut = {format_interval(m.t_nut_s, m.bounds_s, '.1f')} s at {p.spin_rps:g} rps",
+            f"C*              {format_interval(p.cstar, p.cstar_interval, '.4e')}",
+            f"simulated       T_nut = {format_interval(p.t_nut_s, p.t_nut_interval_s, '.1f')} s",
+        ]
+    k_interval = calibration.spin_exponent_interval
+    scaling = (f"fitted k = {format_interval(calibration.spin_exponent, k_interval, '.3f')}"
+               if calibration.fits_spin_exponent else "Eq. (25), k = 1/2")
+    lines.append(f"spin scaling    C* ~ spin^-k: {scaling}")
+    lines.append(f"runs            {len(calibration.runs)} simulations, "
+                 f"{sum(r.wall_s for r in calibration.runs):.1f} s wall in total:")
+    lines += [f"  {i:2d}  {format_run(r)}" for i, r in enumerate(calibration.runs, start=1)]
+    if out:
+        lines.append(f"written         {out}")
+    return "\n".join(lines)
+
+
+# ---- extrapolate ---------------------------------------------------------------------------
+
+
+def cmd_extrapolate(args: argparse.Namespace) -> int:
+    from rig_analysis.calibration import (
+        CalibrationError, extrapolate, load_calibration, require_same_system, with_cstar,
+    )
+
+    if args.from_calibration:
+        if args.set or args.duration is not None:
+            raise CalibrationError("--set and --duration would change the calibrated system; calibrate again with "
+                                   "them, or extrapolate a configuration with --cstar")
+        source: Calibration | RigConfig = load_calibration(args.from_calibration)
+        if args.config:
+            require_same_system(load_case(args.config, (), None), source)
+        label = f"calibration {args.from_calibration}"
+    else:
+        if not args.config:
+            raise CalibrationError("--cstar needs the ground case GROUND_PRESET_OR_TOML")
+        source = with_cstar(load_case(args.config, args.set, args.duration), args.cstar)
+        label = f"C* = {args.cstar:.4e} given"
+    result = extrapolate(source, args.to, args.spin_rps, args.jobs, lambda run: note(f"run: {format_run(run)}"))
+    if args.json:
+        print_json(result.to_dict())
+        return 0
+    print(format_extrapolation(result, label))
+    return 0
+
+
+def format_extrapolation(result: Extrapolation, label: str) -> str:
+    from rig_analysis.calibration import format_interval
+
+    run = result.target.run
+    lines = [
+        f"source          {label}",
+        f"target          {result.target.name}: {run.environment}, {run.spin_rps:g} rps, "
+        f"C* = {format_interval(result.cstar, result.cstar_interval, '.4e')}",
+        f"T_nut           {format_interval(result.t_nut_s, result.t_nut_interval_s, '.1f')} s",
+        f"ground T_nut    {format_interval(result.ground_t_nut_s, result.ground_t_nut_interval_s, '.1f')} s",
+        f"ratio           {format_interval(result.ratio, result.ratio_interval, '.4f')}",
+        f"runs            {len(result.runs)} simulations:",
+    ]
+    lines += [f"  {i:2d}  {format_run(r)}" for i, r in enumerate(result.runs, start=1)]
+    return "\n".join(lines)
+
+
+# ---- sweep ---------------------------------------------------------------------------------
+
+
+def cmd_sweep(args: argparse.Namespace) -> int:
+    from rig_analysis.sweep import parse_range, parse_values, run_sweep, write_outputs
+
+    config = load_case(args.config, args.set, args.duration)
+    values = parse_values(args.values) if args.values is not None else parse_range(args.range, args.log)
+    note(f"sweep {config.name}: {args.key} over {len(values)} values on {args.jobs} processes")
+
+    def on_done(index: str, summary: dict[str, Any], done: int, total: int) -> None:
+        note(f"[{done}/{total}] {args.key} = {values[int(index)]}: T_nut = {summary['t_nut_s']:.1f} s "
+             f"({summary['simulated_s']:.0f} s simulated in {summary['wall_s']:.1f} s)")
+
+    result = run_sweep(config, args.key, values, args.jobs, args.log, on_done)
+    csv_path, png_path = write_outputs(result, Path(args.out_dir))
+    if args.json:
+        print_json({**result.to_dict(), "csv": str(csv_path), "png": str(png_path)})
+        return 0
+    print(f"| {args.key} | T_nut [s] | half-data T_nut [s] | exponential |\n|---|---|---|---|")
+    for value, s in zip(result.values, result.summaries):
+        first, second = s["t_nut_half_s"]
+        print(f"| {value} | {s['t_nut_s']:.1f} | {first:.1f} / {second:.1f} | {'yes' if s['exponential'] else 'no'} |")
+    print(f"written {csv_path}, {png_path}")
+    return 0
+
+
+# ---- report --------------------------------------------------------------------------------
+
+
+def cmd_report(args: argparse.Namespace) -> int:
+    from rig_analysis.report import collect, summary_dict, write_report
+
+    data = collect(args.jobs, args.duration, note)
+    path = write_report(data, Path(args.out_dir))
+    if args.json:
+        print_json(summary_dict(data, path))
+        return 0
+    print(f"written {path} and its figures in {path.parent}")
+    return 0

@@ -1,0 +1,603 @@
+"""Calibration of the liquid friction C* to a measured ground T_nut, and extrapolation of the
+calibrated system to free space or to another spin rate (Sec. IV.C, V; Eq. 25).
+
+Duration policy: every T_nut here is the one ``spinrig simulate`` reports for the same
+configuration. The ``[run]`` section is used as given (by default each run goes until theta_nut
+passes 15 deg, so the fit always spans theta_nut = 0.1 -> 15 deg, about 5 T_nut), hence a
+calibration, its extrapolation and a plain simulation of the calibrated configuration agree.
+A shorter ``run.duration_s`` is faster and moves T_nut by ~0.1 % (nominal: 309.2 s over 900 s
+against 309.5 s to 15 deg); use the same setting for calibration and extrapolation.
+
+C* is C*_s; C*_a follows with the configuration's ratio C*_a/C*_s (1 in every preset), and the
+exponents N_a, N_s stay as configured.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+import json
+import math
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable, Sequence
+
+from scipy.optimize import brentq
+
+from rig_sim.config import RigConfig
+from rig_sim.errors import SpinrigError
+from rig_sim.liquid import scale_cstar_to_spin
+from rig_sim.simulation import Progress, simulate
+
+CSTAR_RANGE = (1e-4, 0.1)
+"""Default search range of C*. For the nominal rig (N = 1) T_nut falls monotonically with C* from
+~15 600 s at 1e-4 to 33 s at 0.1, and has its minimum (~30 s) near C* = 0.25: beyond, the liquid
+starts to lock to its tank and dissipates less. Other N need another range (N = 2: C* ~ 1-100)."""
+TNUT_RTOL = 1e-3
+"""A run with |ln(T_nut / T_target)| <= TNUT_RTOL ends a search: 0.1 %, far inside any measured
+interval and 5x the difference between the default duration and a 900 s run."""
+SLOPE_HINT = 1.0
+"""-d ln T_nut / d ln C* assumed for the first step (T_nut roughly proportional to 1/C*; the
+nominal rig gives 0.70-1.00 over CSTAR_RANGE, 0.82 with N = 0.5, 1.06 with N = 2)."""
+MAX_SEARCH_RUNS = 12
+"""Most simulations one search may make (typically 2-4)."""
+EQ25_EXPONENT = 0.5
+"""C* proportional to spin^-1/2 (Eq. 25), used when one spin rate was measured."""
+FILE_FORMAT = "spinrig-calibration/1"
+SAME_SYSTEM_IGNORED = ("friction.cstar_a", "friction.cstar_s", "run.spin_rps", "run.duration_s",
+                       "run.stop_nutation_deg", "run.fit_start_s", "run.sample_period_s", "solver.", "sensor.")
+"""Keys (or key prefixes) in which a configuration may differ from a calibration's and still be
+its physical system; the calibration's own values are then used."""
+
+
+class CalibrationError(SpinrigError):
+    """A calibration or extrapolation that cannot be made; the message says why and what to do."""
+
+
+@dataclass(frozen=True)
+class Measurement:
+    """A measured ground T_nut with its uncertainty: a standard deviation or an interval."""
+
+    t_nut_s: float
+    sigma_s: float | None = None
+    """One standard deviation [s]; the interval is then t_nut_s +- sigma_s."""
+    interval_s: tuple[float, float] | None = None
+    """(lo, hi) [s] containing t_nut_s."""
+    spin_rps: float | None = None
+    """Spin rate of the test [rev/s]; None: the configuration's run.spin_rps."""
+
+    def __post_init__(self) -> None:
+        t = self.t_nut_s
+        if not (math.isfinite(t) and t > 0.0):
+            raise CalibrationError(f"measured T_nut = {t:g} s must be a positive number")
+        if self.sigma_s is not None and self.interval_s is not None:
+            raise CalibrationError("give the measurement's sigma or its interval, not both")
+        if self.sigma_s is not None and not 0.0 < self.sigma_s < t:
+            raise CalibrationError(f"sigma = {self.sigma_s:g} s must lie between 0 and T_nut = {t:g} s")
+        if self.interval_s is not None:
+            lo, hi = self.interval_s
+            if not 0.0 < lo <= t <= hi < math.inf:
+                raise CalibrationError(
+                    f"interval {lo:g}..{hi:g} s must be positive, finite and contain T_nut = {t:g} s")
+        if self.spin_rps is not None and not self.spin_rps > 0.0:
+            raise CalibrationError(f"spin rate = {self.spin_rps:g} rps must be > 0")
+
+    @classmethod
+    def from_interval(cls, lo_s: float, hi_s: float, spin_rps: float | None = None) -> "Measurement":
+        """A measurement known as an interval; T_nut is its midpoint."""
+        return cls(0.5 * (lo_s + hi_s), interval_s=(lo_s, hi_s), spin_rps=spin_rps)
+
+    @property
+    def bounds_s(self) -> tuple[float, float] | None:
+        """(lo, hi) [s]: the interval, or t_nut_s -+ sigma_s; None for an exact value."""
+        if self.interval_s is not None:
+            return self.interval_s
+        if self.sigma_s is not None:
+            return self.t_nut_s - self.sigma_s, self.t_nut_s + self.sigma_s
+        return None
+
+
+def measurement_from_recording(path: str) -> Measurement:
+    """The T_nut fit of a recorded ground test (rig_analysis.replay) as a Measurement at the
+    recorded spin rate (the configuration's if the recording has none)."""
+    from rig_analysis.replay import analyze_recording
+
+    analysis = analyze_recording(path)
+    if analysis.fit is None:
+        raise CalibrationError(f"{path} holds no T_nut fit to calibrate to")
+    lo, hi = analysis.fit.interval_s
+    spin = analysis.config.run.spin_rps if analysis.config is not None else None
+    return Measurement(analysis.fit.t_nut_s, interval_s=(lo, hi), spin_rps=spin)
+
+
+def parse_tnut(text: str, sigma_s: float | None = None, spin_rps: float | None = None) -> Measurement:
+    """A measured T_nut: ``S`` (with an optional sigma) or ``LO..HI`` [s]."""
+    lo, sep, hi = text.partition("..")
+    try:
+        if sep:
+            if sigma_s is not None:
+                raise CalibrationError(f"T_nut {text!r} is an interval: give no sigma with it")
+            return Measurement.from_interval(float(lo), float(hi), spin_rps)
+        return Measurement(float(text), sigma_s, spin_rps=spin_rps)
+    except ValueError:
+        raise CalibrationError(f"T_nut {text!r} must be seconds (e.g. 309.9) or an interval LO..HI") from None
+
+
+def parse_measurement(text: str) -> Measurement:
+    """``SPIN_RPS:TNUT[:SIGMA]``, TNUT a number or LO..HI."""
+    parts = text.split(":")
+    try:
+        if len(parts) not in (2, 3):
+            raise ValueError
+        spin, sigma = float(parts[0]), float(parts[2]) if len(parts) == 3 else None
+    except ValueError:
+        raise CalibrationError(f"--measurement {text!r} must be SPIN_RPS:TNUT[:SIGMA], e.g. 2:1050..1120") from None
+    return parse_tnut(parts[1], sigma, spin)
+
+
+def parse_cstar_range(text: str | None) -> tuple[float, float]:
+    """``LO:HI``; None: calibration.CSTAR_RANGE."""
+    if text is None:
+        return CSTAR_RANGE
+    lo, _, hi = text.partition(":")
+    try:
+        return float(lo), float(hi)
+    except ValueError:
+        raise CalibrationError(f"--cstar-range {text!r} must be LO:HI, e.g. 1e-4:0.1") from None
+
+
+@dataclass(frozen=True)
+class RunRecord:
+    """One simulation made by a calibration or an extrapolation."""
+
+    role: str
+    """``search`` (towards the measured T_nut), ``interval`` (towards an interval end),
+    ``ground`` or ``target`` (extrapolation)."""
+    environment: str
+    spin_rps: float
+    cstar: float
+    """C*_s of the run (C*_a follows with the configuration's ratio)."""
+    t_nut_s: float
+    exponential: bool
+    """The two half-window fits agree (rig_sim.fit.HALF_AGREEMENT_TOL)."""
+    simulated_s: float
+    wall_s: float
+
+
+def with_cstar(config: RigConfig, cstar: float) -> RigConfig:
+    """``config`` with C*_s = cstar and C*_a = cstar * C*_a/C*_s (its own ratio kept)."""
+    friction = config.friction
+    if friction.cstar_s <= 0.0:
+        raise CalibrationError(
+            "friction.cstar_s = 0: C* cannot keep the ratio C*_a/C*_s; set friction.cstar_s > 0")
+    return config.replace({"friction.cstar_s": cstar, "friction.cstar_a": cstar * friction.cstar_a / friction.cstar_s})
+
+
+def simulate_run(config: RigConfig, role: str, progress: Progress | None = None) -> RunRecord:
+    """Simulate ``config`` and fit T_nut (Eq. 18), as ``spinrig simulate`` does."""
+    result = simulate(config, progress)
+    fit = result.fit()
+    return RunRecord(role, config.run.environment, config.run.spin_rps, config.friction.cstar_s, float(fit.t_nut_s),
+                     bool(fit.exponential), float(result.t_s[-1]), result.wall_s)
+
+
+def require_ground(config: RigConfig) -> None:
+    """Raise unless ``config`` is a ground (gas-bearing) case."""
+    if config.is_space:
+        raise CalibrationError(
+            f"{config.name!r} is a free-space case (run.environment = space); calibration and extrapolation start "
+            "from the ground rig: give a ground preset such as nominal, or --set run.environment=ground")
+
+
+class _Converged(Exception):
+    """Ends a search: the run at log_cstar is within TNUT_RTOL of the target (brentq itself has
+    no tolerance on the function value)."""
+
+    def __init__(self, log_cstar: float) -> None:
+        super().__init__(log_cstar)
+        self.log_cstar = log_cstar
+
+
+class CstarSearch:
+    """Root finding of ln T_nut(ln C*) = ln T_target for one ground configuration.
+
+    Secant steps in (ln C*, ln T_nut) from the configuration's own C* until a run lands within
+    TNUT_RTOL of the target; once two runs bracket the target, scipy's brentq finishes. Every run
+    is kept, so later targets (the interval ends) start from them and usually need one run each.
+    """
+
+    def __init__(self, config: RigConfig, cstar_range: tuple[float, float] = CSTAR_RANGE,
+                 progress: Progress | None = None, on_run: Callable[[RunRecord], None] | None = None) -> None:
+        require_ground(config)
+        lo, hi = cstar_range
+        if not 0.0 < lo < hi:
+            raise CalibrationError(f"C* range {lo:g}..{hi:g} must satisfy 0 < lo < hi")
+        self.config = config
+        self.cstar_range = cstar_range
+        self.progress = progress
+        self.on_run = on_run
+        self.runs: list[RunRecord] = []
+        self._log_t: dict[float, float] = {}
+        """ln T_nut by ln C* of every run made."""
+        self._t_by_cstar: dict[float, float] = {}
+
+    def t_nut_s(self, cstar: float) -> float:
+        """Simulated T_nut [s] at C* = cstar (each C* simulated once)."""
+        if cstar not in self._t_by_cstar:
+            self._eval(math.log(cstar), "search")
+        return self._t_by_cstar[cstar]
+
+    def solve(self, t_target_s: float, role: str = "search") -> float:
+        """C* whose simulated T_nut is t_target_s (within TNUT_RTOL)."""
+        target = math.log(t_target_s)
+        lo, hi = (math.log(c) for c in self.cstar_range)
+
+        def residual(x: float) -> float:
+            r = self._eval(x, role) - target
+            if abs(r) <= TNUT_RTOL:
+                raise _Converged(x)
+            return r
+
+        if not self._log_t:
+            self._eval(min(max(math.log(self.config.friction.cstar_s), lo), hi), role)
+        try:
+            for _ in range(MAX_SEARCH_RUNS):
+                points = sorted(self._log_t.items())
+                self._check_monotone(points)
+                residual(min(points, key=lambda p: abs(p[1] - target))[0])
+                too_slow = [x for x, y in points if y > target]
+                too_fast = [x for x, y in points if y < target]
+                if too_slow and too_fast:
+                    root = brentq(residual, max(too_slow), min(too_fast), xtol=TNUT_RTOL, maxiter=MAX_SEARCH_RUNS)
+                    return math.exp(root)
+                x_next = min(max(self._secant(points, target), lo), hi)
+                if x_next in self._log_t:
+                    raise self._unreachable(t_target_s)
+                residual(x_next)
+        except _Converged as done:
+            return math.exp(done.log_cstar)
+        raise CalibrationError(f"no C* found for T_nut = {t_target_s:g} s after {MAX_SEARCH_RUNS} runs")
+
+    def _eval(self, log_cstar: float, role: str) -> float:
+        """ln T_nut at ln C* (simulated once per value)."""
+        if log_cstar not in self._log_t:
+            cstar = math.exp(log_cstar)
+            run = simulate_run(with_cstar(self.config, cstar), role, self.progress)
+            self.runs.append(run)
+            self._log_t[log_cstar] = math.log(run.t_nut_s)
+            self._t_by_cstar[cstar] = run.t_nut_s
+            if self.on_run is not None:
+                self.on_run(run)
+        return self._log_t[log_cstar]
+
+    @staticmethod
+    def _secant(points: list[tuple[float, float]], target: float) -> float:
+        """Next ln C* from the two runs nearest the target (one run: slope -SLOPE_HINT)."""
+        near = sorted(points, key=lambda p: abs(p[1] - target))[:2]
+        (x1, y1), *rest = near
+        slope = (rest[0][1] - y1) / (rest[0][0] - x1) if rest else -SLOPE_HINT
+        return x1 + (target - y1) / slope
+
+    def _check_monotone(self, points: list[tuple[float, float]]) -> None:
+        for (x1, y1), (x2, y2) in zip(points, points[1:]):
+            if y2 >= y1:
+                raise CalibrationError(
+                    f"T_nut does not fall as C* grows on {self.config.name!r}: {math.exp(y1):.4g} s at "
+                    f"C* = {math.exp(x1):.4g}, {math.exp(y2):.4g} s at C* = {math.exp(x2):.4g}; "
+                    "calibrate within a C* range where it does (--cstar-range)")
+
+    def _unreachable(self, t_target_s: float) -> CalibrationError:
+        lo, hi = self.cstar_range
+        t_hi_cstar, t_lo_cstar = (math.exp(self._eval(math.log(c), "search")) for c in (hi, lo))
+        return CalibrationError(
+            f"no C* in {lo:g}..{hi:g} gives T_nut = {t_target_s:.4g} s on {self.config.name!r}: reachable are "
+            f"{t_hi_cstar:.4g} s (C* = {hi:g}) to {t_lo_cstar:.4g} s (C* = {lo:g}); T_nut falls as C* grows. "
+            "Check the measurement and the configuration, or widen --cstar-range")
+
+
+@dataclass(frozen=True)
+class PointCalibration:
+    """C* calibrated to one measurement at one spin rate."""
+
+    measurement: Measurement
+    spin_rps: float
+    cstar: float
+    t_nut_s: float
+    """Simulated T_nut [s] at cstar (equals the measured value within TNUT_RTOL)."""
+    cstar_interval: tuple[float, float] | None
+    """(lo, hi): C* at the measurement's upper and lower T_nut (T_nut falls as C* grows)."""
+    t_nut_interval_s: tuple[float, float] | None
+    """(lo, hi) [s]: simulated T_nut at cstar_interval's (hi, lo)."""
+
+
+def calibrate_point(config: RigConfig, measurement: Measurement, cstar_range: tuple[float, float] = CSTAR_RANGE,
+                    progress: Progress | None = None, on_run: Callable[[RunRecord], None] | None = None,
+                    ) -> tuple[PointCalibration, list[RunRecord]]:
+    """C* (and its interval) for which ground ``config`` gives the measured T_nut; the measurement
+    is taken at the configuration's spin rate."""
+    spin = config.run.spin_rps
+    if measurement.spin_rps not in (None, spin):
+        raise CalibrationError(f"measurement at {measurement.spin_rps:g} rps, configuration at {spin:g} rps")
+    measurement = dataclasses.replace(measurement, spin_rps=spin)
+    search = CstarSearch(config, cstar_range, progress, on_run)
+    cstar = search.solve(measurement.t_nut_s)
+    cstar_interval = t_interval = None
+    if measurement.bounds_s is not None:
+        t_lo, t_hi = measurement.bounds_s
+        cstar_interval = (search.solve(t_hi, "interval"), search.solve(t_lo, "interval"))
+        t_interval = (search.t_nut_s(cstar_interval[1]), search.t_nut_s(cstar_interval[0]))
+    point = PointCalibration(measurement, spin, cstar, search.t_nut_s(cstar), cstar_interval, t_interval)
+    return point, search.runs
+
+
+@dataclass(frozen=True)
+class Calibration:
+    """Calibrated friction of a ground configuration, from one or more measurements.
+
+    The first measurement is the reference: its spin rate and C* are in ``config``. With several
+    spin rates, C* proportional to spin^-k is fitted through the reference point (least squares in
+    ln C* against ln spin); with one, k = 1/2 (Eq. 25).
+    """
+
+    config: RigConfig
+    points: tuple[PointCalibration, ...]
+    runs: tuple[RunRecord, ...]
+    cstar_range: tuple[float, float] = CSTAR_RANGE
+
+    @property
+    def reference(self) -> PointCalibration:
+        return self.points[0]
+
+    @property
+    def fits_spin_exponent(self) -> bool:
+        return len({p.spin_rps for p in self.points}) > 1
+
+    @property
+    def spin_exponent(self) -> float:
+        """k in C* proportional to spin^-k: fitted, or Eq. (25)'s 1/2."""
+        if not self.fits_spin_exponent:
+            return EQ25_EXPONENT
+        return _fit_exponent([p.spin_rps for p in self.points], [p.cstar for p in self.points])
+
+    @property
+    def spin_exponent_interval(self) -> tuple[float, float] | None:
+        """Range of the fitted k over every combination of the points' C* interval ends."""
+        if not self.fits_spin_exponent:
+            return None
+        spins = [p.spin_rps for p in self.points]
+        return _corner_range(self.points, lambda cstars: _fit_exponent(spins, cstars))
+
+    def cstar_at(self, spin_rps: float) -> tuple[float, tuple[float, float] | None]:
+        """C* and its interval at another spin rate (Eq. 25, or the fitted power law)."""
+        spins = [p.spin_rps for p in self.points]
+
+        def scaled(cstars: Sequence[float]) -> float:
+            if not self.fits_spin_exponent:
+                return scale_cstar_to_spin(cstars[0], spins[0], spin_rps)
+            return cstars[0] * (spins[0] / spin_rps) ** _fit_exponent(spins, cstars)
+
+        return scaled([p.cstar for p in self.points]), _corner_range(self.points, scaled)
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready record (the calibration file and ``spinrig calibrate --json``)."""
+        ref = self.reference
+        return {
+            "format": FILE_FORMAT,
+            "name": self.config.name,
+            "spin_rps": ref.spin_rps,
+            "cstar": ref.cstar,
+            "cstar_interval": ref.cstar_interval,
+            "cstar_a": self.config.friction.cstar_a,
+            "cstar_s": self.config.friction.cstar_s,
+            "n_a": self.config.friction.n_a,
+            "n_s": self.config.friction.n_s,
+            "ground_t_nut_s": ref.t_nut_s,
+            "ground_t_nut_interval_s": ref.t_nut_interval_s,
+            "spin_exponent": self.spin_exponent,
+            "spin_exponent_interval": self.spin_exponent_interval,
+            "spin_scaling": "fitted" if self.fits_spin_exponent else "Eq. (25)",
+            "points": [_point_dict(p) for p in self.points],
+            "cstar_range": list(self.cstar_range),
+            "runs": [dataclasses.asdict(r) for r in self.runs],
+            "config": self.config.to_dict(),
+        }
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> "Calibration":
+        if data.get("format") != FILE_FORMAT:
+            raise CalibrationError(
+                f"not a spinrig calibration (format {data.get('format')!r}, expected {FILE_FORMAT!r})")
+        points = tuple(
+            PointCalibration(
+                Measurement(p["measured_t_nut_s"], p["measured_sigma_s"], _pair(p["measured_interval_s"]),
+                            p["spin_rps"]),
+                p["spin_rps"], p["cstar"], p["t_nut_s"], _pair(p["cstar_interval"]), _pair(p["t_nut_interval_s"]))
+            for p in data["points"])
+        runs = tuple(RunRecord(**r) for r in data["runs"])
+        return cls(RigConfig.from_dict(data["config"]), points, runs, _pair(data["cstar_range"]))
+
+
+def calibrate(config: RigConfig, measurements: Sequence[Measurement], cstar_range: tuple[float, float] = CSTAR_RANGE,
+              jobs: int = 1, progress: Progress | None = None,
+              on_run: Callable[[RunRecord], None] | None = None) -> Calibration:
+    """Calibrate C* of ground ``config`` to the measurements (one search per measurement).
+
+    Several measurements are calibrated in ``jobs`` processes (progress and on_run then report
+    after each measurement, not per run). Each search starts from the configuration's C*, scaled
+    by Eq. (25) to the measurement's spin rate.
+    """
+    require_ground(config)
+    if not measurements:
+        raise CalibrationError("no measurement given")
+    spins = [m.spin_rps or config.run.spin_rps for m in measurements]
+    if len(measurements) > 1 and len(set(spins)) == 1:
+        raise CalibrationError(
+            f"{len(measurements)} measurements at the same spin rate {spins[0]:g} rps: give one measurement "
+            "(with its interval), or measurements at two or more spin rates")
+    cstar0 = config.friction.cstar_s
+    configs = [with_cstar(config.replace({"run.spin_rps": w}), scale_cstar_to_spin(cstar0, config.run.spin_rps, w))
+               for w in spins]
+    if len(measurements) == 1 or jobs <= 1:
+        results = [calibrate_point(c, m, cstar_range, progress, on_run) for c, m in zip(configs, measurements)]
+    else:
+        with ProcessPoolExecutor(max_workers=min(jobs, len(measurements))) as pool:
+            results = list(pool.map(calibrate_point, configs, measurements, itertools.repeat(cstar_range)))
+        for run in (r for _, runs in results for r in runs):
+            if on_run is not None:
+                on_run(run)
+    points = tuple(p for p, _ in results)
+    runs = tuple(r for _, rs in results for r in rs)
+    return Calibration(with_cstar(configs[0], points[0].cstar), points, runs, cstar_range)
+
+
+def require_same_system(config: RigConfig, calibration: Calibration) -> None:
+    """Raise unless ``config`` is the calibrated physical system (see SAME_SYSTEM_IGNORED)."""
+    mine, theirs = config.flat(), calibration.config.flat()
+    differ = sorted(k for k in mine.keys() | theirs.keys()
+                    if not k.startswith(SAME_SYSTEM_IGNORED) and mine.get(k) != theirs.get(k))
+    if differ:
+        key = differ[0]
+        raise CalibrationError(
+            f"{config.name!r} is not the calibrated system {calibration.config.name!r}: {key} = {mine.get(key)} "
+            f"against {theirs.get(key)}; omit GROUND_PRESET_OR_TOML to use the calibration's, or give --cstar")
+
+
+def load_calibration(path: str | Path) -> Calibration:
+    """Read a calibration file written by ``spinrig calibrate --out``."""
+    try:
+        data = json.loads(Path(path).read_text())
+        return Calibration.from_dict(data)
+    except FileNotFoundError as exc:
+        raise CalibrationError(f"calibration file {path} does not exist") from exc
+    except (json.JSONDecodeError, KeyError, TypeError, AttributeError) as exc:
+        raise CalibrationError(f"{path} is not a spinrig calibration file ({exc!r})") from exc
+
+
+@dataclass(frozen=True)
+class Extrapolation:
+    """T_nut of a ground-calibrated system in free space or on the ground at another spin rate."""
+
+    target: RigConfig
+    """The target case with the central C*."""
+    cstar: float
+    cstar_interval: tuple[float, float] | None
+    t_nut_s: float
+    t_nut_interval_s: tuple[float, float] | None
+    """(lo, hi) [s]: T_nut at cstar_interval's (hi, lo)."""
+    ground_t_nut_s: float
+    """The calibrated ground T_nut [s] at the reference spin rate."""
+    ground_t_nut_interval_s: tuple[float, float] | None
+    runs: tuple[RunRecord, ...]
+
+    @property
+    def ratio(self) -> float:
+        """T_nut(target) / T_nut(calibrated ground)."""
+        return self.t_nut_s / self.ground_t_nut_s
+
+    @property
+    def ratio_interval(self) -> tuple[float, float] | None:
+        """The ratio at the interval ends, like ends paired (low T_nut with low T_nut)."""
+        if self.t_nut_interval_s is None or self.ground_t_nut_interval_s is None:
+            return None
+        return tuple(sorted(t / g for t, g in zip(self.t_nut_interval_s, self.ground_t_nut_interval_s)))
+
+    def to_dict(self) -> dict[str, Any]:
+        run = self.target.run
+        return {
+            "name": self.target.name,
+            "environment": run.environment,
+            "spin_rps": run.spin_rps,
+            "cstar": self.cstar,
+            "cstar_interval": self.cstar_interval,
+            "t_nut_s": self.t_nut_s,
+            "t_nut_interval_s": self.t_nut_interval_s,
+            "ground_t_nut_s": self.ground_t_nut_s,
+            "ground_t_nut_interval_s": self.ground_t_nut_interval_s,
+            "ratio": self.ratio,
+            "ratio_interval": self.ratio_interval,
+            "runs": [dataclasses.asdict(r) for r in self.runs],
+        }
+
+
+def extrapolate(source: Calibration | RigConfig, environment: str = "space", spin_rps: float | None = None,
+                jobs: int = 1, on_run: Callable[[RunRecord], None] | None = None) -> Extrapolation:
+    """The calibrated system (a Calibration, or a ground config with its C* as given) in
+    ``environment`` at ``spin_rps`` (default: the ground spin), C* scaled to that spin.
+
+    Simulates the target at C* and at the C* interval ends (and, for a plain config, the ground
+    case for the ratio), ``jobs`` processes at a time.
+    """
+    calibration = source if isinstance(source, Calibration) else None
+    ground = calibration.config if calibration else source
+    require_ground(ground)
+    if spin_rps is not None and not spin_rps > 0.0:
+        raise CalibrationError(f"target spin rate {spin_rps:g} rps must be > 0")
+    spin = spin_rps or ground.run.spin_rps
+    if environment == "ground" and spin == ground.run.spin_rps:
+        raise CalibrationError(
+            f"the target equals the ground case ({spin:g} rps): give --spin-rps for another spin rate, or --to space")
+    if calibration:
+        cstar, cstar_interval = calibration.cstar_at(spin)
+    else:
+        cstar, cstar_interval = scale_cstar_to_spin(ground.friction.cstar_s, ground.run.spin_rps, spin), None
+    target = with_cstar(ground.replace({"run.environment": environment, "run.spin_rps": spin}), cstar)
+    cases: list[tuple[RigConfig, str]] = [(target, "target")]
+    if cstar_interval is not None:
+        cases += [(with_cstar(target, c), "target") for c in reversed(cstar_interval)]
+    if calibration is None:
+        cases.append((ground, "ground"))
+    runs = _run_all(cases, jobs)
+    for run in runs:
+        if on_run is not None:
+            on_run(run)
+    t_interval = (runs[1].t_nut_s, runs[2].t_nut_s) if cstar_interval is not None else None
+    if calibration:
+        ground_t, ground_interval = calibration.reference.t_nut_s, calibration.reference.t_nut_interval_s
+    else:
+        ground_t, ground_interval = runs[-1].t_nut_s, None
+    return Extrapolation(target, cstar, cstar_interval, runs[0].t_nut_s, t_interval, ground_t, ground_interval,
+                         tuple(runs))
+
+
+def _run_all(cases: list[tuple[RigConfig, str]], jobs: int) -> list[RunRecord]:
+    """simulate_run for each (config, role), in order; in ``jobs`` processes when jobs > 1."""
+    if jobs <= 1 or len(cases) == 1:
+        return [simulate_run(c, role) for c, role in cases]
+    with ProcessPoolExecutor(max_workers=min(jobs, len(cases))) as pool:
+        return list(pool.map(simulate_run, *zip(*cases)))
+
+
+def format_interval(value: float, interval: Sequence[float] | None, fmt: str) -> str:
+    """``value (lo to hi)``, or the value alone, each formatted with ``fmt``."""
+    if interval is None:
+        return format(value, fmt)
+    return f"{value:{fmt}} ({interval[0]:{fmt}} to {interval[1]:{fmt}})"
+
+
+def _fit_exponent(spins: Sequence[float], cstars: Sequence[float]) -> float:
+    """k of C* = C*_0 (spin/spin_0)^-k, least squares in logs through the first point."""
+    dx = [math.log(w / spins[0]) for w in spins[1:]]
+    dy = [math.log(c / cstars[0]) for c in cstars[1:]]
+    return -sum(x * y for x, y in zip(dx, dy)) / sum(x * x for x in dx)
+
+
+def _corner_range(points: Sequence[PointCalibration], func: Callable[[Sequence[float]], float],
+                  ) -> tuple[float, float] | None:
+    """(min, max) of func(C* per point) over every combination of the points' interval ends
+    (exact for functions monotone in each ln C*, as the power-law fit is)."""
+    if all(p.cstar_interval is None for p in points):
+        return None
+    values = [func(c) for c in itertools.product(*(p.cstar_interval or (p.cstar,) for p in points))]
+    return min(values), max(values)
+
+
+def _point_dict(p: PointCalibration) -> dict[str, Any]:
+    m = p.measurement
+    return {"spin_rps": p.spin_rps, "measured_t_nut_s": m.t_nut_s, "measured_sigma_s": m.sigma_s,
+            "measured_interval_s": m.interval_s, "measured_bounds_s": m.bounds_s, "cstar": p.cstar,
+            "cstar_interval": p.cstar_interval, "t_nut_s": p.t_nut_s, "t_nut_interval_s": p.t_nut_interval_s}
+
+
+def _pair(value: Any) -> tuple[float, float] | None:
+    return None if value is None else (float(value[0]), float(value[1]))

@@ -1,0 +1,356 @@
+"""``spinrig report``: the figures a reader of the seed paper expects, and a Markdown summary.
+
+Fig. 6/7 a: theta_nut(t) on a log scale with the fitted line, and the main body's tilt angles;
+Fig. 6/7 b: the liquids' motions; Table 2 (ratios to the nominal case) beside the paper's
+numerical and experimental values; the calibration curve T_nut(C*) on the ground and in space;
+and what the experiment's measured T_nut values calibrate to and predict for orbit.
+Figures use matplotlib's object API (``Figure``, Agg canvas; no pyplot state).
+"""
+
+from __future__ import annotations
+
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+from matplotlib.figure import Figure
+
+from rig_sim.config import RigConfig
+from rig_sim.presets import PAPER_TNUT_S, PRESETS
+from rig_sim.simulation import SimulationResult, simulate
+from rig_sim.study import summarize
+
+from rig_analysis.calibration import (
+    Calibration, Extrapolation, Measurement, calibrate, extrapolate, format_interval, with_cstar,
+)
+from rig_analysis.sweep import DPI
+
+GLYCERIN_ASSUMED_REL = 0.05
+"""The paper gives "about 300 s" for glycerin without an interval (Sec. IV.A); we assume +-5 %,
+between water's 1050-1120 s (+-3.2 %) and the glycerin tanks-inside range 190-230 s (+-9.5 %)."""
+SMALL_TANKS_ASSUMED_REL = 0.10
+""""T_nut ~ 1600 s" for the smaller tanks, "difficult to measure" (Sec. IV.B, V): +-10 % assumed."""
+ZOOM_S = 10.0
+"""Window of the liquid-motion close-up [s]: about 7 periods of the 0.75 Hz slosh."""
+CSTAR_CURVE = tuple(float(c) for c in np.geomspace(2.75e-3, 1.1e-2, 7))
+"""C* of the calibration curve: a factor 2 either side of the paper's glycerin value 5.5e-3."""
+
+
+@dataclass(frozen=True)
+class Experiment:
+    """A measured T_nut of the paper's experiment and the preset of the same configuration."""
+
+    label: str
+    preset: str
+    measurement: Measurement
+    source: str
+
+
+EXPERIMENTS = (
+    Experiment("glycerin, nominal", "nominal", Measurement(300.0, sigma_s=GLYCERIN_ASSUMED_REL * 300.0),
+               "Sec. IV.A: about 300 s (+-5 % assumed)"),
+    Experiment("water, 2 rps", "water", Measurement.from_interval(1050.0, 1120.0), "Sec. IV.A: 1050-1120 s"),
+    Experiment("water, 3 rps", "water_3rps", Measurement.from_interval(960.0, 998.0), "Sec. V: 960-998 s"),
+    Experiment("glycerin, tanks 45 mm inside", "tanks_inside", Measurement.from_interval(190.0, 230.0),
+               "Sec. IV.B: 190-230 s"),
+    Experiment("glycerin, smaller tanks", "small_tanks", Measurement(1600.0, sigma_s=SMALL_TANKS_ASSUMED_REL * 1600.0),
+               "Sec. IV.B: about 1600 s (+-10 % assumed)"),
+)
+SPIN_PAIR = ("water, 2 rps", "water, 3 rps")
+"""The two experiments at different spin rates that fit C*'s spin exponent."""
+
+TABLE2 = (
+    # label, case, its nominal, paper numerical ratio, paper experimental ratio
+    ("Tanks, 45 mm inside", "tanks_inside", "nominal", 0.82, 0.70),
+    ("Smaller tanks (R = 9.75 -> 7.25 cm)", "small_tanks", "nominal", 3.46, 5.20),
+    ("Faster spin (2 -> 3 rps), water", "water_3rps", "water", 0.92, 0.90),
+)
+CURVE_PRESETS = {"ground": "nominal", "space": "space"}
+"""The calibration curve's cases."""
+CASES = ("nominal", "space", "tanks_inside", "small_tanks", "space_small_tanks", "water", "water_3rps")
+
+
+def experiment_chain(config: RigConfig, measurement: Measurement) -> tuple[Calibration, Extrapolation]:
+    """Calibrate ground ``config`` to ``measurement`` and extrapolate to free space, same spin."""
+    calibration = calibrate(config, [measurement])
+    return calibration, extrapolate(calibration)
+
+
+@dataclass(frozen=True)
+class ReportData:
+    """Everything the report shows."""
+
+    ground: SimulationResult
+    space: SimulationResult
+    cases: dict[str, dict[str, Any]]
+    """summarize() of each of CASES."""
+    curve: dict[str, list[float]]
+    """T_nut [s] at each CSTAR_CURVE value, for ``ground`` and ``space``."""
+    experiments: list[tuple[Experiment, Calibration, Extrapolation]]
+    duration_s: float | None = None
+    """Cap on every run's simulated time, if one was given."""
+
+    def spin_fit(self) -> Calibration:
+        """The water calibrations at 2 and 3 rps combined: C* proportional to spin^-k."""
+        cals = {e.label: c for e, c, _ in self.experiments}
+        first, second = (cals[label] for label in SPIN_PAIR)
+        return Calibration(first.config, first.points + second.points, first.runs + second.runs)
+
+
+def collect(jobs: int, duration_s: float | None = None, note: Callable[[str], None] | None = None) -> ReportData:
+    """Run every simulation of the report, ``jobs`` processes at a time (``duration_s`` caps each run)."""
+
+    def prepared(config: RigConfig) -> RigConfig:
+        return config.replace({"run.duration_s": duration_s}) if duration_s else config
+
+    say = note or (lambda _msg: None)
+    with ProcessPoolExecutor(max_workers=jobs) as pool:
+        chains = {e.label: pool.submit(experiment_chain, prepared(PRESETS[e.preset]), e.measurement)
+                  for e in EXPERIMENTS}
+        cases = {n: pool.submit(summarize, prepared(PRESETS[n])) for n in CASES}
+        curve = {env: [pool.submit(summarize, with_cstar(prepared(PRESETS[preset]), c)) for c in CSTAR_CURVE]
+                 for env, preset in CURVE_PRESETS.items()}
+        say(f"report: {len(chains)} calibrations and {len(cases) + 2 * len(CSTAR_CURVE)} simulations "
+            f"on {jobs} processes; Figs. 6 and 7 simulated meanwhile in this process")
+        ground, space = simulate(prepared(PRESETS["nominal"])), simulate(prepared(PRESETS["space"]))
+        results = []
+        for e in EXPERIMENTS:
+            calibration, extrapolation = chains[e.label].result()
+            say(f"calibrated {e.label}: C* = {calibration.reference.cstar:.4g}, "
+                f"orbit T_nut = {extrapolation.t_nut_s:.1f} s")
+            results.append((e, calibration, extrapolation))
+        return ReportData(
+            ground, space, {n: f.result() for n, f in cases.items()},
+            {env: [f.result()["t_nut_s"] for f in futures] for env, futures in curve.items()},
+            results, duration_s)
+
+
+# ---- figures -------------------------------------------------------------------------------
+
+
+def plot_nutation(result: SimulationResult, path: Path, title: str) -> None:
+    """Fig. 6a/7a: theta_nut(t) (log scale) with the fitted C exp(t/T_nut); main body phi, psi."""
+    fit = result.fit()
+    t = result.t_s
+    fig = Figure(figsize=(7.0, 6.0))
+    top, bottom = fig.subplots(2, 1, sharex=True)
+    top.semilogy(t, np.degrees(result.theta_nut_rad), lw=0.8, label="θ_nut (simulated)")
+    top.semilogy(t, fit.c_deg * np.exp(t / fit.t_nut_s), "--", color="tab:red",
+                 label=f"C·exp(t/T_nut): C = {fit.c_deg:.3f}°, T_nut = {fit.t_nut_s:.1f} s")
+    top.axvline(fit.window_s[0], color="grey", lw=0.6, ls=":")
+    top.set_ylabel("θ_nut [deg]")
+    top.legend(loc="lower right", fontsize=8)
+    top.set_title(title)
+    for column, name in ((0, "φ"), (1, "ψ")):
+        bottom.plot(t, np.degrees(result.main_euler_rad[:, column]), lw=0.5, label=name)
+    bottom.set_ylabel("main body tilt [deg]")
+    bottom.set_xlabel("t [s]")
+    bottom.legend(loc="upper left", fontsize=8)
+    for ax in (top, bottom):
+        ax.grid(True, which="both", alpha=0.3)
+    _save(fig, path)
+
+
+def plot_liquids(result: SimulationResult, path: Path, title: str) -> None:
+    """Fig. 6b/7b: vertical slosh q_ix, horizontal slosh q_iy and agitation q_iz (unwrapped) of
+    each liquid, over the whole run and over its last ZOOM_S seconds."""
+    t = result.t_s
+    zoom = t >= t[-1] - ZOOM_S
+    fig = Figure(figsize=(9.0, 7.0))
+    axes = fig.subplots(3, 2, sharex="col", width_ratios=(3, 1))
+    labels = ("q_x, vertical slosh", "q_y, horizontal slosh", "q_z, agitation")
+    for column, label in enumerate(labels):
+        for number in range(result.liquid_euler_rad.shape[1]):
+            angle = np.degrees(np.unwrap(result.liquid_euler_rad[:, number, column]))
+            for ax, keep in zip(axes[column], (slice(None), zoom)):
+                ax.plot(t[keep], angle[keep], lw=0.4 if keep is not zoom else 0.8, label=f"liquid {number + 2}")
+        axes[column, 0].set_ylabel(f"{label} [deg]", fontsize=8)
+    for ax in axes.flat:
+        ax.grid(True, alpha=0.3)
+    axes[0, 0].legend(loc="upper left", fontsize=8)
+    axes[0, 0].set_title(title)
+    axes[0, 1].set_title(f"last {ZOOM_S:g} s", fontsize=9)
+    axes[-1, 0].set_xlabel("t [s]")
+    axes[-1, 1].set_xlabel("t [s]")
+    _save(fig, path)
+
+
+def table2_rows(cases: dict[str, dict[str, Any]]) -> list[tuple[str, float, float, float]]:
+    """(case, spinrig ratio, paper numerical, paper experimental) of Table 2."""
+    return [(label, cases[case]["t_nut_s"] / cases[nominal]["t_nut_s"], paper, experiment)
+            for label, case, nominal, paper, experiment in TABLE2]
+
+
+def plot_table2(cases: dict[str, dict[str, Any]], path: Path) -> None:
+    """Table 2 as grouped bars: T_nut / T_nut(nominal), spinrig against the paper."""
+    rows = table2_rows(cases)
+    x = np.arange(len(rows))
+    fig = Figure(figsize=(7.0, 4.2))
+    ax = fig.subplots()
+    for offset, (column, label) in zip((-0.27, 0.0, 0.27), ((1, "spinrig"), (2, "paper, numerical"),
+                                                            (3, "paper, experimental"))):
+        bars = ax.bar(x + offset, [r[column] for r in rows], 0.27, label=label)
+        ax.bar_label(bars, fmt="%.2f", fontsize=7)
+    ax.set_xticks(x, [r[0] for r in rows], fontsize=8)
+    ax.set_ylabel("T_nut / T_nut(nominal)")
+    ax.set_title("Table 2: nutation time constants relative to the nominal case")
+    ax.legend(fontsize=8)
+    ax.grid(True, axis="y", alpha=0.3)
+    _save(fig, path)
+
+
+def plot_calibration_curve(curve: dict[str, list[float]], calibration: Calibration, extrapolation: Extrapolation,
+                           path: Path) -> None:
+    """T_nut against C* on the ground and in space, with a measurement mapped through both."""
+    ref = calibration.reference
+    fig = Figure(figsize=(7.0, 4.8))
+    ax = fig.subplots()
+    ax.loglog(CSTAR_CURVE, curve["ground"], "o-", label="ground (gas bearing)")
+    ax.loglog(CSTAR_CURVE, curve["space"], "s-", label="free space")
+    if ref.measurement.bounds_s is not None:
+        ax.axhspan(*ref.measurement.bounds_s, color="tab:blue", alpha=0.15, label="measured ground T_nut")
+    if ref.cstar_interval is not None:
+        ax.axvspan(*ref.cstar_interval, color="grey", alpha=0.2, label="calibrated C*")
+    for x, x_interval, y, y_interval, style, label in (
+            (ref.cstar, ref.cstar_interval, ref.t_nut_s, ref.t_nut_interval_s, "k*",
+             f"calibrated: C* = {ref.cstar:.3g}"),
+            (extrapolation.cstar, extrapolation.cstar_interval, extrapolation.t_nut_s, extrapolation.t_nut_interval_s,
+             "r*", f"orbit prediction: T_nut = {extrapolation.t_nut_s:.0f} s")):
+        ax.errorbar([x], [y], xerr=_error_bar(x, x_interval), yerr=_error_bar(y, y_interval), fmt=style, ms=10,
+                    capsize=3, label=label)
+    ax.set_xlabel("C* (C*_a = C*_s)")
+    ax.set_ylabel("T_nut [s]")
+    ax.set_title(f"Calibration curve, {calibration.config.name} ({calibration.config.liquid.name}, "
+                 f"{ref.spin_rps:g} rps)")
+    ax.legend(fontsize=8)
+    ax.grid(True, which="both", alpha=0.3)
+    _save(fig, path)
+
+
+def _error_bar(value: float, interval: tuple[float, float] | None) -> list[list[float]] | None:
+    """matplotlib's asymmetric error [[below], [above]] of an interval around value."""
+    return None if interval is None else [[value - interval[0]], [interval[1] - value]]
+
+
+def _save(fig: Figure, path: Path) -> None:
+    fig.tight_layout()
+    fig.savefig(path, dpi=DPI)
+
+
+# ---- Markdown ------------------------------------------------------------------------------
+
+FIGURES = {
+    "nutation_ground": "nutation_ground.png",
+    "liquids_ground": "liquids_ground.png",
+    "nutation_space": "nutation_space.png",
+    "liquids_space": "liquids_space.png",
+    "table2": "table2.png",
+    "calibration_curve": "calibration_curve.png",
+}
+
+
+def write_report(data: ReportData, out_dir: Path) -> Path:
+    """Write the PNG figures and report.md (embedding them) into out_dir; returns report.md."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    paths = {k: out_dir / v for k, v in FIGURES.items()}
+    plot_nutation(data.ground, paths["nutation_ground"], "Nominal rig on the gas bearing (cf. Fig. 6a)")
+    plot_liquids(data.ground, paths["liquids_ground"], "Liquid motions, ground (cf. Fig. 6b)")
+    plot_nutation(data.space, paths["nutation_space"], "Nominal system in free space (cf. Fig. 7a)")
+    plot_liquids(data.space, paths["liquids_space"], "Liquid motions, free space (cf. Fig. 7b)")
+    plot_table2(data.cases, paths["table2"])
+    glycerin = data.experiments[0]
+    plot_calibration_curve(data.curve, glycerin[1], glycerin[2], paths["calibration_curve"])
+    report = out_dir / "report.md"
+    report.write_text(markdown(data))
+    return report
+
+
+def markdown(data: ReportData) -> str:
+    """The report's Markdown text; figures referenced by file name (same directory)."""
+    c = data.cases
+    lines = [
+        "# spinrig report",
+        "",
+        "Generated by `spinrig report`. Each T_nut is a least-squares fit of θ_nut(t) ≈ C·exp(t/T_nut) "
+        "(Eq. 18) from 20 s until θ_nut passes 15°"
+        + (f" or {data.duration_s:g} s have been simulated" if data.duration_s else "")
+        + ", as `spinrig simulate` reports it.",
+        "",
+        "## The nominal rig on the ground and in free space (Figs. 6, 7)",
+        "",
+        f"Ground: T_nut = {c['nominal']['t_nut_s']:.1f} s (paper {PAPER_TNUT_S['nominal']:g} s); "
+        f"free space: {c['space']['t_nut_s']:.1f} s (paper {PAPER_TNUT_S['space']:g} s), "
+        f"ratio {c['space']['t_nut_s'] / c['nominal']['t_nut_s']:.3f} "
+        f"(paper {PAPER_TNUT_S['space'] / PAPER_TNUT_S['nominal']:.3f}).",
+        "",
+        f"![theta_nut, ground]({FIGURES['nutation_ground']})",
+        f"![liquids, ground]({FIGURES['liquids_ground']})",
+        f"![theta_nut, space]({FIGURES['nutation_space']})",
+        f"![liquids, space]({FIGURES['liquids_space']})",
+        "",
+        "## Table 2",
+        "",
+        "| case | spinrig | paper, numerical | paper, experimental |",
+        "|---|---|---|---|",
+        *(f"| {label} | {ours:.2f} | {paper:.2f} | {exp:.2f} |" for label, ours, paper, exp in table2_rows(c)),
+        "",
+        f"![Table 2]({FIGURES['table2']})",
+        "",
+        "## From a ground measurement to orbit",
+        "",
+        "Calibrate C* (C*_a = C*_s, N = 1) so that the simulated ground T_nut equals the measured one, "
+        "map the measurement's interval through the inverse (T_nut falls as C* grows), and simulate the "
+        "same system in free space at the calibrated C* and at the interval ends.",
+        "",
+        f"![calibration curve]({FIGURES['calibration_curve']})",
+        "",
+        *experiment_table(data.experiments),
+        "",
+        spin_fit_sentence(data.spin_fit()),
+        "",
+    ]
+    return "\n".join(lines)
+
+
+def experiment_table(experiments: list[tuple[Experiment, Calibration, Extrapolation]]) -> list[str]:
+    """Markdown rows: measured ground T_nut -> calibrated C* -> orbit T_nut, with intervals."""
+    lines = ["| experiment | measured ground T_nut | calibrated C* | orbit T_nut | orbit / ground |",
+             "|---|---|---|---|---|"]
+    for e, cal, ext in experiments:
+        ref = cal.reference
+        measured = format_interval(ref.measurement.t_nut_s, ref.measurement.bounds_s, ".0f")
+        lines.append(f"| {e.label} ({e.source}) | {measured} s "
+                     f"| {format_interval(ref.cstar, ref.cstar_interval, '.3g')} "
+                     f"| {format_interval(ext.t_nut_s, ext.t_nut_interval_s, '.0f')} s "
+                     f"| {format_interval(ext.ratio, ext.ratio_interval, '.3f')} |")
+    return lines
+
+
+def spin_fit_sentence(fit: Calibration) -> str:
+    first, second = fit.points
+    return (f"Water at {first.spin_rps:g} and {second.spin_rps:g} rps together give C* ∝ ω_sp^-k with "
+            f"k = {format_interval(fit.spin_exponent, fit.spin_exponent_interval, '.2f')} over the measured "
+            "intervals; Eq. (25) assumes k = 0.5.")
+
+
+def summary_dict(data: ReportData, report_path: Path) -> dict[str, Any]:
+    """JSON-ready summary of the report (``spinrig report --json``)."""
+    fit = data.spin_fit()
+    return {
+        "report": str(report_path),
+        "figures": [str(report_path.parent / name) for name in FIGURES.values()],
+        "t_nut_s": {name: s["t_nut_s"] for name, s in data.cases.items()},
+        "table2": [{"case": label, "spinrig": ours, "paper_numerical": paper, "paper_experimental": exp}
+                   for label, ours, paper, exp in table2_rows(data.cases)],
+        "calibration_curve": {"cstar": list(CSTAR_CURVE), **data.curve},
+        "experiments": [
+            {"label": e.label, "source": e.source, "measured_t_nut_s": cal.reference.measurement.t_nut_s,
+             "measured_bounds_s": cal.reference.measurement.bounds_s, "cstar": cal.reference.cstar,
+             "cstar_interval": cal.reference.cstar_interval, "orbit_t_nut_s": ext.t_nut_s,
+             "orbit_t_nut_interval_s": ext.t_nut_interval_s, "ratio": ext.ratio, "ratio_interval": ext.ratio_interval}
+            for e, cal, ext in data.experiments],
+        "spin_exponent": fit.spin_exponent,
+        "spin_exponent_interval": fit.spin_exponent_interval,
+    }

@@ -1,0 +1,233 @@
+"""Parameter sweeps: one configuration key or alias over a list or a range of values, simulated in
+parallel processes (rig_sim.study.run_cases), written as CSV and a PNG plot.
+
+Aliases set several keys at once (``ALIASES``); they also work in ``--set`` of ``calibrate``,
+``extrapolate`` and ``sweep``.
+"""
+
+from __future__ import annotations
+
+import csv
+import difflib
+import json
+import math
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable, Sequence
+
+import numpy as np
+from matplotlib.figure import Figure
+
+from rig_sim.config import RigConfig, Tank, parse_assignment
+from rig_sim.errors import SpinrigError
+from rig_sim.liquid import scale_cstar_to_spin
+from rig_sim.study import run_cases
+
+from rig_analysis.calibration import with_cstar
+
+DPI = 110
+"""Resolution of the PNG figures [dots per inch]."""
+RANGE_DIGITS = 12
+"""Significant digits kept of --range values (0.1 * 12 shows as 1.2, not 1.2000000000000002)."""
+
+
+class SweepError(SpinrigError):
+    """A sweep request that cannot be run (no values, bad range syntax, alias misuse)."""
+
+
+@dataclass(frozen=True)
+class Alias:
+    """A key that sets several configuration keys from one number."""
+
+    doc: str
+    apply: Callable[[RigConfig, float], RigConfig]
+
+
+def _every_tank(config: RigConfig, value_of: Callable[[Tank], dict[str, Any]]) -> RigConfig:
+    """config with value_of(tank) -> {field: value} applied to every tank."""
+    return config.replace({f"tank{n}.{k}": v for n, t in config.numbered_tanks() for k, v in value_of(t).items()})
+
+
+def _exponents(config: RigConfig, n: float) -> RigConfig:
+    return config.replace({"friction.n_a": n, "friction.n_s": n})
+
+
+def _fill_height(config: RigConfig, height_m: float) -> RigConfig:
+    return _every_tank(config, lambda t: {"fill_height_m": height_m})
+
+
+def _fill_ratio(config: RigConfig, ratio: float) -> RigConfig:
+    return _every_tank(config, lambda t: {"fill_height_m": ratio * t.radius_m})
+
+
+def _radius(config: RigConfig, radius_m: float) -> RigConfig:
+    """Every tank's radius, its fill ratio H/R kept."""
+    return _every_tank(config, lambda t: {"radius_m": radius_m,
+                                          "fill_height_m": radius_m * t.fill_height_m / t.radius_m})
+
+
+def _offset(config: RigConfig, distance_m: float) -> RigConfig:
+    """Every tank centre at distance_m from the spin axis, its direction and height kept."""
+
+    def moved(tank: Tank) -> dict[str, Any]:
+        x, y, z = tank.center_m
+        scale = distance_m / math.hypot(x, y)
+        return {"center_m": (x * scale, y * scale, z)}
+
+    return _every_tank(config, moved)
+
+
+def _spin_eq25(config: RigConfig, spin_rps: float) -> RigConfig:
+    if not spin_rps > 0.0:
+        raise SweepError(f"run.spin_rps_eq25 = {spin_rps:g} rev/s must be > 0")
+    cstar = scale_cstar_to_spin(config.friction.cstar_s, config.run.spin_rps, spin_rps)
+    return with_cstar(config, cstar).replace({"run.spin_rps": spin_rps})
+
+
+ALIASES: dict[str, Alias] = {
+    "friction.cstar": Alias("C*_s = V and C*_a = V * C*_a/C*_s (C*_a = C*_s = V in every preset)", with_cstar),
+    "friction.n": Alias("N_a = N_s = V", _exponents),
+    "tank.fill_height_m": Alias("H of every tank [m]", _fill_height),
+    "tank.fill_ratio": Alias("H/R of every tank (1 = half full)", _fill_ratio),
+    "tank.radius_m": Alias("R of every tank [m], H/R kept (smaller tanks: 0.0725)", _radius),
+    "tank.offset_m": Alias("distance of every tank centre from the spin axis [m], direction and height kept "
+                           "(45 mm inside: 0.110)", _offset),
+    "run.spin_rps_eq25": Alias("spin rate [rev/s], C* scaled from the configuration's spin by Eq. (25)", _spin_eq25),
+}
+
+
+def apply_settings(config: RigConfig, settings: dict[str, Any]) -> RigConfig:
+    """``config`` with {key: value} applied: plain keys first (together), then aliases in order."""
+    plain = {k: v for k, v in settings.items() if k not in ALIASES}
+    config = config.replace(plain) if plain else config
+    for key, value in settings.items():
+        if key in ALIASES:
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                raise SweepError(f"{key} = {value!r} must be a number")
+            config = ALIASES[key].apply(config, float(value))
+    return config
+
+
+def parse_settings(assignments: Sequence[str]) -> dict[str, Any]:
+    """``--set key=value`` arguments (aliases allowed) as {key: value}."""
+    return dict(parse_assignment(a) for a in assignments)
+
+
+def parse_values(text: str) -> list[Any]:
+    """``--values``: comma-separated numbers or words, vectors in brackets
+    (``0.05,0.0975`` or ``[0,-0.11,0.145],[0,-0.155,0.145]``)."""
+    try:
+        values = tomllib.loads(f"v = [{text}]")["v"]
+    except tomllib.TOMLDecodeError:
+        values = [parse_assignment(f"v={item}")[1] for item in text.split(",") if item.strip()]
+    if not values:
+        raise SweepError(f"--values {text!r} gives no values; list them, e.g. --values 0.05,0.0975")
+    return values
+
+
+def parse_range(text: str, log: bool = False) -> list[float]:
+    """``--range START:STOP:COUNT``: COUNT values evenly spaced (geometrically with ``log``)."""
+    parts = text.split(":")
+    try:
+        if len(parts) != 3:
+            raise ValueError
+        start, stop, count = float(parts[0]), float(parts[1]), int(parts[2])
+    except ValueError:
+        raise SweepError(
+            f"--range {text!r} must be START:STOP:COUNT with an integer COUNT, e.g. 0.05:0.15:11") from None
+    if not (math.isfinite(start) and math.isfinite(stop)):
+        raise SweepError(f"--range {text!r}: START and STOP must be finite")
+    if count < 1:
+        raise SweepError(f"--range {text!r} gives no values: COUNT must be >= 1")
+    if log and (start <= 0.0 or stop <= 0.0):
+        raise SweepError(f"--range {text!r} --log needs START and STOP > 0")
+    return [float(f"{v:.{RANGE_DIGITS}g}") for v in (np.geomspace if log else np.linspace)(start, stop, count)]
+
+
+@dataclass(frozen=True)
+class SweepResult:
+    """T_nut and the other ``spinrig simulate`` outputs for each value of one key."""
+
+    base: RigConfig
+    key: str
+    values: list[Any]
+    summaries: list[dict[str, Any]]
+    """rig_sim.study.summarize() of each value, in the order of ``values``."""
+    log: bool = False
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"name": self.base.name, "key": self.key, "values": self.values,
+                "points": [{"value": v, **s} for v, s in zip(self.values, self.summaries)]}
+
+
+CSV_COLUMNS = ("t_nut_s", "c_deg", "t_nut_half_s", "t_nut_stderr_s", "exponential", "stop_reason", "simulated_s",
+               "final_nutation_deg", "equilibrium_deg", "slosh_hz", "wall_s")
+
+
+def sweep_configs(base: RigConfig, key: str, values: Sequence[Any]) -> list[RigConfig]:
+    """One validated configuration per value (an invalid value fails before anything runs)."""
+    if key not in ALIASES and key not in base.flat():
+        close = difflib.get_close_matches(key, [*ALIASES, *base.flat()], n=1)
+        hint = f"; did you mean {close[0]!r}?" if close else ""
+        raise SweepError(
+            f"unknown key {key!r}{hint} (configuration keys: spinrig params; aliases: {', '.join(ALIASES)})")
+    if not values:
+        raise SweepError("the sweep has no values")
+    return [apply_settings(base, {key: v}) for v in values]
+
+
+def run_sweep(base: RigConfig, key: str, values: Sequence[Any], jobs: int, log: bool = False,
+              on_done: Callable[[str, dict[str, Any], int, int], None] | None = None) -> SweepResult:
+    """Simulate ``base`` with ``key`` at each value, ``jobs`` processes at a time;
+    on_done(index as str, summary, done, total) after each."""
+    configs = sweep_configs(base, key, values)
+    summaries = run_cases({str(i): c for i, c in enumerate(configs)}, jobs, on_done)
+    return SweepResult(base, key, list(values), [summaries[str(i)] for i in range(len(configs))], log)
+
+
+def write_csv(result: SweepResult, path: Path) -> None:
+    """One row per value: the key's value, then CSV_COLUMNS (lists as JSON)."""
+    with path.open("w", newline="") as stream:
+        writer = csv.writer(stream)
+        writer.writerow((result.key, *CSV_COLUMNS))
+        for value, summary in zip(result.values, result.summaries):
+            writer.writerow([_cell(value), *(_cell(summary[c]) for c in CSV_COLUMNS)])
+
+
+def plot_sweep(result: SweepResult, path: Path) -> None:
+    """T_nut against the swept value (filled markers: exponential growth; hollow: halves disagree)."""
+    numeric = all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in result.values)
+    x = list(result.values) if numeric else list(range(len(result.values)))
+    t_nut = [s["t_nut_s"] for s in result.summaries]
+    fig = Figure(figsize=(6.4, 4.2))
+    ax = fig.subplots()
+    ax.plot(x, t_nut, "-", color="tab:blue", lw=1)
+    for xi, ti, s in zip(x, t_nut, result.summaries):
+        ax.plot(xi, ti, "o", color="tab:blue", mfc="tab:blue" if s["exponential"] else "white")
+    if result.log:
+        ax.set_xscale("log")
+    if not numeric:
+        ax.set_xticks(x, [_cell(v) for v in result.values], rotation=20)
+    ax.set_xlabel(result.key + (f"  ({ALIASES[result.key].doc})" if result.key in ALIASES else ""), fontsize=8)
+    ax.set_ylabel("T_nut [s]")
+    ax.set_title(f"{result.base.name} ({result.base.run.environment}): T_nut against {result.key}")
+    ax.grid(True, which="both", alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=DPI)
+
+
+def write_outputs(result: SweepResult, out_dir: Path) -> tuple[Path, Path]:
+    """sweep_<key>.csv and sweep_<key>.png in out_dir (created if needed)."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    stem = "sweep_" + result.key.replace(".", "_")
+    csv_path, png_path = out_dir / f"{stem}.csv", out_dir / f"{stem}.png"
+    write_csv(result, csv_path)
+    plot_sweep(result, png_path)
+    return csv_path, png_path
+
+
+def _cell(value: Any) -> str:
+    if isinstance(value, (list, tuple)):
+        return json.dumps(list(value))
+    return str(value)

@@ -1,0 +1,98 @@
+"""`spinrig sweep` (keys, aliases, values, ranges) and `spinrig report` (figures and Markdown)."""
+
+import csv
+import json
+
+import pytest
+
+from rig_analysis.cli import main
+from rig_analysis.report import FIGURES
+from rig_analysis.sweep import ALIASES, SweepError, apply_settings, parse_range, parse_values
+from rig_sim.presets import PRESETS
+
+PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+
+
+def test_values_and_ranges():
+    assert parse_values("0.05,0.0975") == [0.05, 0.0975]
+    assert parse_values("[0,0,0.02],[0,0,-0.02]") == [[0, 0, 0.02], [0, 0, -0.02]]
+    assert parse_values("paper,integrated") == ["paper", "integrated"]
+    assert parse_range("0.05:0.15:3") == pytest.approx([0.05, 0.10, 0.15])
+    assert parse_range("1e-3:1e-1:3", log=True) == pytest.approx([1e-3, 1e-2, 1e-1])
+
+
+@pytest.mark.parametrize("call, message", [
+    (lambda: parse_values(""), "gives no values"),
+    (lambda: parse_range("1:2"), "must be START:STOP:COUNT"),
+    (lambda: parse_range("1:2:x"), "must be START:STOP:COUNT"),
+    (lambda: parse_range("1:2:0"), "gives no values"),
+    (lambda: parse_range("0:1:3", log=True), "needs START and STOP > 0"),
+    (lambda: apply_settings(PRESETS["nominal"], {"tank.fill_ratio": "full"}), "must be a number"),
+])
+def test_bad_sweep_input(call, message):
+    with pytest.raises(SweepError, match=message):
+        call()
+
+
+def test_aliases_reproduce_the_paper_presets():
+    nominal = PRESETS["nominal"]
+    for alias, value, preset in (("tank.offset_m", 0.110, "tanks_inside"), ("tank.radius_m", 0.0725, "small_tanks")):
+        assert apply_settings(nominal, {alias: value}).tanks == pytest.approx(PRESETS[preset].tanks)
+    water_3 = apply_settings(PRESETS["water"], {"run.spin_rps_eq25": 3.0})
+    assert water_3.friction == PRESETS["water_3rps"].friction and water_3.run.spin_rps == 3.0
+    half = apply_settings(nominal, {"tank.fill_ratio": 0.8, "friction.cstar": 2e-3, "friction.n": 0.5})
+    assert [t.fill_height_m for t in half.tanks] == pytest.approx([0.078, 0.078])
+    f = half.friction
+    assert (f.cstar_a, f.cstar_s, f.n_a, f.n_s) == (2e-3, 2e-3, 0.5, 0.5)
+    assert set(ALIASES) >= {"friction.cstar", "tank.fill_height_m"}
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["sweep", "nominal", "--key", "friction.cstar", "--values", ""], "gives no values"),
+    (["sweep", "nominal", "--key", "friction.cstar", "--range", "1e-3:1e-2"], "must be START:STOP:COUNT"),
+    (["sweep", "nominal", "--key", "tank.fil_ratio", "--values", "1"], "did you mean 'tank.fill_ratio'"),
+    (["sweep", "nominal", "--key", "tank2.center_m", "--values", "0.1"], "must be a list of 3 numbers"),
+])
+def test_impossible_sweeps_exit_2(capsys, argv, message):
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert message in err and "Traceback" not in err
+
+
+@pytest.mark.slow
+def test_sweep_over_tank_offset_gives_table2_ratio(tmp_path, capsys):
+    """Tanks 45 mm inside: T_nut / T_nut(nominal) = 0.82 (Table 2); CSV and PNG written."""
+    assert main(["sweep", "nominal", "--key", "tank.offset_m", "--values", "0.110,0.155", "--duration", "300",
+                 "--jobs", "2", "--out-dir", str(tmp_path), "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    inside, nominal = (p["t_nut_s"] for p in out["points"])
+    assert inside / nominal == pytest.approx(0.82, abs=0.02)
+    with open(out["csv"], newline="") as stream:
+        rows = list(csv.DictReader(stream))
+    assert [float(r["tank.offset_m"]) for r in rows] == [0.110, 0.155]
+    assert float(rows[0]["t_nut_s"]) == pytest.approx(inside)
+    assert open(out["png"], "rb").read(8) == PNG_MAGIC
+
+
+@pytest.mark.slow
+def test_sweep_over_a_vector_key(tmp_path, capsys):
+    """Main body c.m. 2 cm above / below the bearing: higher c.m., faster growth (Sec. IV.D)."""
+    assert main(["sweep", "nominal", "--key", "main_body.com_m", "--values", "[0,0,0.02],[0,0,-0.02]",
+                 "--duration", "300", "--jobs", "2", "--out-dir", str(tmp_path), "--json"]) == 0
+    above, below = (p["t_nut_s"] for p in json.loads(capsys.readouterr().out)["points"])
+    assert above == pytest.approx(277.6, rel=0.02) and below == pytest.approx(346.0, rel=0.02)
+
+
+@pytest.mark.slow
+def test_report_writes_figures_and_markdown(tmp_path, capsys):
+    assert main(["report", "--out-dir", str(tmp_path), "--duration", "120", "--jobs", "2", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    for name in FIGURES.values():
+        assert (tmp_path / name).read_bytes()[:8] == PNG_MAGIC
+    text = (tmp_path / "report.md").read_text()
+    assert all(f"]({name})" in text for name in FIGURES.values())
+    assert "or 120 s have been simulated" in text
+    assert len(out["table2"]) == 3 and len(out["experiments"]) == 5
+    for e in out["experiments"]:
+        lo, hi = e["orbit_t_nut_interval_s"]
+        assert lo < e["orbit_t_nut_s"] < hi and e["ratio"] > 1.0  # orbit T_nut above the ground's (Sec. IV.C)
