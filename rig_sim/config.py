@@ -208,18 +208,26 @@ class Solver(Section):
 
 @dataclass(frozen=True)
 class Sensor(Section):
-    """The rig's visual attitude sensor. Errors are small rotations about the axes of the
-    inertial (sensor) frame: measured = exp(error) * true, error = white + bias + drift."""
+    """The rig's visual attitude sensor (rig_sim.sensor). Errors are small rotations about the axes
+    of the inertial (sensor) frame: measured = exp(error) * true, error = white + bias + drift. The
+    rig node may change these while running; a change takes effect at the next ~/reset."""
 
-    rate_hz: float = param(100.0, "Hz", "frame rate", gt=0.0, le=1000.0)
-    noise_deg: Vector3 = param((0.02, 0.02, 0.05), "deg", "white noise standard deviation about X, Y, Z", ge=0.0)
-    bias_deg: Vector3 = param((0.03, -0.02, 0.1), "deg", "constant bias about X, Y, Z")
-    drift_sigma_deg: float = param(0.01, "deg", "Gauss-Markov drift: stationary standard deviation per axis", ge=0.0)
-    drift_tau_s: float = param(60.0, "s", "Gauss-Markov drift: correlation time", gt=0.0)
-    quantization_deg: float = param(0.001, "deg", "resolution of each rotation-vector component (0: none)", ge=0.0)
-    latency_s: float = param(0.02, "s", "exposure to publication delay (the stamp is the exposure time)", ge=0.0)
-    dropout_prob: float = param(0.01, "1", "probability that a frame is lost", ge=0.0, lt=1.0)
-    seed: int = param(0, "", "random seed: the same seed gives the same measurements, bit for bit", ge=0)
+    rate_hz: float = param(100.0, "Hz", "frame rate", gt=0.0, le=1000.0, runtime=True)
+    noise_deg: Vector3 = param((0.02, 0.02, 0.05), "deg", "white noise standard deviation about X, Y, Z", ge=0.0,
+                               runtime=True)
+    bias_deg: Vector3 = param((0.03, -0.02, 0.1), "deg", "constant bias about X, Y, Z", runtime=True)
+    drift_sigma_deg: float = param(0.01, "deg", "Gauss-Markov drift: stationary standard deviation per axis",
+                                   ge=0.0, runtime=True)
+    drift_tau_s: float = param(60.0, "s", "Gauss-Markov drift: correlation time", gt=0.0, runtime=True)
+    quantization_deg: float = param(
+        0.001, "deg", "resolution of each component of the measured attitude's rotation vector (0: none)", ge=0.0,
+        runtime=True,
+    )
+    latency_s: float = param(0.02, "s", "exposure to publication delay (the stamp is the exposure time)", ge=0.0,
+                             runtime=True)
+    dropout_prob: float = param(0.01, "1", "probability that a frame is lost", ge=0.0, lt=1.0, runtime=True)
+    seed: int = param(0, "", "random seed: the same seed gives the same measurements, bit for bit", ge=0,
+                      runtime=True)
 
 
 SECTIONS: dict[str, type[Section]] = {

@@ -1,0 +1,204 @@
+"""Helpers for tests that run ROS 2 nodes in subprocesses (the rig node, the analysis node).
+
+- :class:`NodeProcess`: a node started as a subprocess, its output in a file, stopped by a signal.
+- :class:`RosProbe`: a test-side node on a context of its own (no signal handlers), spun in a
+  background thread: record topics, call services, set and describe another node's parameters.
+- :func:`module_command`, :func:`ament_executable`: how to start a node (``python -m``, or the
+  ``lib/<package>/<executable>`` that ``ros2 run`` finds).
+
+Start subprocesses with the ``ros_env`` fixture's environment (conftest.py), or in a module-scoped
+fixture (which cannot use it) with :func:`subprocess_env`.
+"""
+
+from __future__ import annotations
+
+import itertools
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.parameter_client import AsyncParameterClient
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
+
+RELIABLE_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+"""Deep reliable queue: a test subscriber that falls behind for a moment loses nothing."""
+STOP_TIMEOUT_S = 5.0
+_names = itertools.count()
+
+
+def subprocess_env() -> dict[str, str]:
+    """The full environment (the rclpy wheels need LD_LIBRARY_PATH), DDS guard checked."""
+    env = dict(os.environ)
+    assert env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST"
+    return env
+
+
+def module_command(module: str, *ros_args: str) -> list[str]:
+    """``python -m module --ros-args ...`` with this interpreter."""
+    return [sys.executable, "-m", module, "--ros-args", *ros_args]
+
+
+def ament_executable(package: str, executable: str) -> Path:
+    """lib/<package>/<executable> under this environment's prefix (what ``ros2 run`` runs)."""
+    return Path(sys.prefix) / "lib" / package / executable
+
+
+def stamp_s(msg: Any) -> float:
+    """A message header's stamp in seconds."""
+    return msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
+
+
+@dataclass(frozen=True)
+class Exit:
+    returncode: int
+    output: str
+    seconds: float
+    """From the signal (or the start of waiting) to the exit [s]."""
+
+
+class NodeProcess:
+    """A node subprocess; stdout and stderr go to ``log_path``. Use as a context manager (kills
+    the process on exit if a test left it running)."""
+
+    def __init__(self, command: list[str], env: dict[str, str], log_path: Path) -> None:
+        self.log_path = log_path
+        self._log = open(log_path, "w")
+        self.process = subprocess.Popen(command, env=env, stdout=self._log, stderr=subprocess.STDOUT, text=True)
+
+    def __enter__(self) -> NodeProcess:
+        return self
+
+    def __exit__(self, *_exc: object) -> None:
+        if self.process.poll() is None:
+            self.process.kill()
+            self.process.wait()
+        self._log.close()
+
+    def output(self) -> str:
+        return self.log_path.read_text()
+
+    def running(self) -> bool:
+        return self.process.poll() is None
+
+    def wait(self, timeout: float) -> Exit:
+        """Wait for the process to exit by itself."""
+        start = time.monotonic()
+        returncode = self.process.wait(timeout)
+        return Exit(returncode, self.output(), time.monotonic() - start)
+
+    def stop(self, sig: int = signal.SIGINT, timeout: float = STOP_TIMEOUT_S) -> Exit:
+        """Send ``sig``; wait up to ``timeout`` for the exit (TimeoutExpired if it hangs)."""
+        start = time.monotonic()
+        self.process.send_signal(sig)
+        returncode = self.process.wait(timeout)
+        return Exit(returncode, self.output(), time.monotonic() - start)
+
+
+class Recording:
+    """Messages of one topic as (receive time [s, monotonic], message), appended by the probe."""
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self._items: list[tuple[float, Any]] = []
+
+    def add(self, msg: Any) -> None:
+        with self._lock:
+            self._items.append((time.monotonic(), msg))
+
+    def items(self) -> list[tuple[float, Any]]:
+        with self._lock:
+            return list(self._items)
+
+    def messages(self) -> list[Any]:
+        return [msg for _, msg in self.items()]
+
+    def __len__(self) -> int:
+        with self._lock:
+            return len(self._items)
+
+
+class RosProbe:
+    """A test-side node spun in a background thread on its own context."""
+
+    def __init__(self, name: str = "probe", use_sim_time: bool = False) -> None:
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context, signal_handler_options=SignalHandlerOptions.NO)
+        overrides = [Parameter("use_sim_time", value=True)] if use_sim_time else []
+        self.node = Node(f"{name}_{next(_names)}", context=self.context, parameter_overrides=overrides)
+        self._executor = SingleThreadedExecutor(context=self.context)
+        self._executor.add_node(self.node)
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._spin, daemon=True)
+        self._thread.start()
+
+    def __enter__(self) -> RosProbe:
+        return self
+
+    def __exit__(self, *_exc: object) -> None:
+        self.close()
+
+    def _spin(self) -> None:
+        while not self._stop.is_set() and self.context.ok():
+            self._executor.spin_once(timeout_sec=0.05)
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join(5.0)
+        self._executor.shutdown()
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.context)
+
+    def record(self, msg_type: type, topic: str, qos: QoSProfile = RELIABLE_QOS) -> Recording:
+        recording = Recording()
+        self.node.create_subscription(msg_type, topic, recording.add, qos)
+        return recording
+
+    def call(self, srv_type: type, name: str, timeout: float = 10.0) -> Any:
+        """Call a service with an empty request; its response."""
+        client = self.node.create_client(srv_type, name)
+        assert client.wait_for_service(timeout_sec=timeout), f"service {name} not available"
+        return self._result(client.call_async(srv_type.Request()), timeout)
+
+    def parameter_client(self, node_name: str, timeout: float = 10.0) -> AsyncParameterClient:
+        client = AsyncParameterClient(self.node, node_name)
+        assert client.wait_for_services(timeout_sec=timeout), f"no parameter services for {node_name}"
+        return client
+
+    def set_parameters(self, node_name: str, parameters: list[Parameter], timeout: float = 10.0) -> list[Any]:
+        """SetParametersResult of each parameter (set one by one, not atomically)."""
+        client = self.parameter_client(node_name, timeout)
+        return self._result(client.set_parameters(parameters), timeout).results
+
+    def describe_parameters(self, node_name: str, names: list[str], timeout: float = 10.0) -> dict[str, Any]:
+        client = self.parameter_client(node_name, timeout)
+        return dict(zip(names, self._result(client.describe_parameters(names), timeout).descriptors))
+
+    @staticmethod
+    def _result(future: Any, timeout: float) -> Any:
+        deadline = time.monotonic() + timeout
+        while not future.done() and time.monotonic() < deadline:
+            time.sleep(0.01)
+        assert future.done(), "timed out waiting for a response"
+        return future.result()
+
+
+def wait_until(predicate: Callable[[], bool], timeout: float, period: float = 0.05) -> bool:
+    """Poll ``predicate`` until it holds or ``timeout`` [s] passes; its last value."""
+    deadline = time.monotonic() + timeout
+    while not predicate():
+        if time.monotonic() > deadline:
+            return False
+        time.sleep(period)
+    return True
