@@ -29,7 +29,7 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
-from rig_analysis.mcap_io import SPINRIG_METADATA, Ros2McapWriter, qos_profile
+from rig_analysis.mcap_io import SPINRIG_METADATA, RecordingError, Ros2McapWriter, qos_profile
 from rig_analysis.nutation import DEFAULT_WINDOW_S, NutationSample
 from rig_analysis.replay import FIT_STATUS_NAME, FIT_TOPIC
 from rig_analysis.rerun_log import RerunLog
@@ -93,7 +93,7 @@ class AnalysisNode(Node):
         self.summary_path = Path(p["summary_path"]) if p["summary_path"] else None
         self.mcap: Ros2McapWriter | None = None
         if p["mcap_path"]:
-            self.mcap = Ros2McapWriter(p["mcap_path"], metadata={SPINRIG_METADATA: {
+            self.mcap = Ros2McapWriter(p["mcap_path"], compression=p["mcap_compression"], metadata={SPINRIG_METADATA: {
                 "window_s": repr(p["window_s"]), "target_rel": repr(p["target_rel"])}})
             self.get_logger().info(f"recording to {p['mcap_path']}")
         if p["rrd_path"]:
@@ -123,6 +123,7 @@ class AnalysisNode(Node):
 
         return {
             "mcap_path": declare("mcap_path", "", "MCAP file to record to ('' = no recording)"),
+            "mcap_compression": declare("mcap_compression", "zstd", "MCAP chunk compression: zstd or none"),
             "rrd_path": declare("rrd_path", "", "Rerun .rrd file to log to ('' = none)"),
             "summary_path": declare("summary_path", "", "JSON summary written at exit ('' = none)"),
             "window_s": declare("window_s", DEFAULT_WINDOW_S, "nutation cone-fit window [s]", 0.5, 60.0),
@@ -253,7 +254,7 @@ def main(args: list[str] | None = None) -> int:
     try:
         try:
             node = AnalysisNode()
-        except (ParameterException, OSError) as exc:
+        except (ParameterException, OSError, RecordingError) as exc:
             print(f"analysis_node: error: {exc}", file=sys.stderr)
             return EXIT_USAGE
         executor = SingleThreadedExecutor()

@@ -15,6 +15,7 @@ from typing import Any, Sequence
 
 from rig_analysis.progress import note
 from rig_analysis.session import READY_MARK
+from rig_analysis.tnut import DEFAULT_TARGET_REL
 from rig_sim.config import parse_assignment
 from rig_sim.errors import SpinrigError
 from rig_sim.presets import PRESETS, load_config
@@ -73,7 +74,7 @@ class _Child:
 
 
 def run_pipeline(source: str, out_dir: Path, time_scale: float, timeout_s: float,
-                 assignments: Sequence[str] = ()) -> dict[str, Any]:
+                 assignments: Sequence[str] = (), target_rel: float = DEFAULT_TARGET_REL) -> dict[str, Any]:
     """Run the whole rig session; returns the analysis summary with the file paths."""
     config = load_config(source)
     overrides = dict(parse_assignment(a) for a in assignments)
@@ -93,7 +94,8 @@ def run_pipeline(source: str, out_dir: Path, time_scale: float, timeout_s: float
     rig_args += ["-p", f"time_scale:={_ros_value(float(time_scale))}"]
     analysis = _Child("analysis", [sys.executable, "-m", "rig_analysis.node", "--ros-args",
                                    "-p", "use_sim_time:=true", "-p", f"mcap_path:={mcap}", "-p", f"rrd_path:={rrd}",
-                                   "-p", f"summary_path:={summary_path}", "-p", "exit_on_converged:=true"],
+                                   "-p", f"summary_path:={summary_path}", "-p", "exit_on_converged:=true",
+                                   "-p", f"target_rel:={_ros_value(float(target_rel))}"],
                       env, marker=READY_MARK)
     rig = None
     start = time.monotonic()

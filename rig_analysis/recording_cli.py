@@ -12,6 +12,7 @@ from pathlib import Path
 
 from rig_analysis.cli_common import print_json
 from rig_analysis.progress import ProgressLine, note
+from rig_analysis.tnut import DEFAULT_TARGET_REL
 from rig_sim.errors import SpinrigError
 
 
@@ -74,7 +75,7 @@ def cmd_view(args: argparse.Namespace) -> int:
 def cmd_pipeline(args: argparse.Namespace) -> int:
     from rig_analysis.pipeline import run_pipeline
 
-    summary = run_pipeline(args.config, Path(args.out_dir), args.time_scale, args.timeout, args.set)
+    summary = run_pipeline(args.config, Path(args.out_dir), args.time_scale, args.timeout, args.set, args.target)
     if args.json:
         print_json(summary)
     return 0
@@ -104,4 +105,6 @@ def register(add) -> None:
     p.add_argument("--time-scale", type=float, default=20.0, metavar="X", help="simulated seconds per wall second")
     p.add_argument("--out-dir", default="out", metavar="DIR", help="where the .mcap, .rrd and summary go")
     p.add_argument("--timeout", type=float, default=600.0, metavar="S", help="give up after this many wall seconds")
+    p.add_argument("--target", type=float, default=DEFAULT_TARGET_REL, metavar="REL",
+                   help="converged when the T_nut interval half-width is below this fraction of T_nut")
     p.add_argument("--json", action="store_true")

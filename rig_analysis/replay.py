@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-from rig_analysis.mcap_io import Recording, RecordingError, read_recording
+from rig_analysis.mcap_io import SPINRIG_METADATA, Recording, RecordingError, read_recording
 from rig_analysis.rerun_log import RerunLog
 from rig_analysis.session import (
     ATTITUDE_TOPIC,
@@ -88,6 +88,12 @@ def replay_into(recording: Recording, session: AnalysisSession) -> dict[str, str
     return status_values(recorded[-1].data, FIT_STATUS_NAME) if recorded else None
 
 
+def _live_settings(recording: Recording) -> dict[str, float]:
+    """The live node's analysis settings stored in the recording, so replay repeats them."""
+    stored = recording.metadata.get(SPINRIG_METADATA, {})
+    return {key: float(stored[key]) for key in ("window_s", "target_rel") if key in stored}
+
+
 def analyze_recording(path: str | Path, rrd_path: str | Path | None = None) -> ReplayResult:
     """Analyse a recording; optionally write the session to an .rrd file."""
     path = Path(path)
@@ -103,7 +109,7 @@ def analyze_recording(path: str | Path, rrd_path: str | Path | None = None) -> R
         raise ReplayError(f"{path} has no {ATTITUDE_TOPIC} messages "
                           f"(topics: {', '.join(sorted(recording.topic_types)) or 'none'})")
     rerun = RerunLog(rrd_path, recording_id=f"replay:{path.name}") if rrd_path else None
-    session = AnalysisSession(rerun=rerun)
+    session = AnalysisSession(rerun=rerun, **_live_settings(recording))
     try:
         recorded = replay_into(recording, session)
         if rerun is not None and session.fit is not None:

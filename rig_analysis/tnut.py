@@ -8,7 +8,6 @@ from dataclasses import asdict, dataclass
 from typing import Any, Sequence
 
 import numpy as np
-from scipy import stats
 
 from rig_analysis.nutation import NutationSample
 from rig_sim.fit import HALF_AGREEMENT_TOL
@@ -116,6 +115,8 @@ def estimate_tnut(samples: Sequence[NutationSample], release_s: float | None = N
     t, y, sigma = t[keep], y[keep], sigma[keep]
     if len(t) < MIN_WINDOWS:
         return None
+    from scipy import stats  # here, not at import: keeps `spinrig --help` fast
+
     line = _weighted_line(t, y, sigma)
     quantile = float(stats.t.ppf(0.5 + confidence / 2.0, max(len(t) - 2, 1)))
     half = len(t) // 2
