@@ -23,7 +23,7 @@ def run_dir() -> Path:
     return _RUN_DIR
 
 
-@pytest.fixture
+@pytest.fixture(scope="session")
 def ros_env() -> dict[str, str]:
     """Environment for subprocesses: the full current one (the rclpy wheels need LD_LIBRARY_PATH)
     with the DDS guard re-asserted."""

@@ -6,14 +6,12 @@
 - :func:`module_command`, :func:`ament_executable`: how to start a node (``python -m``, or the
   ``lib/<package>/<executable>`` that ``ros2 run`` finds).
 
-Start subprocesses with the ``ros_env`` fixture's environment (conftest.py), or in a module-scoped
-fixture (which cannot use it) with :func:`subprocess_env`.
+Start subprocesses with the ``ros_env`` fixture's environment (conftest.py).
 """
 
 from __future__ import annotations
 
 import itertools
-import os
 import signal
 import subprocess
 import sys
@@ -36,13 +34,6 @@ RELIABLE_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
 """Deep reliable queue: a test subscriber that falls behind for a moment loses nothing."""
 STOP_TIMEOUT_S = 5.0
 _names = itertools.count()
-
-
-def subprocess_env() -> dict[str, str]:
-    """The full environment (the rclpy wheels need LD_LIBRARY_PATH), DDS guard checked."""
-    env = dict(os.environ)
-    assert env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST"
-    return env
 
 
 def module_command(module: str, *ros_args: str) -> list[str]:

@@ -31,8 +31,7 @@ from rig_sim.presets import PRESETS
 from rig_sim.rig_phase import FrameBatch, Phase, PhaseError, RigRun, RigSetup, Timing
 from rig_sim.sensor import quat_conjugate, quat_multiply, quat_to_rotvec
 
-from ros_helpers import (NodeProcess, Recording, RosProbe, ament_executable, module_command, stamp_s, subprocess_env,
-                         wait_until)
+from ros_helpers import (NodeProcess, Recording, RosProbe, ament_executable, module_command, stamp_s, wait_until)
 
 NOMINAL_50HZ = PRESETS["nominal"].replace({"sensor.rate_hz": 50.0})
 SPIN_RAD_S = 2.0 * 2.0 * math.pi
@@ -194,7 +193,7 @@ class MainRun:
 
 
 @pytest.fixture(scope="module")
-def main_run(tmp_path_factory):
+def main_run(tmp_path_factory, ros_env):
     log = tmp_path_factory.mktemp("rig_node") / "main.log"
     with RosProbe("recorder") as probe, RosProbe("follower", use_sim_time=True) as follower:
         ticks: list[float] = []
@@ -209,7 +208,7 @@ def main_run(tmp_path_factory):
             config=probe.record(String, "/rig/config", CONFIG_QOS),
         )
         command = [str(ament_executable("rig_sim", "rig_node")), "--ros-args", *MAIN_ARGS]
-        with NodeProcess(command, subprocess_env(), log) as node:
+        with NodeProcess(command, ros_env, log) as node:
             assert wait_until(lambda: stopped(recordings["diagnostics"], "rig_node"), START_TIMEOUT_S), node.output()
             yield MainRun(node=node, follower=follower, ticks=ticks, **recordings)
 

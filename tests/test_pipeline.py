@@ -1,0 +1,34 @@
+"""The main job: rig node and analysis node in separate processes to T_nut convergence (issue 4)."""
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from rig_analysis.mcap_io import read_recording
+from rig_analysis.replay import analyze_recording
+
+pytestmark = pytest.mark.slow
+
+
+def test_pipeline_converges_records_and_summarises(tmp_path, ros_env):
+    proc = subprocess.run([sys.executable, "-m", "rig_analysis.cli", "pipeline", "cm_above", "--time-scale", "40",
+                           "--out-dir", str(tmp_path), "--json"],
+                          env=ros_env, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    summary = json.loads(proc.stdout[proc.stdout.index("{"):])
+    assert "estimated T_nut" in proc.stdout and "spinrig view" in proc.stdout
+    fit = summary["fit"]
+    assert fit["verdict"] == "converged"
+    assert fit["t_nut_s"] == pytest.approx(summary["truth_t_nut_s"], rel=0.03)
+    assert fit["t_nut_s"] == pytest.approx(277.6, rel=0.05)  # the paper's c.m. 2 cm above
+    recording = read_recording(summary["mcap"])
+    assert recording.complete and recording.count("/rig/attitude") > 5_000
+    assert analyze_recording(summary["mcap"]).fit.t_nut_s == fit["t_nut_s"]
+
+
+def test_pipeline_refuses_a_space_case(tmp_path, ros_env):
+    proc = subprocess.run([sys.executable, "-m", "rig_analysis.cli", "pipeline", "space", "--out-dir", str(tmp_path)],
+                          env=ros_env, capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2 and "free-space case" in proc.stderr
