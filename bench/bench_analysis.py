@@ -73,9 +73,10 @@ def bench_node(folder: Path) -> None:
     for rate in RATES:
         received = node_rate(folder, source, sent, rate, env)
         print(f"analysis node at {100 * rate:.0f} attitude msg/s: received {received} of {sent}")
-        if received == sent:
-            best = 100 * rate
-    print(f"highest input rate without drops: {best:.0f} msg/s (of those tried)")
+        if received < sent:
+            break
+        best = 100 * rate
+    print(f"highest input rate without drops (it and every lower rate tried): {best:.0f} msg/s")
 
 
 def main() -> None:

@@ -22,6 +22,8 @@ CLOCK_PERIOD_S = 0.01
 MATCH_WAIT_S = 3.0
 """Longest wait for subscribers to match before the first message goes out (discovery takes
 a moment on localhost; messages published before it would be lost)."""
+SETTLE_S = 0.5
+"""Pause after the match: a reliable writer that has just matched can still miss its reader."""
 
 
 @dataclass(frozen=True)
@@ -72,6 +74,7 @@ def play(path: str | Path, rate: float = 1.0, topics: list[str] | None = None,
         deadline = time.monotonic() + MATCH_WAIT_S
         while time.monotonic() < deadline and not all(p.get_subscription_count() for p in publishers.values()):
             time.sleep(0.05)
+        time.sleep(SETTLE_S)
         start = time.monotonic()
         next_clock = 0.0
         for message in queue:
