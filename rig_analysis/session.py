@@ -8,6 +8,7 @@ raises: non-finite or zero quaternions, duplicate and out-of-order stamps are dr
 from __future__ import annotations
 
 import math
+import tomllib
 from dataclasses import dataclass, field
 from typing import Any, Sequence
 
@@ -73,8 +74,6 @@ class AnalysisSession:
 
     def on_config(self, toml_text: str) -> None:
         """The rig's configuration (``/rig/config``); invalid text is ignored."""
-        import tomllib
-
         try:
             config = RigConfig.from_dict(tomllib.loads(toml_text))
         except (tomllib.TOMLDecodeError, SpinrigError):

@@ -24,6 +24,8 @@ Vector3 = tuple[float, float, float]
 
 FIRST_TANK_NUMBER = 2
 """Tanks carry the paper's body numbers: the liquids are bodies 2 and 3 (body 1 is the stage)."""
+TANK_COUNT = "tank_count"
+"""Top-level key fixing the number of tanks (otherwise a file keeps its base preset's tanks)."""
 
 
 @dataclass(frozen=True)
@@ -297,16 +299,16 @@ class RigConfig:
 
     def to_dict(self) -> dict[str, Any]:
         """Nested plain dict, the same layout as the TOML schema."""
-        tree: dict[str, Any] = {"name": self.name}
+        tree: dict[str, Any] = {"name": self.name, TANK_COUNT: len(self.tanks)}
         for section_name, section in self.sections():
             tree[section_name] = {f.name: _plain(getattr(section, f.name)) for f in dataclasses.fields(section)}
         return tree
 
     def to_toml(self) -> str:
         """This configuration as a complete TOML document (loads back to an equal config)."""
-        lines = [f"name = {_toml_value(self.name)}"]
+        lines = [f"name = {_toml_value(self.name)}", f"{TANK_COUNT} = {len(self.tanks)}"]
         for section_name, body in self.to_dict().items():
-            if section_name == "name":
+            if not isinstance(body, dict):
                 continue
             lines.append(f"\n[{section_name}]")
             lines += [f"{k} = {_toml_value(v)}" for k, v in body.items()]
@@ -378,15 +380,21 @@ def _build_section(cls: type[Section], section_name: str, given: Any, base: Sect
 
 
 def _build_tanks(tree: dict[str, Any], base: RigConfig) -> tuple[Tank, ...]:
+    """Tanks tank2, tank3, ...: ``tank_count`` of them if the tree says (to_toml writes it), else
+    as many as the base has or the tree numbers; tables not given keep the base's values."""
     numbers = sorted(int(k[4:]) for k in tree if _is_tank_key(k))
-    count = max(numbers[-1] - FIRST_TANK_NUMBER + 1 if numbers else 0, len(base.tanks))
     if numbers and numbers[0] < FIRST_TANK_NUMBER:
         raise ConfigError(f"tank{numbers[0]}: tanks are numbered from tank{FIRST_TANK_NUMBER} (the paper's body 2)")
-    missing = [n for n in range(FIRST_TANK_NUMBER, FIRST_TANK_NUMBER + count) if n not in numbers]
+    implied = numbers[-1] - FIRST_TANK_NUMBER + 1 if numbers else 0
+    count = tree.get(TANK_COUNT, max(implied, len(base.tanks)))
+    if isinstance(count, bool) or not isinstance(count, int) or count < 1:
+        raise ConfigError(f"{TANK_COUNT} = {count!r} must be an integer >= 1")
+    if implied > count:
+        raise ConfigError(f"tank{numbers[-1]} is given but {TANK_COUNT} = {count}")
     tanks = []
     for index in range(count):
         number = FIRST_TANK_NUMBER + index
-        if index >= len(base.tanks) and number in missing:
+        if index >= len(base.tanks) and number not in numbers:
             raise ConfigError(f"tank{number} is missing: tanks must be numbered consecutively from tank2")
         fallback = base.tanks[index] if index < len(base.tanks) else Tank()
         tanks.append(_build_section(Tank, f"tank{number}", tree.get(f"tank{number}", {}), fallback))

@@ -109,3 +109,15 @@ def test_default_config_is_the_nominal_rig():
     default = RigConfig()
     assert default.replace({}) == default
     assert NOMINAL.main_body == default.main_body and NOMINAL.tanks == default.tanks
+
+
+def test_tank_count_round_trips_and_can_shrink(tmp_path):
+    one = RigConfig.from_dict({"tank_count": 1}, base=NOMINAL)
+    assert len(one.tanks) == 1 and one.tanks[0] == NOMINAL.tanks[0]
+    path = tmp_path / "one.toml"
+    path.write_text(one.to_toml())
+    assert load_config(str(path)) == one
+    with pytest.raises(ConfigError, match="tank3 is given but tank_count = 1"):
+        RigConfig.from_dict({"tank_count": 1, "tank3": {"radius_m": 0.05}}, base=NOMINAL)
+    with pytest.raises(ConfigError, match="tank_count = 0 must be an integer >= 1"):
+        RigConfig.from_dict({"tank_count": 0}, base=NOMINAL)
