@@ -97,19 +97,33 @@ PAPER_TNUT_S: dict[str, float] = {
 }
 
 
-RUN_SETTINGS = ("run.duration_s", "run.stop_nutation_deg", "run.fit_start_s", "run.sample_period_s")
-"""Keys that change how a case is run and sampled, not the physical system."""
+PAPER_TABLE2: tuple[tuple[str, str, str, float, float], ...] = (
+    ("Tanks, 45 mm inside", "tanks_inside", "nominal", 0.82, 0.70),
+    ("Smaller tanks (R = 9.75 -> 7.25 cm)", "small_tanks", "nominal", 3.46, 5.20),
+    ("Faster spin (2 -> 3 rps), water", "water_3rps", "water", 0.92, 0.90),
+)
+"""Table 2: (case, preset, reference preset, numerical ratio, experimental ratio)."""
+
+NOT_PHYSICAL = ("run.duration_s", "run.stop_nutation_deg", "run.fit_start_s", "run.sample_period_s", "solver.",
+                "sensor.")
+"""Keys (or key prefixes) that change how a case is run, integrated or observed, not the system."""
+
+
+def physical_differences(a: RigConfig, b: RigConfig, ignore: tuple[str, ...] = ()) -> list[str]:
+    """Keys in which two configurations differ as physical systems (NOT_PHYSICAL and ``ignore``,
+    keys or key prefixes, aside)."""
+    skip = NOT_PHYSICAL + ignore
+    flat_a, flat_b = a.flat(), b.flat()
+    return sorted(k for k in flat_a.keys() | flat_b.keys()
+                  if not k.startswith(skip) and flat_a.get(k) != flat_b.get(k))
 
 
 def paper_t_nut_s(config: RigConfig) -> float | None:
-    """The paper's T_nut if ``config`` is a paper preset's physical system (run, solver and sensor
-    settings aside), else None."""
+    """The paper's T_nut if ``config`` is a paper preset's physical system, else None."""
     preset = PRESETS.get(config.name)
-    if config.name not in PAPER_TNUT_S or preset is None:
+    if config.name not in PAPER_TNUT_S or preset is None or physical_differences(config, preset):
         return None
-    flat = config.flat()
-    settings = {k: v for k, v in flat.items() if k in RUN_SETTINGS or k.startswith(("solver.", "sensor."))}
-    return PAPER_TNUT_S[config.name] if preset.replace(settings) == config else None
+    return PAPER_TNUT_S[config.name]
 
 
 def load_config(preset_or_path: str) -> RigConfig:

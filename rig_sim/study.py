@@ -9,7 +9,8 @@ from typing import Any, Callable
 
 from rig_sim.config import RigConfig
 from rig_sim.liquid import RPS_TO_RAD_S, plate_flow_cstar, scale_cstar_to_spin
-from rig_sim.presets import GLYCERIN, HYDRAZINE, PAPER_TNUT_S, PRESETS, WATER, WATER_CSTAR, paper_t_nut_s
+from rig_sim.presets import (GLYCERIN, HYDRAZINE, PAPER_TABLE2, PAPER_TNUT_S, PRESETS, WATER, WATER_CSTAR,
+                             paper_t_nut_s)
 from rig_sim.rig import solve_equilibrium
 from rig_sim.simulation import simulate
 
@@ -116,9 +117,10 @@ def simulated_rows(s: dict[str, dict[str, Any]]) -> list[Row]:
         Row("C nominal", "IV.A", s["nominal"]["c_deg"], PAPER_C_DEG, "deg"),
         Row("basic slosh frequency", "IV.A", s["nominal"]["slosh_hz"], PAPER_SLOSH_HZ, "Hz"),
         Row("T_nut(2 deg) / T_nut(0.1 deg)", "III.C", t["nominal_2deg"] / t["nominal"], PAPER_TYPICAL_RATIO),
-        Row("ratio tanks 45 mm inside", "Table 2", t["tanks_inside"] / t["nominal"], 0.82),
-        Row("ratio smaller tanks", "Table 2", t["small_tanks"] / t["nominal"], 3.46),
-        Row("ratio faster spin (water)", "Table 2", t["water_3rps"] / t["water"], 0.92),
+    ]
+    rows += [Row(f"ratio {label}", "Table 2", t[case] / t[reference], numerical)
+             for label, case, reference, numerical, _ in PAPER_TABLE2]
+    rows += [
         Row("ratio space / ground, nominal", "IV.C", t["space"] / t["nominal"],
             PAPER_TNUT_S["space"] / PAPER_TNUT_S["nominal"]),
         Row("ratio space / ground, smaller tanks", "IV.C", t["space_small_tanks"] / t["small_tanks"],

@@ -25,9 +25,9 @@ def test_nominal_amplitude(summaries):
 
 
 @pytest.mark.parametrize("quantity, expected", [
-    ("ratio tanks 45 mm inside", 0.82),
-    ("ratio smaller tanks", 3.46),
-    ("ratio faster spin (water)", 0.92),
+    ("ratio Tanks, 45 mm inside", 0.82),
+    ("ratio Smaller tanks (R = 9.75 -> 7.25 cm)", 3.46),
+    ("ratio Faster spin (2 -> 3 rps), water", 0.92),
 ])
 def test_table2_numerical_ratios(summaries, quantity, expected):
     row = next(r for r in simulated_rows(summaries) if r.quantity == quantity)
