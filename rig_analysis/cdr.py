@@ -1,9 +1,9 @@
 """Batch decoding of the two high-rate message types from their CDR bytes, with NumPy.
 
 Decoding 90 000 messages one by one with rclpy costs ~25 us each; these decoders read whole
-columns at once. A recording's messages of one type normally share one length (the frame id and
-joint names do not change), so the fields sit at fixed offsets; messages of another length are
-parsed one by one. Only little-endian plain CDR (the ROS 2 default) is accepted.
+columns at once. Messages of one type and one length (the frame id and joint names do not
+change) have their fields at fixed offsets, found from the first message of each length. Only
+little-endian plain CDR (the ROS 2 default) is accepted.
 """
 
 from __future__ import annotations
@@ -80,8 +80,6 @@ class PoseCovarianceBatch:
     stamp_ns: np.ndarray
     quaternion: np.ndarray
     """(N, 4) orientation (w, x, y, z)."""
-    rotation_variance: np.ndarray
-    """(N, 3) diagonal of the rotational covariance block [rad^2]."""
 
 
 def _pose_layout(data: bytes) -> int:
@@ -95,27 +93,40 @@ def _pose_layout(data: bytes) -> int:
     return offset
 
 
+def _by_length(blobs: Sequence[bytes]) -> dict[int, list[int]]:
+    groups: dict[int, list[int]] = {}
+    for i, blob in enumerate(blobs):
+        groups.setdefault(len(blob), []).append(i)
+    return groups
+
+
+def _rows(blobs: Sequence[bytes], indices: list[int], length: int) -> np.ndarray:
+    """(len(indices), length) uint8 rows of equal-length messages; checks the encapsulation."""
+    raw = np.frombuffer(b"".join(blobs[i] for i in indices), dtype=np.uint8).reshape(len(indices), length)
+    if np.any(raw[:, :2] != np.frombuffer(ENCAPSULATION, dtype=np.uint8)):
+        raise CdrError("not little-endian CDR")
+    return raw
+
+
+def _stamps(raw: np.ndarray) -> np.ndarray:
+    """header.stamp [ns] of each row."""
+    sec = raw[:, 4:8].copy().view("<i4")[:, 0].astype(np.int64)
+    nsec = raw[:, 8:12].copy().view("<u4")[:, 0].astype(np.int64)
+    return sec * 1_000_000_000 + nsec
+
+
 def decode_pose_covariance(blobs: Sequence[bytes]) -> PoseCovarianceBatch:
     """Decode PoseWithCovarianceStamped messages; raises CdrError on malformed bytes."""
     n = len(blobs)
     stamps = np.empty(n, dtype=np.int64)
-    values = np.empty((n, 43))
-    by_length: dict[int, list[int]] = {}
-    for i, blob in enumerate(blobs):
-        by_length.setdefault(len(blob), []).append(i)
-    for length, indices in by_length.items():
+    quaternion = np.empty((n, 4))
+    for length, indices in _by_length(blobs).items():
         offset = _pose_layout(blobs[indices[0]])
-        raw = np.frombuffer(b"".join(blobs[i] for i in indices), dtype=np.uint8).reshape(len(indices), length)
-        if np.any(raw[:, :2] != np.frombuffer(ENCAPSULATION, dtype=np.uint8)):
-            raise CdrError("not little-endian CDR")
-        sec = raw[:, 4:8].copy().view("<i4")[:, 0].astype(np.int64)
-        nsec = raw[:, 8:12].copy().view("<u4")[:, 0].astype(np.int64)
-        stamps[indices] = sec * 1_000_000_000 + nsec
-        values[indices] = raw[:, offset:offset + 8 * 43].copy().view("<f8")
-    position_orientation, covariance = values[:, :7], values[:, 7:].reshape(n, 6, 6)
-    quaternion = position_orientation[:, [6, 3, 4, 5]]  # ROS (x, y, z, w) -> (w, x, y, z)
-    rotation_variance = covariance[:, [3, 4, 5], [3, 4, 5]]
-    return PoseCovarianceBatch(stamps, quaternion, rotation_variance)
+        raw = _rows(blobs, indices, length)
+        stamps[indices] = _stamps(raw)
+        orientation = raw[:, offset + 24:offset + 56].copy().view("<f8")  # after position (3 doubles)
+        quaternion[indices] = orientation[:, [3, 0, 1, 2]]  # ROS (x, y, z, w) -> (w, x, y, z)
+    return PoseCovarianceBatch(stamps, quaternion)
 
 
 @dataclass(frozen=True)
@@ -128,32 +139,36 @@ class JointStateBatch:
     """(N, len(names))."""
 
 
-def _joint_layout(data: bytes) -> tuple[tuple[str, ...], int]:
+def _joint_layout(data: bytes) -> tuple[tuple[str, ...], int, list[tuple[int, int]]]:
+    """(names, offset of the positions, byte ranges of the name strings with their lengths)."""
     cursor = _Cursor(data)
     _stamp(cursor)
     cursor.string()
-    names = tuple(cursor.string() for _ in range(cursor.uint32()))
+    spans, names = [], []
+    for _ in range(cursor.uint32()):
+        start = _align(cursor.pos, 4) + HEADER_SIZE
+        names.append(cursor.string())
+        spans.append((start, cursor.pos + HEADER_SIZE))
     count = cursor.uint32()
     if count != len(names):
         raise CdrError(f"JointState with {len(names)} names but {count} positions")
     offset, _ = cursor.float64s(count)
-    return names, offset
+    return tuple(names), offset, spans
 
 
 def decode_joint_states(blobs: Sequence[bytes]) -> JointStateBatch:
     """Decode JointState messages; all must carry the names of the first one."""
     if not blobs:
         return JointStateBatch(np.empty(0, dtype=np.int64), (), np.empty((0, 0)))
-    names, _ = _joint_layout(blobs[0])
+    names = _joint_layout(blobs[0])[0]
     n = len(blobs)
     stamps = np.empty(n, dtype=np.int64)
     position = np.empty((n, len(names)))
-    for i, blob in enumerate(blobs):
-        if i == 0 or len(blob) != len(blobs[0]):
-            these, offset = _joint_layout(blob)
-            if these != names:
-                raise CdrError(f"JointState names changed from {names} to {these}")
-        cursor = _Cursor(blob)
-        stamps[i] = _stamp(cursor)
-        position[i] = np.frombuffer(blob, dtype="<f8", count=len(names), offset=offset)
+    for length, indices in _by_length(blobs).items():
+        these, offset, spans = _joint_layout(blobs[indices[0]])
+        raw = _rows(blobs, indices, length)
+        if these != names or any(np.any(raw[:, a:b] != raw[0, a:b]) for a, b in spans):
+            raise CdrError(f"JointState names changed from {names}")
+        stamps[indices] = _stamps(raw)
+        position[indices] = raw[:, offset:offset + 8 * len(names)].copy().view("<f8")
     return JointStateBatch(stamps, names, position)

@@ -102,13 +102,12 @@ def cmd_presets(args: argparse.Namespace) -> int:
 
 
 def cmd_params(args: argparse.Namespace) -> int:
-    from rig_sim.config import parameter_rows
+    from rig_sim.config import parameter_rows, plain_value
 
     config = load_config(args.config)
     print("| key | value | unit | range | description |\n|---|---|---|---|---|")
     for key, value, spec in parameter_rows(config):
-        shown = list(value) if isinstance(value, tuple) else value
-        print(f"| `{key}` | {shown} | {spec.unit} | {spec.range_text()} | {spec.doc} |")
+        print(f"| `{key}` | {plain_value(value)} | {spec.unit} | {spec.range_text()} | {spec.doc} |")
     return 0
 
 

@@ -17,20 +17,18 @@ from __future__ import annotations
 import json
 import os
 import re
-import struct
 import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, BinaryIO, Iterable
 
-from mcap.exceptions import McapError
 from mcap.records import Channel, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
-from zstandard import ZstdError
 
 from rig_analysis import __version__
+from rig_sim.errors import SpinrigError
 
 CHUNK_SIZE = 768 * 1024
 """rosbag2's default chunk size."""
@@ -50,8 +48,8 @@ _PRIMITIVES = {"bool", "byte", "char", "float32", "float64", "int8", "uint8", "i
                "uint32", "int64", "uint64", "string", "wstring"}
 
 
-class RecordingError(Exception):
-    """A recording that cannot be opened at all."""
+class RecordingError(SpinrigError):
+    """A recording that cannot be opened, read at all, or written."""
 
 
 # ---- message definitions ------------------------------------------------------------------
@@ -166,8 +164,11 @@ class Ros2McapWriter:
         if compression not in COMPRESSION:
             raise RecordingError(f"compression {compression!r} must be one of {', '.join(COMPRESSION)}")
         self.path = Path(path)
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._file = open(self.path, "wb")
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            self._file = open(self.path, "wb")
+        except OSError as exc:
+            raise RecordingError(f"cannot write {self.path}: {exc.strerror}") from None
         self._writer = Writer(self._file, chunk_size=CHUNK_SIZE, compression=COMPRESSION[compression])
         self._writer.start(profile="ros2", library=f"spinrig {__version__}")
         self._topics: dict[str, _Topic] = {}
@@ -294,7 +295,6 @@ def read_recording(path: str | Path, topics: Iterable[str] | None = None) -> Rec
     recording = Recording(path)
     channels: dict[int, str] = {}
     schemas: dict[int, str] = {}
-    seen_footer = False
     with handle:
         try:
             for record in StreamReader(handle, validate_crcs=True, record_size_limit=None).records:
@@ -310,12 +310,9 @@ def read_recording(path: str | Path, topics: Iterable[str] | None = None) -> Rec
                             RawMessage(topic, record.log_time, record.publish_time, record.data))
                 elif isinstance(record, Metadata):
                     recording.metadata[record.name] = dict(record.metadata)
-            seen_footer = True
-        except (McapError, struct.error, ValueError, EOFError, OSError, ZstdError) as exc:
+        except Exception as exc:  # noqa: BLE001 - damage shows as any parser or decompressor error
             recording.complete = False
             recording.problem = f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
-    if not seen_footer and not recording.problem:
-        recording.complete = False
     if not channels and not recording.complete:
         raise RecordingError(f"{path} is not a readable MCAP file ({recording.problem})")
     return recording

@@ -23,9 +23,10 @@ import numpy as np
 DEFAULT_WINDOW_S = 4.0
 """Five nutation periods of the nominal rig (1.26 Hz in the inertial frame)."""
 MIN_FILL = 0.5
-"""A window is used only if it holds at least this fraction of the samples its span implies."""
+"""A window is used only if it holds at least this fraction of the samples its length implies at
+the window's own median sample spacing."""
 MIN_SAMPLES = 24
-"""Fewest samples per window: 8 real parameters and enough residual degrees of freedom."""
+"""Fewest samples per window: 9 real parameters and enough residual degrees of freedom."""
 MIN_CONING_HZ = 0.2
 """Spectral peaks below this are the precession or the drift, not the nutation."""
 SPECTRUM_LENGTH = 4096
@@ -125,8 +126,8 @@ def fit_window(t_s: np.ndarray, axes: np.ndarray) -> NutationSample | None:
     amplitude = abs(coef[2])
     if not 0.0 < amplitude < 1.0:
         return None
-    dof = max(len(tau) - 8, 1)
-    noise = math.sqrt(float(np.sum(np.abs(resid) ** 2)) / (2.0 * dof))  # per real component
+    dof = max(2 * len(tau) - 9, 1)  # 2 N real residuals, 4 complex coefficients and the rate
+    noise = math.sqrt(float(np.sum(np.abs(resid) ** 2)) / dof)  # per real component
     # |A| moves with the radial noise component only: var |A| = noise^2 / N; d asin(x) = dx / sqrt(1 - x^2).
     sigma = noise / math.sqrt(len(tau)) / math.sqrt(1.0 - amplitude**2)
     return NutationSample(t_c, math.asin(amplitude), sigma, omega / (2.0 * math.pi), len(tau))
@@ -147,7 +148,6 @@ class NutationEstimator:
         self._t = np.empty(0)
         self._axes = np.empty((0, 3))
         self._index = 0
-        self._period_s: float | None = None
 
     def add(self, t_s: np.ndarray, quaternions: np.ndarray) -> list[NutationSample]:
         """Add samples (stamps [s] ascending, quaternions (N, 4)); return windows completed."""
@@ -179,11 +179,12 @@ class NutationEstimator:
         t_win, axes = self._t[first:last], self._axes[first:last]
         self._t, self._axes = self._t[last:], self._axes[last:]
         self._index += 1
-        if len(t_win) < 2:
+        if len(self._t):  # skip empty windows after a gap in one step
+            self._index = max(self._index, int((self._t[0] - self.t0_s) // self.window_s))
+        if len(t_win) < MIN_SAMPLES:
             return None
-        if self._period_s is None:
-            self._period_s = float(np.median(np.diff(t_win)))
-        if len(t_win) < max(MIN_SAMPLES, MIN_FILL * self.window_s / self._period_s):
+        period = float(np.median(np.diff(t_win)))
+        if len(t_win) < MIN_FILL * self.window_s / period:
             return None
         return fit_window(t_win, axes)
 

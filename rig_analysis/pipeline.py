@@ -48,22 +48,31 @@ class _Child:
         self.name = name
         self.ready = threading.Event()
         self.marker = marker
-        self.lines: list[str] = []
+        self.stopping = False
+        # a session of its own: a terminal Ctrl-C reaches only the pipeline, which signals each node once
         self.proc = subprocess.Popen(command, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                                     text=True, bufsize=1)
+                                     text=True, bufsize=1, start_new_session=True)
         threading.Thread(target=self._pump, daemon=True).start()
 
     def _pump(self) -> None:
         for line in self.proc.stdout:
             line = line.rstrip()
-            self.lines.append(line)
             note(f"[{self.name}] {line}")
             if self.marker and self.marker in line:
                 self.ready.set()
 
+    def wait_ready(self, timeout_s: float) -> bool:
+        """True once the marker was logged; False if the process died or the time ran out."""
+        deadline = time.monotonic() + timeout_s
+        while not self.ready.wait(POLL_S):
+            if self.proc.poll() is not None or time.monotonic() > deadline:
+                return False
+        return True
+
     def stop(self) -> int:
-        """SIGINT, then SIGKILL after STOP_TIMEOUT_S; returns the exit code."""
-        if self.proc.poll() is None:
+        """SIGINT (once), then SIGKILL after STOP_TIMEOUT_S; returns the exit code."""
+        if self.proc.poll() is None and not self.stopping:
+            self.stopping = True
             self.proc.send_signal(signal.SIGINT)
             try:
                 self.proc.wait(STOP_TIMEOUT_S)
@@ -100,8 +109,8 @@ def run_pipeline(source: str, out_dir: Path, time_scale: float, timeout_s: float
     rig = None
     start = time.monotonic()
     try:
-        if not analysis.ready.wait(READY_TIMEOUT_S):
-            raise PipelineError(f"the analysis node did not come up within {READY_TIMEOUT_S:g} s")
+        if not analysis.wait_ready(READY_TIMEOUT_S):
+            raise PipelineError("the analysis node did not come up (see its log above)")
         rig = _Child("rig", [sys.executable, "-m", "rig_sim.node", "--ros-args", *rig_args], env)
         note(f"pipeline: {config.name} at time_scale {time_scale:g}, ROS_DOMAIN_ID {env['ROS_DOMAIN_ID']}, "
              "localhost DDS; waiting for the T_nut fit to converge")

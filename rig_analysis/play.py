@@ -2,7 +2,8 @@
 
 Messages go out in log-time order, paced by the wall clock divided by ``rate``; ``/clock`` carries
 the recording's log time, so ``use_sim_time`` nodes (the analysis node among them) follow it.
-Recorded ``/clock`` messages are not replayed: this player is the clock.
+Recorded ``/clock`` messages are not replayed: this player is the clock; neither are the
+analysis node's own outputs (``/analysis/...``) unless named with ``--topic``.
 """
 
 from __future__ import annotations
@@ -14,7 +15,7 @@ from pathlib import Path
 from typing import Callable
 
 from rig_analysis.mcap_io import read_recording
-from rig_analysis.replay import ReplayError
+from rig_analysis.replay import ReplayError, message_class
 from rig_sim.ros_env import ensure_localhost_dds
 
 CLOCK_PERIOD_S = 0.01
@@ -22,6 +23,9 @@ CLOCK_PERIOD_S = 0.01
 MATCH_WAIT_S = 3.0
 """Longest wait for subscribers to match before the first message goes out (discovery takes
 a moment on localhost; messages published before it would be lost)."""
+ANALYSIS_PREFIX = "/analysis/"
+"""Topics an analysis node wrote: not replayed unless asked for with --topic."""
+ACK_WAIT_S = 2.0
 SETTLE_S = 0.5
 """Pause after the match: a reliable writer that has just matched can still miss its reader."""
 
@@ -34,17 +38,12 @@ class PlayStats:
     wall_s: float
 
 
-def _message_class(type_name: str) -> type:
-    package, _, name = type_name.split("/")
-    module = __import__(f"{package}.msg", fromlist=[name])
-    return getattr(module, name)
-
-
 def play(path: str | Path, rate: float = 1.0, topics: list[str] | None = None,
          progress: Callable[[float, float], None] | None = None) -> PlayStats:
     """Publish the recording; returns when done or on SIGINT/SIGTERM (rclpy's handlers)."""
     import rclpy
     from rclpy._rclpy_pybind11 import RCLError
+    from rclpy.duration import Duration
     from rclpy.executors import ExternalShutdownException
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
     from rosgraph_msgs.msg import Clock
@@ -52,11 +51,13 @@ def play(path: str | Path, rate: float = 1.0, topics: list[str] | None = None,
     if not rate > 0.0:
         raise ReplayError(f"--rate = {rate:g} must be > 0")
     recording = read_recording(path)
-    chosen = [t for t in recording.messages if t != "/clock" and (topics is None or t in topics)]
+    chosen = [t for t in recording.messages if t in topics] if topics else [
+        t for t in recording.messages if t != "/clock" and not t.startswith(ANALYSIS_PREFIX)]
     if not chosen:
         raise ReplayError(f"{path} has no messages on {', '.join(topics) if topics else 'any topic'}")
     queue = heapq.merge(*[recording.messages[t] for t in chosen], key=lambda m: m.log_time_ns)
-    first_ns = min(recording.messages[t][0].log_time_ns for t in chosen)
+    stamps = [m.log_time_ns for t in chosen for m in recording.messages[t] if m.log_time_ns > 0]
+    first_ns = min(stamps, default=0)  # log time 0: a message recorded before any /clock
     last_ns = max(recording.messages[t][-1].log_time_ns for t in chosen)
     ensure_localhost_dds()
     rclpy.init()
@@ -69,7 +70,7 @@ def play(path: str | Path, rate: float = 1.0, topics: list[str] | None = None,
             latched = topic == "/rig/config"
             qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
-            publishers[topic] = node.create_publisher(_message_class(recording.topic_types[topic]), topic, qos)
+            publishers[topic] = node.create_publisher(message_class(recording.topic_types[topic]), topic, qos)
         clock_pub = node.create_publisher(Clock, "/clock", QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE))
         deadline = time.monotonic() + MATCH_WAIT_S
         while time.monotonic() < deadline and not all(p.get_subscription_count() for p in publishers.values()):
@@ -79,7 +80,7 @@ def play(path: str | Path, rate: float = 1.0, topics: list[str] | None = None,
         next_clock = 0.0
         for message in queue:
             log_ns = message.log_time_ns
-            due = (log_ns - first_ns) * 1e-9 / rate
+            due = max(0.0, (log_ns - first_ns) * 1e-9 / rate)
             while True:
                 now = time.monotonic() - start
                 if now >= next_clock:
@@ -94,6 +95,8 @@ def play(path: str | Path, rate: float = 1.0, topics: list[str] | None = None,
             if progress is not None and sent % 500 == 0:
                 progress((log_ns - first_ns) * 1e-9, (last_ns - first_ns) * 1e-9)
         clock_pub.publish(Clock(clock=_time_msg(last_ns)))
+        for publisher in publishers.values():  # reliable delivery of the tail before leaving
+            publisher.wait_for_all_acked(Duration(seconds=ACK_WAIT_S))
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except RCLError:  # a signal shut the context down mid-publish

@@ -15,6 +15,8 @@ from rig_analysis.progress import ProgressLine, note
 from rig_analysis.tnut import DEFAULT_TARGET_REL
 from rig_sim.errors import SpinrigError
 
+EXIT_NOT_CONVERGED = 1
+
 
 def cmd_replay(args: argparse.Namespace) -> int:
     from rig_analysis.replay import analyze_recording
@@ -75,9 +77,16 @@ def cmd_view(args: argparse.Namespace) -> int:
 def cmd_pipeline(args: argparse.Namespace) -> int:
     from rig_analysis.pipeline import run_pipeline
 
+    if not 1e-4 <= args.target <= 0.5:
+        raise SpinrigError(f"--target = {args.target:g} must lie in [0.0001, 0.5]")
+    if not 0.01 <= args.time_scale <= 1000.0:
+        raise SpinrigError(f"--time-scale = {args.time_scale:g} must lie in [0.01, 1000]")
     summary = run_pipeline(args.config, Path(args.out_dir), args.time_scale, args.timeout, args.set, args.target)
     if args.json:
         print_json(summary)
+    if not summary.get("fit") or summary["fit"]["verdict"] != "converged":
+        note("spinrig pipeline: the T_nut fit did not converge")
+        return EXIT_NOT_CONVERGED
     return 0
 
 
@@ -102,7 +111,8 @@ def register(add) -> None:
             "run the rig node and the analysis node (separate processes, localhost DDS) to T_nut convergence")
     p.add_argument("config", metavar="PRESET_OR_TOML", nargs="?", default="nominal")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="rig parameter override")
-    p.add_argument("--time-scale", type=float, default=20.0, metavar="X", help="simulated seconds per wall second")
+    p.add_argument("--time-scale", type=float, default=10.0, metavar="X",
+                   help="simulated seconds per wall second (10: both nodes keep up on 2 cores, no message lost)")
     p.add_argument("--out-dir", default="out", metavar="DIR", help="where the .mcap, .rrd and summary go")
     p.add_argument("--timeout", type=float, default=600.0, metavar="S", help="give up after this many wall seconds")
     p.add_argument("--target", type=float, default=DEFAULT_TARGET_REL, metavar="REL",

@@ -1,11 +1,14 @@
 """Offline analysis of an MCAP recording, with no ROS graph running (``spinrig replay``).
 
-The recording's messages go through the same :class:`AnalysisSession` as in the live node, so
-the fit equals the node's on the same data.
+The recording's messages go through the same :class:`AnalysisSession` as in the live node, in
+log-time order: configuration and diagnostics as they come, the high-rate topics in batches of
+``BATCH_S`` of log time (the live node batches on a wall-clock timer), so the fit equals the
+node's on the same data.
 """
 
 from __future__ import annotations
 
+import heapq
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -18,6 +21,8 @@ from rig_analysis.session import (
     ATTITUDE_TOPIC,
     CONFIG_TOPIC,
     DIAGNOSTICS_TOPIC,
+    FIT_STATUS_NAME,
+    FIT_TOPIC,
     RIG_STATUS_NAME,
     TRUTH_MOMENTUM_TOPIC,
     TRUTH_STATE_TOPIC,
@@ -27,8 +32,8 @@ from rig_analysis.tnut import TnutEstimate
 from rig_sim.config import RigConfig
 from rig_sim.errors import SpinrigError
 
-FIT_TOPIC = "/analysis/tnut"
-FIT_STATUS_NAME = "rig_analysis: T_nut"
+BATCH_S = 1.0
+"""Log time covered by one batch of high-rate messages [s]."""
 
 
 class ReplayError(SpinrigError):
@@ -48,13 +53,17 @@ class ReplayResult:
     warnings: list[str]
 
 
+def message_class(type_name: str) -> type:
+    """The rclpy message class of ``pkg/msg/Type``."""
+    package, _, name = type_name.split("/")
+    return getattr(__import__(f"{package}.msg", fromlist=[name]), name)
+
+
 def deserialize(data: bytes, type_name: str) -> Any:
     """Decode one CDR message with rclpy's type support (no ROS graph needed)."""
     from rclpy.serialization import deserialize_message
 
-    package, _, name = type_name.split("/")
-    module = __import__(f"{package}.msg", fromlist=[name])
-    return deserialize_message(data, getattr(module, name))
+    return deserialize_message(data, message_class(type_name))
 
 
 def status_values(data: bytes, name: str) -> dict[str, str] | None:
@@ -66,26 +75,69 @@ def status_values(data: bytes, name: str) -> dict[str, str] | None:
     return None
 
 
+def momentum_series(blobs: list[bytes]) -> tuple[np.ndarray, np.ndarray]:
+    """(stamps [s], H (N, 3)) of Vector3Stamped messages."""
+    decoded = [deserialize(b, "geometry_msgs/msg/Vector3Stamped") for b in blobs]
+    t = np.array([d.header.stamp.sec + 1e-9 * d.header.stamp.nanosec for d in decoded])
+    return t, np.array([[d.vector.x, d.vector.y, d.vector.z] for d in decoded]).reshape(-1, 3)
+
+
+class Batcher:
+    """High-rate messages held until the next batch, then fed in the live node's order."""
+
+    def __init__(self, session: AnalysisSession) -> None:
+        self.session = session
+        self.pending: dict[str, list[bytes]] = {ATTITUDE_TOPIC: [], TRUTH_STATE_TOPIC: [], TRUTH_MOMENTUM_TOPIC: []}
+
+    def flush(self) -> list:
+        """Feed what is pending; returns the new nutation windows."""
+        pending, self.pending = self.pending, {k: [] for k in self.pending}
+        session = self.session
+        session.on_truth_state(pending[TRUTH_STATE_TOPIC])
+        if pending[TRUTH_MOMENTUM_TOPIC] and session.rerun is not None:
+            try:
+                session.on_truth_momentum(*momentum_series(pending[TRUTH_MOMENTUM_TOPIC]))
+            except Exception:  # noqa: BLE001 - rclpy raises various errors on bad bytes
+                session.counts.undecodable += len(pending[TRUTH_MOMENTUM_TOPIC])
+        return session.on_attitude(pending[ATTITUDE_TOPIC])
+
+    def on_message(self, topic: str, data: bytes) -> None:
+        """Low-rate topics go to the session at once, high-rate ones wait for the batch."""
+        if topic in self.pending:
+            self.pending[topic].append(data)
+            return
+        try:
+            if topic == CONFIG_TOPIC:
+                self.session.on_config(deserialize(data, "std_msgs/msg/String").data)
+            elif topic == DIAGNOSTICS_TOPIC:
+                values = status_values(data, RIG_STATUS_NAME)
+                if values:
+                    self.session.on_rig_status(values)
+        except Exception:  # noqa: BLE001 - rclpy raises various errors on bad bytes
+            self.session.counts.undecodable += 1
+
+
 def replay_into(recording: Recording, session: AnalysisSession) -> dict[str, str] | None:
     """Feed a recording into a session; returns the last fit the live node recorded."""
-    for message in recording.messages.get(CONFIG_TOPIC, [])[-1:]:
-        session.on_config(deserialize(message.data, "std_msgs/msg/String").data)
-    for message in recording.messages.get(DIAGNOSTICS_TOPIC, []):
-        values = status_values(message.data, RIG_STATUS_NAME)
-        if values:
-            session.on_rig_status(values)
-    attitude = [m.data for m in recording.messages.get(ATTITUDE_TOPIC, [])]
-    session.on_attitude(attitude)
-    truth = [m.data for m in recording.messages.get(TRUTH_STATE_TOPIC, [])]
-    if truth:
-        session.on_truth_state(truth)
-    if session.rerun is not None and recording.messages.get(TRUTH_MOMENTUM_TOPIC):
-        decoded = [deserialize(m.data, "geometry_msgs/msg/Vector3Stamped") for m in recording.messages[TRUTH_MOMENTUM_TOPIC]]
-        t = np.array([d.header.stamp.sec + 1e-9 * d.header.stamp.nanosec for d in decoded])
-        session.on_truth_momentum(t, np.array([[d.vector.x, d.vector.y, d.vector.z] for d in decoded]))
+    topics = [t for t in (CONFIG_TOPIC, DIAGNOSTICS_TOPIC, ATTITUDE_TOPIC, TRUTH_STATE_TOPIC, TRUTH_MOMENTUM_TOPIC)
+              if recording.messages.get(t)]
+    batcher = Batcher(session)
+    batch_end = None
+    for message in heapq.merge(*(recording.messages[t] for t in topics), key=lambda m: m.log_time_ns):
+        t = message.log_time_ns * 1e-9
+        if batch_end is None:
+            batch_end = t + BATCH_S
+        elif t >= batch_end:
+            batcher.flush()
+            batch_end = t + BATCH_S
+        batcher.on_message(message.topic, message.data)
+    batcher.flush()
     session.finish()
     recorded = recording.messages.get(FIT_TOPIC, [])
-    return status_values(recorded[-1].data, FIT_STATUS_NAME) if recorded else None
+    try:
+        return status_values(recorded[-1].data, FIT_STATUS_NAME) if recorded else None
+    except Exception:  # noqa: BLE001
+        return None
 
 
 def _live_settings(recording: Recording) -> dict[str, float]:
@@ -113,15 +165,26 @@ def analyze_recording(path: str | Path, rrd_path: str | Path | None = None) -> R
     try:
         recorded = replay_into(recording, session)
         if rerun is not None and session.fit is not None:
-            rerun.log_final(session.fit, (session.release_s or session.origin_s) - session.origin_s,
-                            session.summary_markdown())
+            rerun.log_final(session.fit, session.fit_origin_s - session.origin_s, session.summary_markdown())
     finally:
         if rerun is not None:
             rerun.close()
     summary = session.summary()
     if session.counts.dropped:
         warnings.append(f"dropped {session.counts.dropped} attitude messages: " + ", ".join(
-            f"{k} {v}" for k, v in summary["inputs"].items() if k != "attitude" and v))
+            f"{k} {v}" for k, v in summary["inputs"].items() if k not in ("attitude", "missing") and v))
+    if _lost_in_transport(session):
+        warnings.append(f"{100 * session.missing_fraction:.1f} % of the sensor frames are missing, more than the "
+                        f"sensor's {100 * session.config.sensor.dropout_prob:.1f} % dropouts: messages were lost")
     if session.fit is None:
         warnings.append("too few nutation windows for a T_nut fit")
     return ReplayResult(path, session.fit, session.config, summary, recorded, warnings)
+
+
+LOSS_MARGIN = 0.005
+"""Missing frames beyond the sensor's dropout rate plus this fraction mean messages were lost."""
+
+
+def _lost_in_transport(session: AnalysisSession) -> bool:
+    fraction = session.missing_fraction
+    return fraction is not None and fraction > session.config.sensor.dropout_prob + LOSS_MARGIN

@@ -3,8 +3,8 @@
 Entities: ``/plots/nutation/{measured,truth,fit}`` (deg), ``/plots/tnut/{estimate,lower,upper,truth}``
 (s), ``/plots/main_body/{measured,truth}`` (phi, psi in deg), ``/plots/liquids/tankK`` (q_x, q_y,
 q_z in deg), ``/world/rig`` (body attitude) with static geometry under it and the liquids' c.m.
-(``/world/rig/liquid_com``), ``/world/angular_momentum``, ``/tilt/spin_axis`` (spin-axis tilt,
-deg), ``/events`` and ``/summary``. High-rate streams are decimated to ``max_rate_hz``.
+(``/world/rig/liquid_com``), ``/world/angular_momentum``, ``/tilt/spin_axis`` (the spin axis'
+tilt from the sensor frame's Z [deg], in the direction it leans), ``/events`` and ``/summary``. High-rate streams are decimated to ``max_rate_hz``.
 """
 
 from __future__ import annotations
@@ -17,6 +17,7 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
+from rig_analysis.mcap_io import RecordingError
 from rig_analysis.nutation import NutationSample, spin_axis
 from rig_analysis.tnut import TnutEstimate
 from rig_sim.config import RigConfig
@@ -67,24 +68,25 @@ BATCH_S = 20.0
 """Buffered time-series data is sent in chunks spanning at least this much sim time."""
 
 
-def _scalars(values: np.ndarray, rows: int):
+def _scalars(values: np.ndarray):
     return rr.Scalars.columns(scalars=values)
 
 
-def _transforms(values: np.ndarray, rows: int):
+def _transforms(values: np.ndarray):
     return rr.Transform3D.columns(quaternion=values)
 
 
-def _points2d(values: np.ndarray, rows: int):
+def _points2d(values: np.ndarray):
     return rr.Points2D.columns(positions=values)
 
 
-def _points3d(values: np.ndarray, rows: int):
-    per_row = len(values) // rows
-    return rr.Points3D.columns(positions=values).partition([per_row] * rows)
+def _points3d(values: np.ndarray):
+    """values (rows, points per row, 3): one batch of points per time."""
+    rows, per_row, _ = values.shape
+    return rr.Points3D.columns(positions=values.reshape(-1, 3)).partition([per_row] * rows)
 
 
-def _arrows(values: np.ndarray, rows: int):
+def _arrows(values: np.ndarray):
     return rr.Arrows3D.columns(vectors=values)
 
 
@@ -93,7 +95,11 @@ class RerunLog:
 
     def __init__(self, path: str | Path, recording_id: str, max_rate_hz: float = DEFAULT_MAX_RATE_HZ) -> None:
         self.path = Path(path)
-        self.path.parent.mkdir(parents=True, exist_ok=True)
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            self.path.touch()
+        except OSError as exc:
+            raise RecordingError(f"cannot write {self.path}: {exc.strerror}") from None
         self.rec = rr.RecordingStream(APPLICATION_ID, recording_id=recording_id)
         self.rec.save(str(self.path), default_blueprint=blueprint())
         self.min_period_s = 1.0 / max_rate_hz
@@ -120,7 +126,7 @@ class RerunLog:
                 static=True)
 
     def _queue(self, path: str, columns: Any, t_s: np.ndarray, values: np.ndarray) -> None:
-        """Buffer rows (values: one row per time, or several points per time stacked)."""
+        """Buffer rows: one value (or vector, or batch of points) per time."""
         _, times, rows = self._buffers.setdefault(path, (columns, [], []))
         times.append(np.asarray(t_s, dtype=float))
         rows.append(np.asarray(values, dtype=float))
@@ -132,8 +138,7 @@ class RerunLog:
         t = np.concatenate(times)
         if len(t):
             values = np.concatenate(rows)
-            self.rec.send_columns(path, indexes=[rr.TimeColumn(TIMELINE, duration=t)],
-                                  columns=columns(values, len(t)))
+            self.rec.send_columns(path, indexes=[rr.TimeColumn(TIMELINE, duration=t)], columns=columns(values))
 
     def _decimate(self, key: str, t_s: np.ndarray) -> np.ndarray:
         """Indices of the first sample in each min_period_s bucket of time, continuing across calls."""
@@ -170,7 +175,11 @@ class RerunLog:
         self._queue("/world/rig", _transforms, t, q[:, [1, 2, 3, 0]])
         euler = euler_xyz_series(np.ascontiguousarray(q))
         self._queue("/plots/main_body/measured", _scalars, t, np.degrees(euler[:, :2]))
-        self._queue("/tilt/spin_axis", _points2d, t, np.degrees(spin_axis(q)[:, :2]))
+        axis = spin_axis(q)
+        tilt = np.arctan2(np.hypot(axis[:, 0], axis[:, 1]), axis[:, 2])  # from the sensor frame's Z
+        azimuth = np.arctan2(axis[:, 1], axis[:, 0])
+        self._queue("/tilt/spin_axis", _points2d, t,
+                    np.degrees(tilt)[:, None] * np.column_stack([np.cos(azimuth), np.sin(azimuth)]))
 
     def log_truth_state(self, t_s: np.ndarray, names: tuple[str, ...], position: np.ndarray) -> None:
         """Truth JointState columns: phi, psi, theta_nut and each liquid's q_x, q_y, q_z [rad]."""
@@ -194,7 +203,7 @@ class RerunLog:
                 direction = np.column_stack([np.sin(b), -np.sin(a) * np.cos(b), np.cos(a) * np.cos(b)])
                 coms.append(centers[k] + offsets[k] * direction @ frames[k].T)
         if coms:
-            self._queue("/world/rig/liquid_com", _points3d, t, np.stack(coms, axis=1).reshape(-1, 3))
+            self._queue("/world/rig/liquid_com", _points3d, t, np.stack(coms, axis=1))
 
     def log_momentum(self, t_s: np.ndarray, h: np.ndarray) -> None:
         """Truth angular momentum (inertial) as a fixed-length arrow from the bearing."""

@@ -1,15 +1,17 @@
 """One analysis session: the rig's messages in, theta_nut windows and the T_nut fit out.
 
 Pure Python (no ROS): the analysis node feeds it the CDR bytes it receives, ``spinrig replay``
-feeds it the bytes of a recording, in the same order, so both reach the same fit. Bad input never
-raises: non-finite or zero quaternions, duplicate and out-of-order stamps are dropped and counted.
+feeds it the bytes of a recording in log-time order, in the same kind of batches, so both reach
+the same fit. Bad input never raises: non-finite or zero quaternions, duplicate and out-of-order
+stamps and undecodable messages are dropped and counted. A new release (after the rig's
+``~/reset``) starts a new segment: the windows and the fit start again.
 """
 
 from __future__ import annotations
 
 import math
 import tomllib
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from typing import Any, Sequence
 
 import numpy as np
@@ -30,9 +32,15 @@ TRUTH_ATTITUDE_TOPIC = "/rig/truth/attitude"
 TRUTH_MOMENTUM_TOPIC = "/rig/truth/angular_momentum"
 CONFIG_TOPIC = "/rig/config"
 DIAGNOSTICS_TOPIC = "/diagnostics"
+NUTATION_TOPIC = "/analysis/nutation"
+FIT_TOPIC = "/analysis/tnut"
 RIG_STATUS_NAME = "rig_sim: rig"
+FIT_STATUS_NAME = "rig_analysis: T_nut"
 READY_MARK = "analysis_node ready"
 """Logged by the analysis node once its subscriptions exist (the pipeline waits for it)."""
+HISTORY_S = 30.0
+"""Accepted attitude kept this long, so that a release reported late (the rig's diagnostics come
+about once per sim second) still sees every frame after it, however the input was batched."""
 
 
 @dataclass
@@ -40,10 +48,15 @@ class InputCounts:
     """What the session accepted and what it dropped, by reason."""
 
     attitude: int = 0
+    """Attitude messages used."""
+    missing: int = 0
+    """Frames absent between consecutive stamps, at the rig's sensor rate: the sensor's own
+    dropouts (``sensor.dropout_prob``) plus anything lost on the way."""
     non_finite: int = 0
     out_of_order: int = 0
     duplicate: int = 0
     undecodable: int = 0
+    """Messages of any topic that could not be decoded."""
 
     @property
     def dropped(self) -> int:
@@ -59,16 +72,27 @@ class AnalysisSession:
     rerun: RerunLog | None = None
     config: RigConfig | None = None
     release_s: float | None = None
-    """Release time (stamp seconds), from the rig's diagnostics."""
+    """Release time of the current segment (stamp seconds), from the rig's diagnostics."""
     origin_s: float | None = None
-    """First attitude stamp [s]: the time origin of windows and of the Rerun timeline."""
+    """First attitude (or release) stamp [s]: the time origin of the Rerun timeline."""
     samples: list[NutationSample] = field(default_factory=list)
     counts: InputCounts = field(default_factory=InputCounts)
     fit: TnutEstimate | None = None
+    segments: int = 0
+    """Releases seen (each starts a new segment)."""
     truth_t: list[np.ndarray] = field(default_factory=list)
     truth_theta: list[np.ndarray] = field(default_factory=list)
     _estimator: NutationEstimator | None = None
     _last_stamp: float = -math.inf
+    _recent_t: np.ndarray = field(default_factory=lambda: np.empty(0))
+    _recent_q: np.ndarray = field(default_factory=lambda: np.empty((0, 4)))
+
+    @property
+    def fit_origin_s(self) -> float | None:
+        """t = 0 of the fit (C is theta_nut there): the release, or the first attitude stamp."""
+        if self.release_s is not None:
+            return self.release_s
+        return self._estimator.t0_s if self._estimator is not None else None
 
     # ---- inputs ----------------------------------------------------------------------------
 
@@ -77,6 +101,7 @@ class AnalysisSession:
         try:
             config = RigConfig.from_dict(tomllib.loads(toml_text))
         except (tomllib.TOMLDecodeError, SpinrigError):
+            self.counts.undecodable += 1
             return
         if config != self.config:
             self.config = config
@@ -84,16 +109,26 @@ class AnalysisSession:
                 self.rerun.log_config(config)
 
     def on_rig_status(self, values: dict[str, str]) -> None:
-        """Key/values of the rig's DiagnosticStatus; picks up the release stamp."""
-        stamp = values.get("release_stamp", "")
-        if stamp and self.release_s is None:
-            try:
-                release = float(stamp)
-            except ValueError:
-                return
-            self.release_s = release
-            if self.rerun is not None and self.origin_s is not None:
-                self.rerun.log_event(release - self.origin_s, "motor released")
+        """Key/values of the rig's DiagnosticStatus; a new ``release_stamp`` starts a segment."""
+        try:
+            release = float(values.get("release_stamp") or "nan")
+        except ValueError:
+            self.counts.undecodable += 1
+            return
+        if not math.isfinite(release) or release == self.release_s:
+            return
+        self.release_s = release
+        self.segments += 1
+        self.samples, self.fit = [], None
+        self.truth_t, self.truth_theta = [], []
+        # windows of the new segment start at the release, whatever arrived before this message
+        self._estimator = NutationEstimator(self.window_s, release)
+        after = self._recent_t >= release
+        self._take(self._estimator.add(self._recent_t[after], self._recent_q[after]))
+        if self.origin_s is None:
+            self.origin_s = release
+        if self.rerun is not None:
+            self.rerun.log_event(release - self.origin_s, f"motor released (segment {self.segments})")
 
     def on_attitude(self, blobs: Sequence[bytes]) -> list[NutationSample]:
         """PoseWithCovarianceStamped CDR messages, in arrival order; returns completed windows."""
@@ -102,12 +137,13 @@ class AnalysisSession:
         try:
             batch = decode_pose_covariance(blobs)
         except CdrError:
-            return self.on_attitude_each(blobs)
+            return self._on_attitude_each(blobs)
         t = batch.stamp_ns * NS
         q = batch.quaternion
         keep = np.zeros(len(t), dtype=bool)
         norms = np.linalg.norm(q, axis=1)
-        finite = np.all(np.isfinite(q), axis=1) & np.isfinite(t) & (norms > 0.5)
+        finite = np.all(np.isfinite(q), axis=1) & (norms > 0.5)
+        period = 1.0 / self.config.sensor.rate_hz if self.config is not None else None
         last = self._last_stamp
         for i in range(len(t)):  # sequential: the same decisions whatever the batch boundaries
             if not finite[i]:
@@ -117,6 +153,8 @@ class AnalysisSession:
             elif t[i] < last:
                 self.counts.out_of_order += 1
             else:
+                if period is not None and math.isfinite(last):
+                    self.counts.missing += max(0, round((t[i] - last) / period) - 1)
                 keep[i] = True
                 last = t[i]
         self._last_stamp = last
@@ -124,14 +162,18 @@ class AnalysisSession:
         self.counts.attitude += len(t)
         if not len(t):
             return []
-        if self._estimator is None:
+        if self.origin_s is None:
             self.origin_s = float(t[0])
-            self._estimator = NutationEstimator(self.window_s, self.origin_s)
+        if self._estimator is None:
+            self._estimator = NutationEstimator(self.window_s, float(t[0]))
+        recent = self._recent_t >= t[-1] - HISTORY_S
+        self._recent_t = np.concatenate([self._recent_t[recent], t])
+        self._recent_q = np.concatenate([self._recent_q[recent], q])
         if self.rerun is not None:
             self.rerun.log_attitude(t - self.origin_s, q)
         return self._take(self._estimator.add(t, q))
 
-    def on_attitude_each(self, blobs: Sequence[bytes]) -> list[NutationSample]:
+    def _on_attitude_each(self, blobs: Sequence[bytes]) -> list[NutationSample]:
         """Fallback for a batch with an undecodable message: decode one by one."""
         out = []
         for blob in blobs:
@@ -144,10 +186,17 @@ class AnalysisSession:
         return out
 
     def on_truth_state(self, blobs: Sequence[bytes]) -> None:
-        """sensor_msgs/JointState truth (names include theta_nut)."""
+        """sensor_msgs/JointState truth (names include theta_nut); bad messages are counted."""
+        if not blobs:
+            return
         try:
             batch = decode_joint_states(blobs)
         except CdrError:
+            if len(blobs) > 1:
+                for blob in blobs:
+                    self.on_truth_state([blob])
+            else:
+                self.counts.undecodable += 1
             return
         if "theta_nut" in batch.names:
             self.truth_t.append(batch.stamp_ns * NS)
@@ -174,7 +223,7 @@ class AnalysisSession:
         if self.rerun is not None:
             self.rerun.log_nutation(new, self.origin_s)
         previous = self.fit.verdict if self.fit else None
-        self.fit = estimate_tnut(self.samples, self.release_s, target_rel=self.target_rel)
+        self.fit = estimate_tnut(self.samples, self.fit_origin_s, target_rel=self.target_rel)
         if self.rerun is not None and self.fit is not None:
             now = new[-1].t_s - self.origin_s
             truth = self.truth_fit()
@@ -188,8 +237,7 @@ class AnalysisSession:
         """Fit of the truth theta_nut over the same window as the current estimate."""
         if self.fit is None or not self.truth_t:
             return None
-        t0 = self.release_s if self.release_s is not None else self.samples[0].t_s
-        t = np.concatenate(self.truth_t) - t0
+        t = np.concatenate(self.truth_t) - self.fit_origin_s
         theta = np.concatenate(self.truth_theta)
         try:
             return fit_exponential(t, theta, self.fit.fit_start_s, self.fit.fit_end_s)
@@ -199,17 +247,25 @@ class AnalysisSession:
     def summary(self) -> dict[str, Any]:
         """JSON-ready summary: the fit, the truth fit over the same window, input counts."""
         truth = self.truth_fit()
+        dropout = self.config.sensor.dropout_prob if self.config is not None else None
         return {
             "config": self.config.name if self.config else None,
             "fit": self.fit.as_dict() if self.fit else None,
             "truth_t_nut_s": truth.t_nut_s if truth else None,
             "error_vs_truth": (self.fit.t_nut_s / truth.t_nut_s - 1.0) if truth and self.fit else None,
             "release_stamp_s": self.release_s,
+            "segments": self.segments,
             "n_windows": len(self.samples),
-            "inputs": {"attitude": self.counts.attitude, "non_finite": self.counts.non_finite,
-                       "out_of_order": self.counts.out_of_order, "duplicate": self.counts.duplicate,
-                       "undecodable": self.counts.undecodable},
+            "inputs": asdict(self.counts),
+            "missing_fraction": self.missing_fraction,
+            "sensor_dropout_prob": dropout,
         }
+
+    @property
+    def missing_fraction(self) -> float | None:
+        """Missing frames / expected frames (None before the sensor rate is known)."""
+        expected = self.counts.attitude + self.counts.missing
+        return self.counts.missing / expected if self.config is not None and expected else None
 
     def summary_markdown(self) -> str:
         s = self.summary()
@@ -228,5 +284,8 @@ class AnalysisSession:
                              f"(error {100 * s['error_vs_truth']:+.2f} %)")
         counts = s["inputs"]
         lines.append(f"- attitude messages used: {counts['attitude']}, dropped: "
-                     + ", ".join(f"{k} {v}" for k, v in counts.items() if k != "attitude"))
+                     + ", ".join(f"{k} {v}" for k, v in counts.items() if k not in ("attitude", "missing")))
+        if s["missing_fraction"] is not None:
+            lines.append(f"- frames missing between stamps: {counts['missing']} ({100 * s['missing_fraction']:.1f} %; "
+                         f"the sensor drops {100 * s['sensor_dropout_prob']:.1f} %)")
         return "\n".join(lines) + "\n"

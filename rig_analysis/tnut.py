@@ -65,8 +65,6 @@ class _Line:
     rate_sigma: float
     intercept: float
     chi2_red: float
-    residuals: np.ndarray
-    pulls: np.ndarray
 
 
 def _weighted_line(t: np.ndarray, y: np.ndarray, sigma: np.ndarray) -> _Line:
@@ -79,7 +77,7 @@ def _weighted_line(t: np.ndarray, y: np.ndarray, sigma: np.ndarray) -> _Line:
     resid = y - (intercept + rate * t)
     chi2_red = float(np.sum(w * resid**2) / max(len(t) - 2, 1))
     rate_sigma = math.sqrt(1.0 / np.sum(w * dt**2)) * math.sqrt(max(1.0, chi2_red))
-    return _Line(rate, rate_sigma, intercept, chi2_red, resid, resid / sigma)
+    return _Line(rate, rate_sigma, intercept, chi2_red)
 
 
 def _settled_start(t: np.ndarray, y: np.ndarray, sigma: np.ndarray) -> float:
@@ -90,8 +88,10 @@ def _settled_start(t: np.ndarray, y: np.ndarray, sigma: np.ndarray) -> float:
     for start in candidates:
         early = (t >= start) & (t < start + EARLY_BLOCK_S)
         later = t >= start + EARLY_BLOCK_S
-        if later.sum() < MIN_WINDOWS or not early.any():
+        if later.sum() < MIN_WINDOWS:
             break
+        if not early.any():  # a gap: judge the next candidate
+            continue
         line = _weighted_line(t[later], y[later], sigma[later])
         pulls = (y[early] - (line.intercept + line.rate * t[early])) / (sigma[early] * math.sqrt(max(1.0, line.chi2_red)))
         head = pulls[: max(1, len(pulls) // 3)]  # a decaying transient is largest right after the start

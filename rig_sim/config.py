@@ -12,6 +12,7 @@ from __future__ import annotations
 import dataclasses
 import difflib
 import math
+import operator
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -56,10 +57,6 @@ def param(default: Any, unit: str, doc: str, **rules: Any) -> Any:
     return field(default=default, metadata={"spec": Spec(unit, doc, **rules)})
 
 
-def spec_of(cls: type, name: str) -> Spec:
-    return next(f for f in dataclasses.fields(cls) if f.name == name).metadata["spec"]
-
-
 class Section:
     """Base of the leaf sections: checks every field against its :class:`Spec` on construction."""
 
@@ -94,22 +91,21 @@ def _coerce(value: Any, hint: Any, name: str) -> Any:
     raise TypeError(f"unsupported field type {hint!r} for {name}")
 
 
+_BOUNDS = (("gt", operator.gt, ">"), ("ge", operator.ge, ">="), ("lt", operator.lt, "<"), ("le", operator.le, "<="))
+
+
 def _check_range(spec: Spec, name: str, value: Any) -> None:
-    values = value if isinstance(value, tuple) else (value,)
     if spec.choices is not None and value not in spec.choices:
         raise ConfigError(f"{name} = {value!r} must be one of {', '.join(spec.choices)}")
-    for v in values:
-        if isinstance(v, str):
-            continue
-        unit = f" {spec.unit}" if spec.unit and spec.unit != "1" else ""
-        for bound, ok, op in (
-            (spec.gt, lambda b: v > b, ">"),
-            (spec.ge, lambda b: v >= b, ">="),
-            (spec.lt, lambda b: v < b, "<"),
-            (spec.le, lambda b: v <= b, "<="),
-        ):
-            if bound is not None and not ok(bound):
-                raise ConfigError(f"{name} = {v:g}{unit} must be {op} {bound:g}{unit}")
+    if isinstance(value, str):
+        return
+    unit = f" {spec.unit}" if spec.unit and spec.unit != "1" else ""
+    items = [(f"{name}[{i}]", v) for i, v in enumerate(value)] if isinstance(value, tuple) else [(name, value)]
+    for label, v in items:
+        for attr, holds, op in _BOUNDS:
+            bound = getattr(spec, attr)
+            if bound is not None and not holds(v, bound):
+                raise ConfigError(f"{label} = {v:g}{unit} must be {op} {bound:g}{unit}")
 
 
 @dataclass(frozen=True)
@@ -263,6 +259,11 @@ class RigConfig:
         _check_inertia_matrix(self.main_body)
         for number, tank in self.numbered_tanks():
             _check_tank(number, tank, self)
+        if self.sensor.rate_hz <= 2.0 * self.run.spin_rps:
+            raise ConfigError(
+                f"sensor.rate_hz = {self.sensor.rate_hz:g} Hz must be > 2*run.spin_rps = {2 * self.run.spin_rps:g} Hz "
+                "(below it the spin angle aliases)"
+            )
         if self.run.initial_nutation_deg >= self.run.stop_nutation_deg:
             raise ConfigError(
                 f"run.initial_nutation_deg = {self.run.initial_nutation_deg:g} deg must be < "
@@ -301,7 +302,7 @@ class RigConfig:
         """Nested plain dict, the same layout as the TOML schema."""
         tree: dict[str, Any] = {"name": self.name, TANK_COUNT: len(self.tanks)}
         for section_name, section in self.sections():
-            tree[section_name] = {f.name: _plain(getattr(section, f.name)) for f in dataclasses.fields(section)}
+            tree[section_name] = {f.name: plain_value(getattr(section, f.name)) for f in dataclasses.fields(section)}
         return tree
 
     def to_toml(self) -> str:
@@ -432,10 +433,11 @@ def _check_tank(number: int, tank: Tank, cfg: RigConfig) -> None:
         raise ConfigError(
             f"{key}.fill_height_m = {tank.fill_height_m:g} m must be < 2*radius_m = {2 * tank.radius_m:g} m"
         )
-    if math.hypot(tank.center_m[0], tank.center_m[1]) <= tank.radius_m:
+    offset = cfg.main_body.com_m if cfg.model.tank_reference == "main_body_cm" else (0.0, 0.0, 0.0)
+    if math.hypot(tank.center_m[0] + offset[0], tank.center_m[1] + offset[1]) <= tank.radius_m:
         raise ConfigError(
-            f"{key}.center_m = {tank.center_m} m: the tank must lie off the spin axis "
-            f"(horizontal distance > radius_m = {tank.radius_m:g} m)"
+            f"{key}.center_m = {tank.center_m} m (with main_body.com_m = {cfg.main_body.com_m} m): the tank "
+            f"must lie off the spin axis (horizontal distance from the bearing > radius_m = {tank.radius_m:g} m)"
         )
     s, a = shape_functions(tank.radius_m, tank.fill_height_m, cfg.model.shape_functions)
     if cfg.model.shape_functions == "paper" and (s >= 0.0 or a >= 0.0):
@@ -452,7 +454,8 @@ def _unknown_key_message(key: str, known: dict[str, Any]) -> str:
     return f"unknown key {key!r}{hint}"
 
 
-def _plain(value: Any) -> Any:
+def plain_value(value: Any) -> Any:
+    """A field value as TOML, JSON and ROS parameters take it (vectors as lists)."""
     return list(value) if isinstance(value, tuple) else value
 
 

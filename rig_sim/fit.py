@@ -48,10 +48,6 @@ class FitResult:
         """True when the two halves agree within :data:`HALF_AGREEMENT_TOL`."""
         return self.half_disagreement <= HALF_AGREEMENT_TOL
 
-    @property
-    def rms_log_residual(self) -> float:
-        return float(np.sqrt(np.mean(self.residuals**2)))
-
 
 def _log_linear(t: np.ndarray, log_theta: np.ndarray, weights: np.ndarray | None) -> tuple[float, float, np.ndarray]:
     """Weighted straight-line fit log_theta = a + b t; returns (a, b, covariance of (a, b))."""

@@ -11,7 +11,7 @@ from scipy.optimize import brentq
 
 from rig_sim.config import RigConfig
 from rig_sim.dynamics import RigModel, invariants
-from rig_sim.errors import SimulationError
+from rig_sim.errors import ConfigError, SimulationError
 from rig_sim.liquid import RPS_TO_RAD_S, LiquidBody, liquid_body, shape_functions
 from rig_sim.rotations import matrix_to_quat, rot_x
 
@@ -57,6 +57,8 @@ def reference_frame(center: np.ndarray, axis_point: np.ndarray) -> np.ndarray:
     """L0 -> body-1 rotation: Z_L0 radially outward from the spin axis, X_L0 = Z_L0 x Z_1
     (horizontal, tangential), Y_L0 = -Z_1. The paper's q_x then tilts the liquid vertically."""
     radial = np.array([center[0] - axis_point[0], center[1] - axis_point[1], 0.0])
+    if np.linalg.norm(radial) < AXIS_TOLERANCE_M ** 0.5:
+        raise ConfigError(f"a tank centre {tuple(center)} m lies on the spin axis: its liquid has no outward direction")
     z_l = radial / np.linalg.norm(radial)
     x_l = np.cross(z_l, [0.0, 0.0, 1.0])
     y_l = np.cross(z_l, x_l)
@@ -79,25 +81,27 @@ def _tilt(body: LiquidBody, inertia: tuple[float, float], radius_from_axis: floa
 
 
 def solve_equilibrium(config: RigConfig) -> Equilibrium:
-    """Tilt of every liquid at steady spin omega_sp about Z_1."""
+    """Tilt of every liquid at steady spin omega_sp about Z_1 (through the bearing on the ground,
+    through the system c.m. in space, found by fixed-point iteration)."""
     spin = config.run.spin_rps * RPS_TO_RAD_S
     gravity = 0.0 if config.is_space else config.run.gravity_mps2
     bodies = liquid_bodies(config)
     centers = tank_centers(config)
+
+    def tilts_about(axis: np.ndarray) -> list[float]:
+        return [_tilt(body, body.inertia_about_com(config.model.inertia_reference),
+                      float(np.hypot(center[0] - axis[0], center[1] - axis[1])), spin, gravity)
+                for body, center in zip(bodies, centers, strict=True)]
+
     axis = np.zeros(2)
-    for _ in range(AXIS_ITERATIONS if config.is_space else 1):
-        tilts = []
-        for body, center in zip(bodies, centers):
-            inertia = body.inertia_about_com(config.model.inertia_reference)
-            r0 = float(np.hypot(center[0] - axis[0], center[1] - axis[1]))
-            tilts.append(_tilt(body, inertia, r0, spin, gravity))
-        if not config.is_space:
-            break
+    tilts = tilts_about(axis)
+    for _ in range(AXIS_ITERATIONS if config.is_space else 0):
         new_axis = _system_com(config, bodies, centers, tilts, axis)[:2]
-        if np.max(np.abs(new_axis - axis)) < AXIS_TOLERANCE_M:
-            axis = new_axis
-            break
+        converged = np.max(np.abs(new_axis - axis)) < AXIS_TOLERANCE_M
         axis = new_axis
+        tilts = tilts_about(axis)
+        if converged:
+            break
     return Equilibrium(tuple(tilts), (float(axis[0]), float(axis[1])))
 
 
@@ -180,7 +184,10 @@ def release_state(config: RigConfig, model: RigModel, equilibrium: Equilibrium) 
     # H = I omega with omega = (w_x, w_y, spin): H_x = t H_z and H_y = 0 are linear in (w_x, w_y).
     lhs = np.array([inertia[0, :2] - t * inertia[2, :2], inertia[1, :2]])
     rhs = -spin * np.array([inertia[0, 2] - t * inertia[2, 2], inertia[1, 2]])
-    omega_xy = np.linalg.solve(lhs, rhs)
+    try:
+        omega_xy = np.linalg.solve(lhs, rhs)
+    except np.linalg.LinAlgError:
+        raise SimulationError("no transverse rate gives the initial nutation: the system's inertia is singular") from None
     if np.hypot(*omega_xy) > spin:
         raise SimulationError(
             f"run.initial_nutation_deg = {config.run.initial_nutation_deg:g} deg needs a transverse rate "

@@ -37,7 +37,7 @@ class Integrator:
         self.n_rhs = 0
 
     def advance(self, times: np.ndarray) -> np.ndarray:
-        """States (len(times), n_states) at ascending ``times`` > self.t; the integrator then stands
+        """States (len(times), n_states) at ascending ``times`` >= self.t; the integrator then stands
         at times[-1]."""
         times = np.asarray(times, dtype=float)
         if times.size == 0:

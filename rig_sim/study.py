@@ -84,11 +84,15 @@ def run_cases(cases: dict[str, RigConfig], jobs: int,
     out: dict[str, dict[str, Any]] = {}
     with ProcessPoolExecutor(max_workers=jobs) as pool:
         futures = {pool.submit(summarize, cfg): name for name, cfg in cases.items()}
-        for future in as_completed(futures):
-            name = futures[future]
-            out[name] = future.result()
-            if on_done is not None:
-                on_done(name, out[name], len(out), len(cases))
+        try:
+            for future in as_completed(futures):
+                name = futures[future]
+                out[name] = future.result()
+                if on_done is not None:
+                    on_done(name, out[name], len(out), len(cases))
+        except BaseException:  # a failed case or Ctrl-C: do not wait for the queued ones
+            pool.shutdown(cancel_futures=True)
+            raise
     return out
 
 

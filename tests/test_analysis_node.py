@@ -66,7 +66,7 @@ def stop(proc, sig=signal.SIGINT, timeout=5.0):
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
 def test_live_fit_equals_replay_of_its_recording(tmp_path, ros_env, source, sig):
-    proc, files, _ = start_node(tmp_path, ros_env)
+    proc, files, _ = start_node(tmp_path, ros_env, f"live{int(sig)}")
     play(source, ros_env)
     time.sleep(1.0)
     code, seconds, out = stop(proc, sig)
@@ -84,7 +84,7 @@ def test_live_fit_equals_replay_of_its_recording(tmp_path, ros_env, source, sig)
 def test_recording_decodes_with_rosbags_and_rclpy(tmp_path, ros_env, source):
     proc, files, _ = start_node(tmp_path, ros_env, "decode")
     play(source, ros_env, rate=30.0)
-    stop(proc)
+    assert stop(proc)[0] == 0
     with AnyReader([files["mcap"]]) as reader:
         topics = {c.topic for c in reader.connections}
         count = sum(1 for c, _, raw in reader.messages() if reader.deserialize(raw, c.msgtype) is not None)
@@ -114,8 +114,21 @@ def test_sigkill_keeps_all_but_the_last_second(tmp_path, ros_env, source):
     assert (killed_ns - last_ns) * 1e-9 <= 1.2
 
 
-def test_bad_parameter_exits_2(tmp_path, ros_env):
-    proc = subprocess.run([sys.executable, "-m", "rig_analysis.node", "--ros-args", "-p", "window_s:=100.0"],
+@pytest.mark.parametrize("value", ["100.0", "1", "abc"])
+def test_bad_parameter_exits_2(ros_env, value):
+    proc = subprocess.run([sys.executable, "-m", "rig_analysis.node", "--ros-args", "-p", f"window_s:={value}"],
                           env=ros_env, capture_output=True, text=True, timeout=60)
     assert proc.returncode == 2
-    assert "window_s" in proc.stderr and "Traceback" not in proc.stderr
+    assert "parameter window_s" in proc.stderr and "Traceback" not in proc.stderr
+
+
+def test_double_sigint_still_finalizes(tmp_path, ros_env, source):
+    """Ctrl-C twice: the second signal arrives during finalization and must not cut it short."""
+    proc, files, _ = start_node(tmp_path, ros_env, "twice")
+    play(source, ros_env, rate=30.0)
+    proc.send_signal(signal.SIGINT)
+    time.sleep(0.05)
+    code, _, out = stop(proc)
+    assert code == 0 and "Traceback" not in out
+    assert read_recording(files["mcap"]).complete
+    assert json.loads(files["json"].read_text())["fit"] is not None

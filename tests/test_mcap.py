@@ -94,8 +94,9 @@ def test_corrupt_chunk_stops_the_read_there(tmp_path, recording):
     bad = tmp_path / "bad.mcap"
     bad.write_bytes(bytes(data))
     rec = read_recording(bad)
-    assert not rec.complete
-    assert rec.count("/rig/attitude") > 0  # the chunks before the damage
+    total = read_recording(path).count("/rig/attitude")
+    assert not rec.complete and rec.problem
+    assert 0 < rec.count("/rig/attitude") < total  # the chunks before the damage
 
 
 WRITER = textwrap.dedent("""

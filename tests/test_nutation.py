@@ -47,7 +47,7 @@ def test_spin_axis_of_identity_and_tilt():
     assert math.acos(axes[1, 2]) == pytest.approx(0.1)
 
 
-def test_noise_free_estimate_tracks_truth(nominal):
+def test_noise_free_estimate_tracks_truth_and_the_coning_rate(nominal):
     samples = estimate_series(nominal.t_s, nominal.main_quaternion)
     t = np.array([s.t_s for s in samples])
     theta = np.array([s.theta_rad for s in samples])
@@ -72,6 +72,18 @@ def test_gaps_drop_windows_but_not_the_estimate(nominal):
     centres = np.array([s.t_s for s in samples])
     assert not np.any((centres > 52.0) & (centres < 68.0))
     assert len(samples) == pytest.approx(240 / 4 - 5, abs=1)
+    full = {s.t_s: s.theta_rad for s in estimate_series(t, q)}
+    for s in samples:  # windows untouched by the gap are the same as without it
+        if s.t_s < 48.0 or s.t_s > 72.0:
+            assert s.theta_rad == pytest.approx(full[s.t_s], rel=1e-12)
+
+
+def test_a_jump_in_the_stamps_skips_ahead_in_one_step(nominal):
+    t, q = nominal.t_s.copy(), nominal.main_quaternion
+    t[t > 100.0] += 1e9  # e.g. a wall-clock stamp after sim-time stamps
+    samples = estimate_series(t, q)
+    assert len(samples) == pytest.approx(240 / 4, abs=2)
+    assert samples[-1].t_s > 1e9
 
 
 def test_streaming_equals_batch(nominal):

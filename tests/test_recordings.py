@@ -31,6 +31,13 @@ def test_estimate_within_3_percent_of_the_truth_fit(shipped):
     assert result.fit.interval_s[0] <= result.summary["truth_t_nut_s"] <= result.fit.interval_s[1]
 
 
+def test_no_message_was_lost(shipped):
+    _, result = shipped
+    assert not result.warnings
+    assert result.summary["missing_fraction"] <= result.config.sensor.dropout_prob + 0.005
+    assert result.summary["inputs"]["attitude"] > 15_000
+
+
 def test_replay_equals_the_live_nodes_fit(shipped):
     name, result = shipped
     assert float(result.recorded_fit["t_nut_s"]) == result.fit.t_nut_s
@@ -52,7 +59,7 @@ def test_rrd_verifies(shipped):
                           timeout=120).returncode == 0
 
 
-def test_ratio_of_the_recordings_is_table2s(shipped):
+def test_ratio_of_the_recordings_is_table2s():
     nominal = analyze_recording(RECORDINGS / "nominal.mcap").fit.t_nut_s
     inside = analyze_recording(RECORDINGS / "tanks_inside.mcap").fit.t_nut_s
     assert inside / nominal == pytest.approx(0.82, abs=0.02)

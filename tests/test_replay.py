@@ -1,7 +1,6 @@
 """`spinrig replay`: the offline analysis of recordings, good and bad (issue 4)."""
 
 import json
-import math
 
 import numpy as np
 import pytest
@@ -83,7 +82,7 @@ def test_truncated_recording_is_analysed_up_to_the_damage(clean, tmp_path, capsy
     assert main(["replay", str(cut)]) == 0
     captured = capsys.readouterr()
     assert "is damaged" in captured.err and "attitude messages before the damage" in captured.err
-    assert "T_nut" in captured.out
+    assert "s, 95 % interval" in captured.out
 
 
 @pytest.mark.parametrize("content, message", [
@@ -113,3 +112,18 @@ def test_missing_file_and_recording_without_attitude_exit_2(tmp_path, capsys):
     with pytest.raises(ReplayError, match="has no /rig/attitude messages"):
         analyze_recording(path)
     assert main(["replay", str(path)]) == 2
+
+
+def test_without_diagnostics_the_fit_starts_at_the_first_attitude(nominal, tmp_path, clean):
+    """No release known: t = 0 of the fit is the first attitude stamp (here: the release)."""
+    from rig_analysis.mcap_io import read_recording
+    from rig_analysis.replay import replay_into
+    from rig_analysis.session import AnalysisSession
+
+    recording = read_recording(clean[0])
+    del recording.messages["/diagnostics"]
+    session = AnalysisSession()
+    replay_into(recording, session)
+    assert session.release_s is None and session.segments == 0
+    assert session.fit_origin_s == pytest.approx(100.0, abs=0.02)
+    assert session.fit.t_nut_s == pytest.approx(clean[1].fit.t_nut_s, rel=0.01)

@@ -39,7 +39,16 @@ def test_entities_and_row_counts(rrd):
     for entity in ("/plots/nutation/truth", "/plots/liquids/tank2", "/plots/liquids/tank3",
                    "/plots/main_body/measured", "/world/rig", "/world/rig/liquid_com", "/tilt/spin_axis"):
         assert rows[entity] == pytest.approx(10 * seconds, rel=0.02), entity  # decimated to 10 Hz
-    assert rows["/plots/tnut/estimate"] > 0 and rows["/events"] >= 1
+    # the running fit, with the truth fit beside it, ending on the final fit
+    assert rows["/plots/tnut/estimate"] >= 5
+    assert rows["/plots/tnut/truth"] == rows["/plots/tnut/estimate"]
+    estimates = [value for chunk in reader.stream()
+                 if chunk.entity_path == "/plots/tnut/estimate" and not chunk.is_static for value in chunk.to_record_batch().column("Scalars:scalars").flatten().to_pylist()]
+    assert estimates[-1] == pytest.approx(analysis.fit.t_nut_s, rel=1e-9)
+    texts = [text for chunk in reader.stream() if chunk.entity_path == "/events"
+             for text in chunk.to_record_batch().column("TextLog:text").flatten().to_pylist()]
+    assert any("motor released" in text for text in texts)
+    assert any(text.startswith("T_nut fit: ") for text in texts)
 
 
 def test_rerun_verify_accepts_the_file(rrd):

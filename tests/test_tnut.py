@@ -55,3 +55,17 @@ def test_times_are_relative_to_release():
     a, b = estimate_tnut(samples, release_s=0.0), estimate_tnut(shifted, release_s=1000.0)
     assert a.t_nut_s == pytest.approx(b.t_nut_s, rel=1e-9)
     assert b.c_deg == pytest.approx(math.degrees(1.8e-3), rel=0.02)
+
+
+def test_a_gap_after_the_transient_does_not_throw_away_the_data():
+    samples = [s for s in windows(shape=lambda t: 1.8e-3 * np.exp(t / 310.0) * (1 + 0.3 * np.exp(-t / 15.0)))
+               if not 50.0 < s.t_s < 90.0]
+    fit = estimate_tnut(samples, release_s=0.0)
+    assert 30.0 <= fit.fit_start_s <= 100.0
+    assert fit.t_nut_s == pytest.approx(310.0, rel=0.01)
+
+
+def test_decaying_nutation_gives_a_negative_time_constant():
+    fit = estimate_tnut(windows(t_nut=-300.0, c=0.1), release_s=0.0)
+    assert fit.t_nut_s == pytest.approx(-300.0, rel=0.01)
+    assert fit.interval_s[0] < -300.0 < fit.interval_s[1] < 0.0
