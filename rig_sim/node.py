@@ -21,7 +21,10 @@ from __future__ import annotations
 
 import dataclasses
 import gc
+import heapq
 import math
+import operator
+import signal
 import sys
 import threading
 import time
@@ -33,7 +36,7 @@ from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped, Vector3Stamped
 from rcl_interfaces.msg import SetParametersResult
-from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
+from rclpy.exceptions import InvalidHandle, InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -109,14 +112,23 @@ class SimClock:
 
 
 class Outbox:
-    """Messages waiting for their due time (sim seconds), in two queues ordered by exposure:
-    truth (due at exposure) and measurements (due at exposure + latency). Items are
-    tuples (due_s, exposure_s, ...) of plain values (see ``RigNode._items``); use under ``lock``."""
+    """Messages waiting for their due time (sim seconds), in two queues ordered by due time:
+    truth (due at exposure) and measurements (due at exposure + latency; a reset may lower the
+    latency, so not always in exposure order). Items are tuples (due_s, exposure_s, ...) of plain
+    values (see ``RigNode._items``); use under ``lock``."""
 
     def __init__(self) -> None:
         self.lock = threading.Condition()
         self.truth: deque = deque()
         self.sensor: deque = deque()
+
+    def add(self, truth: list, sensor: list) -> None:
+        """Queue the items of consecutive frames (each list in due order)."""
+        self.truth.extend(truth)
+        if sensor and self.sensor and self.sensor[-1][0] > sensor[0][0]:  # the latency was lowered
+            self.sensor = deque(heapq.merge(self.sensor, sensor, key=operator.itemgetter(0)))
+        else:
+            self.sensor.extend(sensor)
 
     def next_due_s(self) -> float:
         return min((q[0][0] for q in (self.truth, self.sensor) if q), default=math.inf)
@@ -124,16 +136,16 @@ class Outbox:
     def pop_due(self, t_s: float) -> tuple[list, list]:
         """(truth items, measurement items) due at t_s."""
         due = ([], [])
-        for queue, items in zip((self.truth, self.sensor), due):
+        for queue, items in zip((self.truth, self.sensor), due, strict=True):
             while queue and queue[0][0] <= t_s:
                 items.append(queue.popleft())
         return due
 
     def truncate_after(self, t_s: float) -> None:
         """Drop every item exposed after t_s (frames produced ahead of a release or reset)."""
-        for queue in (self.truth, self.sensor):
-            while queue and queue[-1][1] > t_s:
-                queue.pop()
+        while self.truth and self.truth[-1][1] > t_s:
+            self.truth.pop()
+        self.sensor = deque(item for item in self.sensor if item[1] <= t_s)
 
 
 class RigNode(Node):
@@ -204,7 +216,7 @@ class RigNode(Node):
     def _on_release(self, _request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
         with self._run_lock, self._outbox.lock:
             t = self._sim_clock.now()
-            self._enqueue(self._run.catch_up(t))
+            self._produce(catch_up_s=t)
             try:
                 self._run.release(t)
             except PhaseError as exc:
@@ -218,13 +230,13 @@ class RigNode(Node):
     def _on_reset(self, _request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
         config, timing = self._pending_config, _timing(self._pending_settings)
         try:
-            setup = RigSetup.build(config) if config != self._run.setup.config else None
+            setup = self._run.setup.with_config(config) if config != self._run.setup.config else None
         except SpinrigError as exc:
             response.success, response.message = False, f"reset refused: {exc}"
             return response
         with self._run_lock, self._outbox.lock:
             t = self._sim_clock.now()
-            self._enqueue(self._run.catch_up(t))
+            self._produce(catch_up_s=t)
             self._run.reset(t, setup, timing)
             self._outbox.truncate_after(t)
         self._wake.set()
@@ -263,18 +275,29 @@ class RigNode(Node):
                     gap_s = self._outbox.next_due_s() - now_s
                 dense = self._run.sensor.params.rate_hz * quiet_s > 0.5  # frames closer than 2 quiet gaps
                 if ahead_s <= lead_s and (gap_s >= quiet_s or dense or ahead_s <= lead_s / 2):
-                    self._enqueue(self._run.produce())
+                    self._produce()
                     continue
             wait_s = ahead_s - lead_s if ahead_s > lead_s else max(gap_s, 0.0) + AFTER_PUBLISH_S * scale
             self._wake.wait(wait_s / scale)
             self._wake.clear()
 
+    def _produce(self, catch_up_s: float | None = None) -> None:
+        """Queue the next chunk of frames, or every frame exposed up to catch_up_s (caller holds
+        the run lock). Any failure stops the run, which /diagnostics then reports as an error."""
+        try:
+            self._enqueue(self._run.produce() if catch_up_s is None else self._run.catch_up(catch_up_s))
+        except Exception as exc:
+            reason = f"internal error: {type(exc).__name__}: {exc}"
+            self._run.stop(reason)
+            self.get_logger().error(f"rig stopped at t = {self._run.schedule[-1].start_s:.3f} s (sim time): {reason}")
+            if catch_up_s is not None:
+                self._run.catch_up(catch_up_s)  # nothing left to compute once stopped
+
     def _enqueue(self, batch: FrameBatch) -> None:
         """Queue the frames of a batch for publication (caller holds the run lock)."""
         truth, sensor = self._items(batch)
         with self._outbox.lock:
-            self._outbox.truth.extend(truth)
-            self._outbox.sensor.extend(sensor)
+            self._outbox.add(truth, sensor)
             self._outbox.lock.notify()
 
     def _items(self, batch: FrameBatch) -> tuple[list, list]:
@@ -293,9 +316,10 @@ class RigNode(Node):
                                      batch.liquid_euler_rad.reshape(len(batch), -1)]).tolist()
         t_s, quat, h = batch.t_s.tolist(), batch.quat.tolist(), batch.h_inertial.tolist()
         truth = [(t, t, q, p, v, theta, spin, names) for t, q, p, v, theta, spin in
-                 zip(t_s, quat, positions, h, np.degrees(batch.theta_nut_rad).tolist(), batch.spin_rps.tolist())]
+                 zip(t_s, quat, positions, h, np.degrees(batch.theta_nut_rad).tolist(), batch.spin_rps.tolist(),
+                     strict=True)]
         sensor = [(due, t, q, covariance) for due, t, q, ok in
-                  zip(m.publish_s.tolist(), t_s, m.quat.tolist(), m.valid.tolist()) if ok]
+                  zip(m.publish_s.tolist(), t_s, m.quat.tolist(), m.valid.tolist(), strict=True) if ok]
         return truth, sensor
 
     # ---- publisher ---------------------------------------------------------------------------
@@ -333,8 +357,8 @@ class RigNode(Node):
                     self._pub_diagnostics.publish(self._diagnostics(t))
                     self._delay_max_s = 0.0
                     next_diagnostics_s = t + max(DIAGNOSTICS_PERIOD_S, DIAGNOSTICS_MIN_WALL_S * clock.time_scale)
-            except RCLError:
-                if context.ok():
+            except (RCLError, InvalidHandle):  # shutdown, or the node destroyed by close() (join timed out)
+                if context.ok() and not self._stop.is_set():
                     raise
                 break
 
@@ -428,6 +452,8 @@ def main(args: list[str] | None = None) -> int:
         if rclpy.ok():
             raise
     finally:
+        signal.signal(signal.SIGINT, signal.SIG_IGN)  # a second Ctrl-C must not interrupt the shutdown
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)
         if executor is not None:
             executor.shutdown(timeout_sec=1.0)
         if node is not None:

@@ -9,7 +9,8 @@ publishes them when they fall due.
   the ramp ends): free motion from ``rig.release_state``, rotated about Z by the spin angle
   reached, so the attitude is continuous (gravity is along Z: the motion is invariant under it).
 - Stopped: ``run.duration_s`` after release, after the first frame with theta_nut above
-  ``run.stop_nutation_deg``, or when the solver fails; no frames until ``reset()``.
+  ``run.stop_nutation_deg``, or when the solver fails (or anything else: ``stop()``); no frames
+  until ``reset()``.
 
 A segment owns the frames exposed in (its start, the next segment's start]. Chunks are aligned
 to a fixed frame grid, so the same configuration and release time give the same frames, bit for
@@ -20,7 +21,7 @@ of a node that lags behind its clock cuts a chunk short).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, fields, replace
 from enum import StrEnum
 
 import numpy as np
@@ -38,7 +39,7 @@ CHUNK_S = 1.0
 
 
 NORMAL_STOPS = frozenset({"duration", "nutation_limit"})
-"""Reasons of a stopped segment other than a solver failure."""
+"""Reasons of a stopped segment other than a failure."""
 
 
 class PhaseError(SpinrigError):
@@ -60,7 +61,7 @@ class Segment:
     phase: Phase
     start_s: float
     reason: str = ""
-    """Why a stopped segment began: ``duration``, ``nutation_limit`` or the solver's message."""
+    """Why a stopped segment began: ``duration``, ``nutation_limit`` or a failure's message."""
 
 
 @dataclass(frozen=True)
@@ -92,6 +93,12 @@ class RigSetup:
         derivatives(release_y, model.packed)  # load the compiled kernels now, not when frames fall due
         series_from_states(model, release_y[None, :])
         return cls(config, equilibrium, model, release_y, unit)
+
+    def with_config(self, config: RigConfig) -> RigSetup:
+        """The setup of config: this one's model if only the sensor differs, else built anew."""
+        if all(getattr(config, f.name) == getattr(self.config, f.name) for f in fields(config) if f.name != "sensor"):
+            return replace(self, config=config)
+        return RigSetup.build(config)
 
 
 @dataclass(frozen=True)
@@ -221,15 +228,20 @@ class RigRun:
 
     def reset(self, t_s: float, setup: RigSetup | None = None, timing: Timing | None = None) -> None:
         """Spin up again from rest at t_s, optionally with a new setup and timing."""
-        if setup is not None and setup.config != self.setup.config:
+        self._truncate(t_s)  # on the old frame grid
+        if setup is not None:
             if setup.config.sensor != self.sensor.params:
                 self.sensor = VisualSensor(setup.config.sensor)
             self.setup = setup
         self.timing = timing or self.timing
-        self._truncate(t_s)
         self._integrator = None
         self.schedule = (phase_at(self.schedule, t_s), Segment(Phase.SPIN_UP, t_s))
         self.next_frame = self.sensor.first_frame_after(t_s)
+
+    def stop(self, reason: str) -> None:
+        """Stop after the frames produced so far (when producing failed otherwise than in the solver)."""
+        last_s = float(self.sensor.exposure_s(self.next_frame - 1))
+        self.schedule = self.schedule + (Segment(Phase.STOPPED, max(last_s, self.schedule[-1].start_s), reason),)
 
     # ---- internals -------------------------------------------------------------------------
 

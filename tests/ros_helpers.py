@@ -174,7 +174,7 @@ class RosProbe:
 
     def describe_parameters(self, node_name: str, names: list[str], timeout: float = 10.0) -> dict[str, Any]:
         client = self.parameter_client(node_name, timeout)
-        return dict(zip(names, self._result(client.describe_parameters(names), timeout).descriptors))
+        return dict(zip(names, self._result(client.describe_parameters(names), timeout).descriptors, strict=True))
 
     @staticmethod
     def _result(future: Any, timeout: float) -> Any:

@@ -1,7 +1,8 @@
-"""Rig emulator. First the run's phases without ROS (rig_sim.rig_phase); then the rig node over
-loopback, nodes in separate processes: sensor statistics, quantization, latency and dropouts,
-/clock and a use_sim_time follower, truth topics, diagnostics, same seed -> same series,
-remapping and --params-file, services, parameter rejection, invalid start-up, clean signals."""
+"""Rig emulator. First the run's phases without ROS (rig_sim.rig_phase) and the node's outbox;
+then the rig node over loopback, nodes in separate processes: sensor statistics, quantization,
+latency and dropouts, /clock and a use_sim_time follower, truth topics, diagnostics, same seed ->
+same series, remapping and --params-file, services, parameter rejection, invalid start-up, a
+failing physics worker, clean signals."""
 
 from __future__ import annotations
 
@@ -27,8 +28,10 @@ from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
 from rig_sim.config import RigConfig
+from rig_sim.node import Outbox
 from rig_sim.presets import PRESETS
-from rig_sim.rig_phase import FrameBatch, Phase, PhaseError, RigRun, RigSetup, Timing
+from rig_sim.rig_phase import NORMAL_STOPS, FrameBatch, Phase, PhaseError, RigRun, RigSetup, Segment, Timing, phase_at
+from rig_sim.simulation import Integrator
 from rig_sim.sensor import quat_conjugate, quat_multiply, quat_to_rotvec
 
 from ros_helpers import (NodeProcess, Recording, RosProbe, ament_executable, module_command, stamp_s, wait_until)
@@ -129,6 +132,70 @@ def test_stops_after_the_duration_and_past_the_nutation_limit():
     stop = run.schedule[-1]
     assert (stop.phase, stop.reason, stop.start_s) == (Phase.STOPPED, "nutation_limit", b.t_s[-1])
     assert math.degrees(b.theta_nut_rad[-1]) > limit >= np.degrees(b.theta_nut_rad[:-1]).max()
+
+
+@pytest.mark.parametrize("rate_hz", [200.0, 10.0])
+def test_reset_to_another_frame_rate_reuses_the_model(setup, rate_hz):
+    run = RigRun(setup, Timing(spin_up_s=2.0, release_delay_s=-1.0))
+    produce_until(run, 3.0)  # 50 Hz frames produced ahead of the reset at 2.5 s
+    run.catch_up(2.5)
+    new = setup.with_config(NOMINAL_50HZ.replace({"sensor.rate_hz": rate_hz}))
+    assert new.model is setup.model and new.config.sensor.rate_hz == rate_hz
+    run.reset(2.5, new)
+    b = produce_until(run, 5.0)
+    assert run.sensor.params.rate_hz == rate_hz
+    assert b.t_s[0] == pytest.approx(2.5 + 1.0 / rate_hz) and np.diff(b.t_s) == pytest.approx(1.0 / rate_hz)
+    assert b.measurements.exposure_s == pytest.approx(b.t_s, abs=0.0)
+    assert b.spin_rps == pytest.approx(2.0 * np.minimum((b.t_s - 2.5) / 2.0, 1.0), abs=1e-9)
+
+
+def test_a_setup_changed_beyond_the_sensor_is_built_anew(setup):
+    config = NOMINAL_50HZ.replace({"run.duration_s": 5.0, "sensor.rate_hz": 20.0})
+    new = setup.with_config(config)
+    assert new.config == config and new.model is not setup.model
+
+
+def test_a_failure_while_producing_stops_the_run_until_a_reset(setup, monkeypatch):
+    def fail(_integrator: Integrator, _times: np.ndarray) -> np.ndarray:
+        raise ValueError("injected")
+
+    run = RigRun(setup, Timing(spin_up_s=0.5, release_delay_s=1.5))
+    spin_up = run.produce()
+    monkeypatch.setattr(Integrator, "advance", fail)
+    with pytest.raises(ValueError, match="injected"):
+        run.produce()  # releases at 1.5 s, then fails
+    run.stop("internal error: ValueError: injected")
+    assert run.schedule[-1] == Segment(Phase.STOPPED, 1.5, "internal error: ValueError: injected")
+    assert run.schedule[-1].reason not in NORMAL_STOPS
+    assert phase_at(run.schedule, spin_up.t_s[-1]).phase is Phase.SPIN_UP
+    assert len(produce_until(run, 5.0)) == 0
+    with pytest.raises(PhaseError, match="the rig is stopped"):
+        run.release(5.0)
+    monkeypatch.undo()
+    run.catch_up(5.5)
+    run.reset(5.5)
+    again = produce_until(run, 8.0)
+    assert [s.phase for s in run.schedule[-3:]] == [Phase.STOPPED, Phase.SPIN_UP, Phase.RELEASED]
+    assert again.t_s[0] == pytest.approx(5.52) and again.t_s[-1] == pytest.approx(8.98)
+
+
+def test_outbox_sends_measurements_in_due_order_after_the_latency_is_lowered():
+    """Items (due, exposure): latency 0.5 s, a reset at 2.0 s lowering it to 0.05 s, a release at 2.07 s."""
+    outbox = Outbox()
+
+    def items(exposures: list[float], latency_s: float) -> list[tuple[float, float]]:
+        return [(t + latency_s, t) for t in exposures]
+
+    outbox.add(items([1.8, 1.9, 2.0, 2.1], 0.0), items([1.8, 1.9, 2.0, 2.1], 0.5))
+    outbox.truncate_after(2.0)
+    outbox.add(items([2.05, 2.1], 0.0), items([2.05, 2.1], 0.05))
+    outbox.truncate_after(2.07)
+    assert outbox.next_due_s() == pytest.approx(1.8)
+    truth, sensor = outbox.pop_due(2.2)
+    assert [t for _, t in truth] == [1.8, 1.9, 2.0, 2.05]
+    assert [t for _, t in sensor] == [2.05]  # not held back behind the older measurements
+    truth, sensor = outbox.pop_due(math.inf)
+    assert truth == [] and [t for _, t in sensor] == [1.8, 1.9, 2.0]
 
 
 # ---- the node over ROS 2 -------------------------------------------------------------------
@@ -411,10 +478,12 @@ def test_services_and_runtime_parameters(tmp_path, ros_env):
                 Parameter("run.spin_rps", value=3.0),
                 Parameter("time_scale", value=2.0),
                 Parameter("sensor.noise_deg", value=[0, 0, 0]),
+                Parameter("sensor.rate_hz", value=100.0),  # a finer frame grid ...
+                Parameter("sensor.latency_s", value=0.0),  # ... and a lower latency at the reset
                 Parameter("spin_up_s", value=2),
             ])
             reasons = [r.reason for r in results]
-            assert [r.successful for r in results] == [False] * 6 + [True] * 2, reasons
+            assert [r.successful for r in results] == [False] * 6 + [True] * 4, reasons
             assert "sensor.rate_hz" in reasons[0] and "1000" in reasons[0] and "5000" in reasons[0]
             assert reasons[1] == "sensor.rate_hz = 0 Hz must be > 0 Hz"
             assert reasons[2] == "sensor.dropout_prob = 1 must be < 1"
@@ -433,6 +502,7 @@ def test_services_and_runtime_parameters(tmp_path, ros_env):
             assert wait_until(lambda: len(config) >= 2, 10.0)
             published = RigConfig.from_dict(tomllib.loads(config.messages()[-1].data))
             assert published.sensor.noise_deg == (0.0, 0.0, 0.0)
+            assert (published.sensor.rate_hz, published.sensor.latency_s) == (100.0, 0.0)
             assert published.name == "four_tanks" and len(published.tanks) == 4
             refused = probe.call(Trigger, "/rig_node/release")
             assert not refused.success and "ramp" in refused.message
@@ -473,10 +543,39 @@ INVALID_STARTS = [
 def test_invalid_configuration_exits_2_with_one_error_line(tmp_path, ros_env):
     nodes = [NodeProcess(module_command("rig_sim.node", *args), ros_env, tmp_path / f"rig{i}.log")
              for i, (args, _) in enumerate(INVALID_STARTS)]  # all at once: start-up dominates
-    for node, (args, message) in zip(nodes, INVALID_STARTS):
+    for node, (args, message) in zip(nodes, INVALID_STARTS, strict=True):
         with node:
             result = node.wait(START_TIMEOUT_S)
         errors = [line for line in result.output.splitlines() if "ERROR" in line and "[rig_node]" in line]
         assert result.returncode == 2, (args, result.output)
         assert "Traceback" not in result.output, (args, result.output)
         assert len(errors) == 1 and message in errors[0], (args, result.output)
+
+
+FAILING_SOLVER = """import sys
+from rig_sim import node, simulation
+def fail(_integrator, _times):
+    raise ValueError("injected failure")
+simulation.Integrator.advance = fail
+sys.exit(node.main())
+"""
+"""The rig node with an integrator that raises something other than a SimulationError."""
+
+
+def test_a_failing_physics_worker_stops_the_rig_with_an_error(tmp_path, ros_env):
+    command = [sys.executable, "-c", FAILING_SOLVER, "--ros-args", *ros_args(RUN | {"release_delay_s": 2.0})]
+    with RosProbe("failure") as probe:
+        diagnostics = probe.record(DiagnosticArray, "/diagnostics")
+
+        def errors() -> list[DiagnosticStatus]:
+            return [s for s in statuses(diagnostics, "rig_node") if s.level == DiagnosticStatus.ERROR]
+
+        with NodeProcess(command, ros_env, tmp_path / "rig.log") as node:
+            assert wait_until(lambda: len(errors()) > 0, START_TIMEOUT_S), node.output()
+            result = node.stop(signal.SIGINT)
+    reason = "internal error: ValueError: injected failure"
+    assert values(errors()[0])["phase"] == "stopped" and values(errors()[0])["stop_reason"] == reason
+    assert errors()[0].message == f"stopped: {reason}"
+    assert result.returncode == 0 and "Traceback" not in result.output, result.output
+    logged = [line for line in result.output.splitlines() if "ERROR" in line and "[rig_node]" in line]
+    assert len(logged) == 1 and "rig stopped at t = 2.000 s" in logged[0] and reason in logged[0], result.output
