@@ -21,13 +21,14 @@ import math
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable, Sequence
+from typing import Any, Callable, NoReturn, Sequence
 
 from scipy.optimize import brentq
 
 from rig_sim.config import RigConfig
 from rig_sim.errors import SpinrigError
-from rig_sim.liquid import scale_cstar_to_spin
+from rig_sim.liquid import EQ25_EXPONENT, scale_cstar_to_spin
+from rig_sim.presets import physical_differences
 from rig_sim.simulation import Progress, simulate
 
 CSTAR_RANGE = (1e-4, 0.1)
@@ -41,14 +42,16 @@ SLOPE_HINT = 1.0
 """-d ln T_nut / d ln C* assumed for the first step (T_nut roughly proportional to 1/C*; the
 nominal rig gives 0.70-1.00 over CSTAR_RANGE, 0.82 with N = 0.5, 1.06 with N = 2)."""
 MAX_SEARCH_RUNS = 12
-"""Most simulations one search may make (typically 2-4)."""
-EQ25_EXPONENT = 0.5
-"""C* proportional to spin^-1/2 (Eq. 25), used when one spin rate was measured."""
+"""Most secant steps of one search, and most brentq iterations after them (a search typically
+makes 2-4 runs in all)."""
+BRENTQ_XTOL = 1e-3 * TNUT_RTOL
+"""brentq's tolerance in ln C*. A search ends when a run lands within TNUT_RTOL; brentq stops on
+its own first only if T_nut changes by more than TNUT_RTOL within this relative change of C* (a
+jump), and the search then fails."""
 FILE_FORMAT = "spinrig-calibration/1"
-SAME_SYSTEM_IGNORED = ("friction.cstar_a", "friction.cstar_s", "run.spin_rps", "run.duration_s",
-                       "run.stop_nutation_deg", "run.fit_start_s", "run.sample_period_s", "solver.", "sensor.")
-"""Keys (or key prefixes) in which a configuration may differ from a calibration's and still be
-its physical system; the calibration's own values are then used."""
+CALIBRATED_KEYS = ("friction.cstar_a", "friction.cstar_s", "run.spin_rps")
+"""Keys a calibration sets: configurations differing only in these (and in
+rig_sim.presets.NOT_PHYSICAL) are the same physical system."""
 
 
 class CalibrationError(SpinrigError):
@@ -61,11 +64,14 @@ class Measurement:
 
     t_nut_s: float
     sigma_s: float | None = None
-    """One standard deviation [s]; the interval is then t_nut_s +- sigma_s."""
+    """One standard deviation [s]; the interval is then t_nut_s +- sigma_s (68 %)."""
     interval_s: tuple[float, float] | None = None
     """(lo, hi) [s] containing t_nut_s."""
     spin_rps: float | None = None
     """Spin rate of the test [rev/s]; None: the configuration's run.spin_rps."""
+    confidence: float | None = None
+    """Probability that T_nut lies in interval_s, for a fit's confidence interval; None: the
+    interval's ends are bounds."""
 
     def __post_init__(self) -> None:
         t = self.t_nut_s
@@ -82,6 +88,8 @@ class Measurement:
                     f"interval {lo:g}..{hi:g} s must be positive, finite and contain T_nut = {t:g} s")
         if self.spin_rps is not None and not self.spin_rps > 0.0:
             raise CalibrationError(f"spin rate = {self.spin_rps:g} rps must be > 0")
+        if self.confidence is not None and not (self.interval_s is not None and 0.0 < self.confidence < 1.0):
+            raise CalibrationError(f"confidence = {self.confidence:g} needs an interval and must lie between 0 and 1")
 
     @classmethod
     def from_interval(cls, lo_s: float, hi_s: float, spin_rps: float | None = None) -> "Measurement":
@@ -97,18 +105,37 @@ class Measurement:
             return self.t_nut_s - self.sigma_s, self.t_nut_s + self.sigma_s
         return None
 
+    @property
+    def bounds_meaning(self) -> str:
+        """What bounds_s is: ``1 sigma``, ``95 % confidence``, or '' (bounds as given, or none)."""
+        if self.sigma_s is not None:
+            return "1 sigma"
+        return f"{100 * self.confidence:g} % confidence" if self.confidence is not None else ""
 
-def measurement_from_recording(path: str) -> Measurement:
-    """The T_nut fit of a recorded ground test (rig_analysis.replay) as a Measurement at the
-    recorded spin rate (the configuration's if the recording has none)."""
+
+def measurement_from_recording(path: str, ground: RigConfig | None = None) -> Measurement:
+    """The converged T_nut fit of a recorded ground test (rig_analysis.replay) as a Measurement at
+    the recorded spin rate, with the fit's confidence interval (95 %) and its confidence; given
+    ``ground``, the recording must be its physical system."""
     from rig_analysis.replay import analyze_recording
 
     analysis = analyze_recording(path)
-    if analysis.fit is None:
+    if analysis.config is None:
+        raise CalibrationError(f"{path} records no rig configuration (/rig/config): its system and spin rate "
+                               "are unknown")
+    if ground is not None:
+        difference = system_difference(analysis.config, ground)
+        if difference:
+            raise CalibrationError(f"{path} was recorded on another system than {ground.name!r}: {difference}")
+    fit = analysis.fit
+    if fit is None:
         raise CalibrationError(f"{path} holds no T_nut fit to calibrate to")
-    lo, hi = analysis.fit.interval_s
-    spin = analysis.config.run.spin_rps if analysis.config is not None else None
-    return Measurement(analysis.fit.t_nut_s, interval_s=(lo, hi), spin_rps=spin)
+    if fit.verdict != "converged":
+        raise CalibrationError(f"the T_nut fit of {path} is {fit.verdict} ({fit.message}): "
+                               "calibrate only to a converged fit")
+    lo, hi = fit.interval_s
+    return Measurement(fit.t_nut_s, interval_s=(lo, hi), spin_rps=analysis.config.run.spin_rps,
+                       confidence=fit.confidence)
 
 
 def parse_tnut(text: str, sigma_s: float | None = None, spin_rps: float | None = None) -> Measurement:
@@ -217,59 +244,69 @@ class CstarSearch:
         self.cstar_range = cstar_range
         self.progress = progress
         self.on_run = on_run
-        self.runs: list[RunRecord] = []
-        self._log_t: dict[float, float] = {}
-        """ln T_nut by ln C* of every run made."""
-        self._t_by_cstar: dict[float, float] = {}
+        self._runs: dict[float, RunRecord] = {}
+        """Every run made, by ln C*."""
 
-    def t_nut_s(self, cstar: float) -> float:
-        """Simulated T_nut [s] at C* = cstar (each C* simulated once)."""
-        if cstar not in self._t_by_cstar:
-            self._eval(math.log(cstar), "search")
-        return self._t_by_cstar[cstar]
+    @property
+    def runs(self) -> list[RunRecord]:
+        """Every run made, in order."""
+        return list(self._runs.values())
 
-    def solve(self, t_target_s: float, role: str = "search") -> float:
-        """C* whose simulated T_nut is t_target_s (within TNUT_RTOL)."""
+    def solve(self, t_target_s: float, role: str = "search") -> RunRecord:
+        """The run whose simulated T_nut is t_target_s within TNUT_RTOL; new runs get ``role``."""
         target = math.log(t_target_s)
         lo, hi = (math.log(c) for c in self.cstar_range)
 
         def residual(x: float) -> float:
-            r = self._eval(x, role) - target
+            r = self._log_t(x, role) - target
             if abs(r) <= TNUT_RTOL:
                 raise _Converged(x)
             return r
 
-        if not self._log_t:
-            self._eval(min(max(math.log(self.config.friction.cstar_s), lo), hi), role)
+        if not self._runs:
+            self._log_t(min(max(math.log(self.config.friction.cstar_s), lo), hi), role)
         try:
             for _ in range(MAX_SEARCH_RUNS):
-                points = sorted(self._log_t.items())
+                points = sorted((x, math.log(run.t_nut_s)) for x, run in self._runs.items())
                 self._check_monotone(points)
                 residual(min(points, key=lambda p: abs(p[1] - target))[0])
                 too_slow = [x for x, y in points if y > target]
                 too_fast = [x for x, y in points if y < target]
                 if too_slow and too_fast:
-                    root = brentq(residual, max(too_slow), min(too_fast), xtol=TNUT_RTOL, maxiter=MAX_SEARCH_RUNS)
-                    return math.exp(root)
+                    self._bracketed(residual, max(too_slow), min(too_fast), t_target_s)
                 x_next = min(max(self._secant(points, target), lo), hi)
-                if x_next in self._log_t:
-                    raise self._unreachable(t_target_s)
+                if x_next in self._runs:
+                    raise self._unreachable(t_target_s, role)
                 residual(x_next)
         except _Converged as done:
-            return math.exp(done.log_cstar)
+            return self._runs[done.log_cstar]
         raise CalibrationError(f"no C* found for T_nut = {t_target_s:g} s after {MAX_SEARCH_RUNS} runs")
 
-    def _eval(self, log_cstar: float, role: str) -> float:
-        """ln T_nut at ln C* (simulated once per value)."""
-        if log_cstar not in self._log_t:
-            cstar = math.exp(log_cstar)
-            run = simulate_run(with_cstar(self.config, cstar), role, self.progress)
-            self.runs.append(run)
-            self._log_t[log_cstar] = math.log(run.t_nut_s)
-            self._t_by_cstar[cstar] = run.t_nut_s
+    def _bracketed(self, residual: Callable[[float], float], a: float, b: float, t_target_s: float) -> NoReturn:
+        """brentq between ln C* = a and b; ends by _Converged or fails (brentq returns only runs
+        outside TNUT_RTOL, residual having raised on the others)."""
+        try:
+            x = brentq(residual, a, b, xtol=BRENTQ_XTOL, maxiter=MAX_SEARCH_RUNS)
+        except RuntimeError:  # maxiter reached
+            raise CalibrationError(
+                f"no C* between {math.exp(a):.6g} and {math.exp(b):.6g} gives T_nut = {t_target_s:g} s within "
+                f"{100 * TNUT_RTOL:g} % after {MAX_SEARCH_RUNS} brentq iterations") from None
+        raise CalibrationError(
+            f"T_nut jumps across {t_target_s:g} s near C* = {math.exp(x):.6g} on {self.config.name!r}: "
+            f"no C* gives it within {100 * TNUT_RTOL:g} %")
+
+    def _log_t(self, log_cstar: float, role: str) -> float:
+        """ln T_nut at ln C* (simulated once per value); refuses a decaying nutation."""
+        if log_cstar not in self._runs:
+            run = simulate_run(with_cstar(self.config, math.exp(log_cstar)), role, self.progress)
             if self.on_run is not None:
                 self.on_run(run)
-        return self._log_t[log_cstar]
+            if not (math.isfinite(run.t_nut_s) and run.t_nut_s > 0.0):
+                raise CalibrationError(
+                    f"the nutation decays at C* = {run.cstar:.4g} on {self.config.name!r} (T_nut = "
+                    f"{run.t_nut_s:.4g} s): this rig is stable (oblate spinner); nothing to calibrate")
+            self._runs[log_cstar] = run
+        return math.log(self._runs[log_cstar].t_nut_s)
 
     @staticmethod
     def _secant(points: list[tuple[float, float]], target: float) -> float:
@@ -280,16 +317,16 @@ class CstarSearch:
         return x1 + (target - y1) / slope
 
     def _check_monotone(self, points: list[tuple[float, float]]) -> None:
-        for (x1, y1), (x2, y2) in zip(points, points[1:]):
+        for (x1, y1), (x2, y2) in itertools.pairwise(points):
             if y2 >= y1:
                 raise CalibrationError(
                     f"T_nut does not fall as C* grows on {self.config.name!r}: {math.exp(y1):.4g} s at "
                     f"C* = {math.exp(x1):.4g}, {math.exp(y2):.4g} s at C* = {math.exp(x2):.4g}; "
                     "calibrate within a C* range where it does (--cstar-range)")
 
-    def _unreachable(self, t_target_s: float) -> CalibrationError:
+    def _unreachable(self, t_target_s: float, role: str) -> CalibrationError:
         lo, hi = self.cstar_range
-        t_hi_cstar, t_lo_cstar = (math.exp(self._eval(math.log(c), "search")) for c in (hi, lo))
+        t_hi_cstar, t_lo_cstar = (math.exp(self._log_t(math.log(c), role)) for c in (hi, lo))
         return CalibrationError(
             f"no C* in {lo:g}..{hi:g} gives T_nut = {t_target_s:.4g} s on {self.config.name!r}: reachable are "
             f"{t_hi_cstar:.4g} s (C* = {hi:g}) to {t_lo_cstar:.4g} s (C* = {lo:g}); T_nut falls as C* grows. "
@@ -321,13 +358,13 @@ def calibrate_point(config: RigConfig, measurement: Measurement, cstar_range: tu
         raise CalibrationError(f"measurement at {measurement.spin_rps:g} rps, configuration at {spin:g} rps")
     measurement = dataclasses.replace(measurement, spin_rps=spin)
     search = CstarSearch(config, cstar_range, progress, on_run)
-    cstar = search.solve(measurement.t_nut_s)
+    best = search.solve(measurement.t_nut_s)
     cstar_interval = t_interval = None
     if measurement.bounds_s is not None:
         t_lo, t_hi = measurement.bounds_s
-        cstar_interval = (search.solve(t_hi, "interval"), search.solve(t_lo, "interval"))
-        t_interval = (search.t_nut_s(cstar_interval[1]), search.t_nut_s(cstar_interval[0]))
-    point = PointCalibration(measurement, spin, cstar, search.t_nut_s(cstar), cstar_interval, t_interval)
+        slow, fast = search.solve(t_hi, "interval"), search.solve(t_lo, "interval")
+        cstar_interval, t_interval = (slow.cstar, fast.cstar), (fast.t_nut_s, slow.t_nut_s)
+    point = PointCalibration(measurement, spin, best.cstar, best.t_nut_s, cstar_interval, t_interval)
     return point, search.runs
 
 
@@ -336,8 +373,8 @@ class Calibration:
     """Calibrated friction of a ground configuration, from one or more measurements.
 
     The first measurement is the reference: its spin rate and C* are in ``config``. With several
-    spin rates, C* proportional to spin^-k is fitted through the reference point (least squares in
-    ln C* against ln spin); with one, k = 1/2 (Eq. 25).
+    spin rates (each once), C* proportional to spin^-k is fitted through the reference point
+    (least squares in ln C* against ln spin); with one, k = 1/2 (Eq. 25).
     """
 
     config: RigConfig
@@ -345,37 +382,43 @@ class Calibration:
     runs: tuple[RunRecord, ...]
     cstar_range: tuple[float, float] = CSTAR_RANGE
 
+    def __post_init__(self) -> None:
+        if not self.points:
+            raise CalibrationError("a calibration needs at least one point")
+        require_distinct_spins([p.spin_rps for p in self.points])
+
     @property
     def reference(self) -> PointCalibration:
         return self.points[0]
 
     @property
     def fits_spin_exponent(self) -> bool:
-        return len({p.spin_rps for p in self.points}) > 1
+        return len(self.points) > 1
 
     @property
     def spin_exponent(self) -> float:
         """k in C* proportional to spin^-k: fitted, or Eq. (25)'s 1/2."""
+        return self._exponent([p.cstar for p in self.points])
+
+    def _exponent(self, cstars: Sequence[float]) -> float:
+        """k fitted to the points' spin rates and ``cstars``, or Eq. (25)'s."""
         if not self.fits_spin_exponent:
             return EQ25_EXPONENT
-        return _fit_exponent([p.spin_rps for p in self.points], [p.cstar for p in self.points])
+        return _fit_exponent([p.spin_rps for p in self.points], cstars)
 
     @property
     def spin_exponent_interval(self) -> tuple[float, float] | None:
         """Range of the fitted k over every combination of the points' C* interval ends."""
         if not self.fits_spin_exponent:
             return None
-        spins = [p.spin_rps for p in self.points]
-        return _corner_range(self.points, lambda cstars: _fit_exponent(spins, cstars))
+        return _corner_range(self.points, self._exponent)
 
     def cstar_at(self, spin_rps: float) -> tuple[float, tuple[float, float] | None]:
         """C* and its interval at another spin rate (Eq. 25, or the fitted power law)."""
-        spins = [p.spin_rps for p in self.points]
+        spin0 = self.reference.spin_rps
 
         def scaled(cstars: Sequence[float]) -> float:
-            if not self.fits_spin_exponent:
-                return scale_cstar_to_spin(cstars[0], spins[0], spin_rps)
-            return cstars[0] * (spins[0] / spin_rps) ** _fit_exponent(spins, cstars)
+            return scale_cstar_to_spin(cstars[0], spin0, spin_rps, self._exponent(cstars))
 
         return scaled([p.cstar for p in self.points]), _corner_range(self.points, scaled)
 
@@ -411,8 +454,9 @@ class Calibration:
         points = tuple(
             PointCalibration(
                 Measurement(p["measured_t_nut_s"], p["measured_sigma_s"], _pair(p["measured_interval_s"]),
-                            p["spin_rps"]),
-                p["spin_rps"], p["cstar"], p["t_nut_s"], _pair(p["cstar_interval"]), _pair(p["t_nut_interval_s"]))
+                            p["spin_rps"], p.get("measured_confidence")),
+                float(p["spin_rps"]), float(p["cstar"]), float(p["t_nut_s"]), _pair(p["cstar_interval"]),
+                _pair(p["t_nut_interval_s"]))
             for p in data["points"])
         runs = tuple(RunRecord(**r) for r in data["runs"])
         return cls(RigConfig.from_dict(data["config"]), points, runs, _pair(data["cstar_range"]))
@@ -431,15 +475,13 @@ def calibrate(config: RigConfig, measurements: Sequence[Measurement], cstar_rang
     if not measurements:
         raise CalibrationError("no measurement given")
     spins = [m.spin_rps or config.run.spin_rps for m in measurements]
-    if len(measurements) > 1 and len(set(spins)) == 1:
-        raise CalibrationError(
-            f"{len(measurements)} measurements at the same spin rate {spins[0]:g} rps: give one measurement "
-            "(with its interval), or measurements at two or more spin rates")
+    require_distinct_spins(spins)
     cstar0 = config.friction.cstar_s
     configs = [with_cstar(config.replace({"run.spin_rps": w}), scale_cstar_to_spin(cstar0, config.run.spin_rps, w))
                for w in spins]
     if len(measurements) == 1 or jobs <= 1:
-        results = [calibrate_point(c, m, cstar_range, progress, on_run) for c, m in zip(configs, measurements)]
+        results = [calibrate_point(c, m, cstar_range, progress, on_run)
+                   for c, m in zip(configs, measurements, strict=True)]
     else:
         with ProcessPoolExecutor(max_workers=min(jobs, len(measurements))) as pool:
             results = list(pool.map(calibrate_point, configs, measurements, itertools.repeat(cstar_range)))
@@ -451,26 +493,43 @@ def calibrate(config: RigConfig, measurements: Sequence[Measurement], cstar_rang
     return Calibration(with_cstar(configs[0], points[0].cstar), points, runs, cstar_range)
 
 
-def require_same_system(config: RigConfig, calibration: Calibration) -> None:
-    """Raise unless ``config`` is the calibrated physical system (see SAME_SYSTEM_IGNORED)."""
-    mine, theirs = config.flat(), calibration.config.flat()
-    differ = sorted(k for k in mine.keys() | theirs.keys()
-                    if not k.startswith(SAME_SYSTEM_IGNORED) and mine.get(k) != theirs.get(k))
-    if differ:
-        key = differ[0]
+def require_distinct_spins(spins: Sequence[float]) -> None:
+    """Raise if a spin rate repeats (one measurement per spin rate, with its interval)."""
+    repeated = sorted({w for w in spins if spins.count(w) > 1})
+    if repeated:
         raise CalibrationError(
-            f"{config.name!r} is not the calibrated system {calibration.config.name!r}: {key} = {mine.get(key)} "
-            f"against {theirs.get(key)}; omit GROUND_PRESET_OR_TOML to use the calibration's, or give --cstar")
+            f"more than one measurement at {', '.join(f'{w:g}' for w in repeated)} rps: give one measurement per "
+            "spin rate (with its interval); two or more spin rates fit C* ~ spin^-k")
+
+
+def system_difference(config: RigConfig, other: RigConfig) -> str:
+    """How two configurations differ as physical systems (CALIBRATED_KEYS aside); '' if not."""
+    differ = physical_differences(config, other, ignore=CALIBRATED_KEYS)
+    if not differ:
+        return ""
+    key = differ[0]
+    return (f"{', '.join(differ)} differ ({key} = {config.flat().get(key)} against "
+            f"{other.flat().get(key)})")
+
+
+def require_same_system(config: RigConfig, calibration: Calibration) -> None:
+    """Raise unless ``config`` is the calibrated physical system (CALIBRATED_KEYS aside)."""
+    difference = system_difference(config, calibration.config)
+    if difference:
+        raise CalibrationError(
+            f"{config.name!r} is not the calibrated system {calibration.config.name!r}: {difference}; "
+            "omit GROUND_PRESET_OR_TOML to use the calibration's, or give --cstar")
 
 
 def load_calibration(path: str | Path) -> Calibration:
     """Read a calibration file written by ``spinrig calibrate --out``."""
     try:
-        data = json.loads(Path(path).read_text())
-        return Calibration.from_dict(data)
-    except FileNotFoundError as exc:
-        raise CalibrationError(f"calibration file {path} does not exist") from exc
-    except (json.JSONDecodeError, KeyError, TypeError, AttributeError) as exc:
+        return Calibration.from_dict(json.loads(Path(path).read_text()))
+    except OSError as exc:
+        raise CalibrationError(f"cannot read the calibration file {path}: {exc.strerror}") from exc
+    except SpinrigError as exc:
+        raise CalibrationError(f"{path}: {exc}") from exc
+    except (ValueError, KeyError, TypeError, AttributeError, IndexError) as exc:
         raise CalibrationError(f"{path} is not a spinrig calibration file ({exc!r})") from exc
 
 
@@ -500,7 +559,7 @@ class Extrapolation:
         """The ratio at the interval ends, like ends paired (low T_nut with low T_nut)."""
         if self.t_nut_interval_s is None or self.ground_t_nut_interval_s is None:
             return None
-        return tuple(sorted(t / g for t, g in zip(self.t_nut_interval_s, self.ground_t_nut_interval_s)))
+        return tuple(sorted(t / g for t, g in zip(self.t_nut_interval_s, self.ground_t_nut_interval_s, strict=True)))
 
     def to_dict(self) -> dict[str, Any]:
         run = self.target.run
@@ -565,7 +624,7 @@ def _run_all(cases: list[tuple[RigConfig, str]], jobs: int) -> list[RunRecord]:
     if jobs <= 1 or len(cases) == 1:
         return [simulate_run(c, role) for c, role in cases]
     with ProcessPoolExecutor(max_workers=min(jobs, len(cases))) as pool:
-        return list(pool.map(simulate_run, *zip(*cases)))
+        return list(pool.map(simulate_run, *zip(*cases, strict=True)))
 
 
 def format_interval(value: float, interval: Sequence[float] | None, fmt: str) -> str:
@@ -579,7 +638,7 @@ def _fit_exponent(spins: Sequence[float], cstars: Sequence[float]) -> float:
     """k of C* = C*_0 (spin/spin_0)^-k, least squares in logs through the first point."""
     dx = [math.log(w / spins[0]) for w in spins[1:]]
     dy = [math.log(c / cstars[0]) for c in cstars[1:]]
-    return -sum(x * y for x, y in zip(dx, dy)) / sum(x * x for x in dx)
+    return -sum(x * y for x, y in zip(dx, dy, strict=True)) / sum(x * x for x in dx)
 
 
 def _corner_range(points: Sequence[PointCalibration], func: Callable[[Sequence[float]], float],
@@ -595,7 +654,8 @@ def _corner_range(points: Sequence[PointCalibration], func: Callable[[Sequence[f
 def _point_dict(p: PointCalibration) -> dict[str, Any]:
     m = p.measurement
     return {"spin_rps": p.spin_rps, "measured_t_nut_s": m.t_nut_s, "measured_sigma_s": m.sigma_s,
-            "measured_interval_s": m.interval_s, "measured_bounds_s": m.bounds_s, "cstar": p.cstar,
+            "measured_interval_s": m.interval_s, "measured_confidence": m.confidence,
+            "measured_bounds_s": m.bounds_s, "measured_bounds_meaning": m.bounds_meaning, "cstar": p.cstar,
             "cstar_interval": p.cstar_interval, "t_nut_s": p.t_nut_s, "t_nut_interval_s": p.t_nut_interval_s}
 
 

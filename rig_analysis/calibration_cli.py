@@ -6,11 +6,11 @@ import argparse
 import json
 import os
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Sequence
+from typing import TYPE_CHECKING, Any
 
 from rig_sim.config import RigConfig
 
-from rig_analysis.cli_common import load_with_overrides, print_json
+from rig_analysis.cli_common import positive_int, print_json
 from rig_analysis.progress import ProgressLine, note
 
 if TYPE_CHECKING:
@@ -59,7 +59,7 @@ def register(add) -> None:
     values = p.add_mutually_exclusive_group(required=True)
     values.add_argument("--values", metavar="V1,V2,...", help="values; vectors in brackets: [0,-0.11,0.145],[...]")
     values.add_argument("--range", metavar="START:STOP:COUNT", help="COUNT evenly spaced values")
-    p.add_argument("--log", action="store_true", help="geometric spacing for --range; log x axis in the plot")
+    p.add_argument("--log", action="store_true", help="with --range: geometric spacing and a log x axis")
     p.add_argument("--out-dir", default="out/sweep", metavar="DIR", help="CSV and PNG go here (default %(default)s)")
     _jobs(p, "parallel processes")
     _common(p)
@@ -72,14 +72,8 @@ def register(add) -> None:
 
 
 def _jobs(p: argparse.ArgumentParser, text: str) -> None:
-    p.add_argument("--jobs", type=_positive_int, default=DEFAULT_JOBS, metavar="N",
+    p.add_argument("--jobs", type=positive_int, default=DEFAULT_JOBS, metavar="N",
                    help=f"{text} (default %(default)s)")
-
-
-def _positive_int(text: str) -> int:
-    if not text.isdigit() or int(text) < 1:
-        raise argparse.ArgumentTypeError(f"{text!r} must be a whole number >= 1")
-    return int(text)
 
 
 def _common(p: argparse.ArgumentParser) -> None:
@@ -89,14 +83,6 @@ def _common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--json", action="store_true", help="print one JSON object")
 
 
-def load_case(source: str, assignments: Sequence[str], duration_s: float | None) -> RigConfig:
-    """Preset or TOML, ``--set`` (keys and aliases), then ``--duration``, as ``spinrig simulate``."""
-    from rig_analysis.sweep import apply_settings, parse_settings
-
-    config = apply_settings(load_with_overrides(source), parse_settings(assignments))
-    return config.replace({"run.duration_s": duration_s}) if duration_s is not None else config
-
-
 # ---- calibrate -----------------------------------------------------------------------------
 
 
@@ -104,12 +90,13 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
     from rig_analysis.calibration import (
         CalibrationError, calibrate, measurement_from_recording, parse_cstar_range, parse_measurement, parse_tnut,
     )
+    from rig_analysis.sweep import load_case
 
     config = load_case(args.config, args.set, args.duration)
     if args.tnut_sigma is not None and args.tnut is None:
         raise CalibrationError("--tnut-sigma goes with --tnut (--measurement takes SPIN_RPS:TNUT:SIGMA)")
     if args.recording:
-        measurements = [measurement_from_recording(args.recording)]
+        measurements = [measurement_from_recording(args.recording, config)]
     elif args.tnut is not None:
         measurements = [parse_tnut(args.tnut, args.tnut_sigma)]
     else:
@@ -148,8 +135,9 @@ def format_calibration(calibration: Calibration, out: str | None) -> str:
              f"N_a = {f.n_a:g}, N_s = {f.n_s:g}, C*_a/C*_s = {ratio:g})"]
     for p in calibration.points:
         m = p.measurement
+        meaning = f" ({m.bounds_meaning})" if m.bounds_meaning else ""
         lines += [
-            f"measured        T_nut = {format_interval(m.t_nut_s, m.bounds_s, '.1f')} s at {p.spin_rps:g} rps",
+            f"measured        T_nut = {format_interval(m.t_nut_s, m.bounds_s, '.1f')} s at {p.spin_rps:g} rps{meaning}",
             f"C*              {format_interval(p.cstar, p.cstar_interval, '.4e')}",
             f"simulated       T_nut = {format_interval(p.t_nut_s, p.t_nut_interval_s, '.1f')} s",
         ]
@@ -172,6 +160,7 @@ def cmd_extrapolate(args: argparse.Namespace) -> int:
     from rig_analysis.calibration import (
         CalibrationError, extrapolate, load_calibration, require_same_system, with_cstar,
     )
+    from rig_analysis.sweep import load_case
 
     if args.from_calibration:
         if args.set or args.duration is not None:
@@ -215,8 +204,10 @@ def format_extrapolation(result: Extrapolation, label: str) -> str:
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:
-    from rig_analysis.sweep import parse_range, parse_values, run_sweep, write_outputs
+    from rig_analysis.sweep import SweepError, load_case, parse_range, parse_values, run_sweep, write_outputs
 
+    if args.log and args.values is not None:
+        raise SweepError("--log goes with --range (geometric spacing); --values are used as listed")
     config = load_case(args.config, args.set, args.duration)
     values = parse_values(args.values) if args.values is not None else parse_range(args.range, args.log)
     note(f"sweep {config.name}: {args.key} over {len(values)} values on {args.jobs} processes")
@@ -231,7 +222,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         print_json({**result.to_dict(), "csv": str(csv_path), "png": str(png_path)})
         return 0
     print(f"| {args.key} | T_nut [s] | half-data T_nut [s] | exponential |\n|---|---|---|---|")
-    for value, s in zip(result.values, result.summaries):
+    for value, s in zip(result.values, result.summaries, strict=True):
         first, second = s["t_nut_half_s"]
         print(f"| {value} | {s['t_nut_s']:.1f} | {first:.1f} / {second:.1f} | {'yes' if s['exponential'] else 'no'} |")
     print(f"written {csv_path}, {png_path}")

@@ -18,7 +18,7 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from rig_sim.config import RigConfig
-from rig_sim.presets import PAPER_TNUT_S, PRESETS
+from rig_sim.presets import PAPER_TABLE2, PAPER_TNUT_S, PRESETS
 from rig_sim.simulation import SimulationResult, simulate
 from rig_sim.study import summarize
 
@@ -60,13 +60,6 @@ EXPERIMENTS = (
 )
 SPIN_PAIR = ("water, 2 rps", "water, 3 rps")
 """The two experiments at different spin rates that fit C*'s spin exponent."""
-
-TABLE2 = (
-    # label, case, its nominal, paper numerical ratio, paper experimental ratio
-    ("Tanks, 45 mm inside", "tanks_inside", "nominal", 0.82, 0.70),
-    ("Smaller tanks (R = 9.75 -> 7.25 cm)", "small_tanks", "nominal", 3.46, 5.20),
-    ("Faster spin (2 -> 3 rps), water", "water_3rps", "water", 0.92, 0.90),
-)
 CURVE_PRESETS = {"ground": "nominal", "space": "space"}
 """The calibration curve's cases."""
 CASES = ("nominal", "space", "tanks_inside", "small_tanks", "space_small_tanks", "water", "water_3rps")
@@ -100,31 +93,37 @@ class ReportData:
 
 
 def collect(jobs: int, duration_s: float | None = None, note: Callable[[str], None] | None = None) -> ReportData:
-    """Run every simulation of the report, ``jobs`` processes at a time (``duration_s`` caps each run)."""
+    """Run every simulation of the report, ``jobs`` processes at a time (``duration_s`` > 0 caps each
+    run; the configuration refuses others). On a failure the queued runs are cancelled."""
 
-    def prepared(config: RigConfig) -> RigConfig:
-        return config.replace({"run.duration_s": duration_s}) if duration_s else config
+    def prepared(name: str) -> RigConfig:
+        config = PRESETS[name]
+        return config.replace({"run.duration_s": duration_s}) if duration_s is not None else config
 
     say = note or (lambda _msg: None)
+    nominal = prepared("nominal")  # checks duration_s before anything runs
     with ProcessPoolExecutor(max_workers=jobs) as pool:
-        chains = {e.label: pool.submit(experiment_chain, prepared(PRESETS[e.preset]), e.measurement)
-                  for e in EXPERIMENTS}
-        cases = {n: pool.submit(summarize, prepared(PRESETS[n])) for n in CASES}
-        curve = {env: [pool.submit(summarize, with_cstar(prepared(PRESETS[preset]), c)) for c in CSTAR_CURVE]
-                 for env, preset in CURVE_PRESETS.items()}
-        say(f"report: {len(chains)} calibrations and {len(cases) + 2 * len(CSTAR_CURVE)} simulations "
-            f"on {jobs} processes; Figs. 6 and 7 simulated meanwhile in this process")
-        ground, space = simulate(prepared(PRESETS["nominal"])), simulate(prepared(PRESETS["space"]))
-        results = []
-        for e in EXPERIMENTS:
-            calibration, extrapolation = chains[e.label].result()
-            say(f"calibrated {e.label}: C* = {calibration.reference.cstar:.4g}, "
-                f"orbit T_nut = {extrapolation.t_nut_s:.1f} s")
-            results.append((e, calibration, extrapolation))
-        return ReportData(
-            ground, space, {n: f.result() for n, f in cases.items()},
-            {env: [f.result()["t_nut_s"] for f in futures] for env, futures in curve.items()},
-            results, duration_s)
+        try:
+            chains = {e.label: pool.submit(experiment_chain, prepared(e.preset), e.measurement) for e in EXPERIMENTS}
+            cases = {n: pool.submit(summarize, prepared(n)) for n in CASES}
+            curve = {env: [pool.submit(summarize, with_cstar(prepared(preset), c)) for c in CSTAR_CURVE]
+                     for env, preset in CURVE_PRESETS.items()}
+            say(f"report: {len(chains)} calibrations and {len(cases) + 2 * len(CSTAR_CURVE)} simulations "
+                f"on {jobs} processes; Figs. 6 and 7 simulated meanwhile in this process")
+            ground, space = simulate(nominal), simulate(prepared("space"))
+            results = []
+            for e in EXPERIMENTS:
+                calibration, extrapolation = chains[e.label].result()
+                say(f"calibrated {e.label}: C* = {calibration.reference.cstar:.4g}, "
+                    f"orbit T_nut = {extrapolation.t_nut_s:.1f} s")
+                results.append((e, calibration, extrapolation))
+            return ReportData(
+                ground, space, {n: f.result() for n, f in cases.items()},
+                {env: [f.result()["t_nut_s"] for f in futures] for env, futures in curve.items()},
+                results, duration_s)
+        except BaseException:
+            pool.shutdown(cancel_futures=True)
+            raise
 
 
 # ---- figures -------------------------------------------------------------------------------
@@ -164,7 +163,7 @@ def plot_liquids(result: SimulationResult, path: Path, title: str) -> None:
     for column, label in enumerate(labels):
         for number in range(result.liquid_euler_rad.shape[1]):
             angle = np.degrees(np.unwrap(result.liquid_euler_rad[:, number, column]))
-            for ax, keep in zip(axes[column], (slice(None), zoom)):
+            for ax, keep in zip(axes[column], (slice(None), zoom), strict=True):
                 ax.plot(t[keep], angle[keep], lw=0.4 if keep is not zoom else 0.8, label=f"liquid {number + 2}")
         axes[column, 0].set_ylabel(f"{label} [deg]", fontsize=8)
     for ax in axes.flat:
@@ -180,7 +179,7 @@ def plot_liquids(result: SimulationResult, path: Path, title: str) -> None:
 def table2_rows(cases: dict[str, dict[str, Any]]) -> list[tuple[str, float, float, float]]:
     """(case, spinrig ratio, paper numerical, paper experimental) of Table 2."""
     return [(label, cases[case]["t_nut_s"] / cases[nominal]["t_nut_s"], paper, experiment)
-            for label, case, nominal, paper, experiment in TABLE2]
+            for label, case, nominal, paper, experiment in PAPER_TABLE2]
 
 
 def plot_table2(cases: dict[str, dict[str, Any]], path: Path) -> None:
@@ -190,7 +189,7 @@ def plot_table2(cases: dict[str, dict[str, Any]], path: Path) -> None:
     fig = Figure(figsize=(7.0, 4.2))
     ax = fig.subplots()
     for offset, (column, label) in zip((-0.27, 0.0, 0.27), ((1, "spinrig"), (2, "paper, numerical"),
-                                                            (3, "paper, experimental"))):
+                                                            (3, "paper, experimental")), strict=True):
         bars = ax.bar(x + offset, [r[column] for r in rows], 0.27, label=label)
         ax.bar_label(bars, fmt="%.2f", fontsize=7)
     ax.set_xticks(x, [r[0] for r in rows], fontsize=8)
@@ -270,12 +269,13 @@ def write_report(data: ReportData, out_dir: Path) -> Path:
 def markdown(data: ReportData) -> str:
     """The report's Markdown text; figures referenced by file name (same directory)."""
     c = data.cases
+    run = data.ground.config.run
     lines = [
         "# spinrig report",
         "",
         "Generated by `spinrig report`. Each T_nut is a least-squares fit of θ_nut(t) ≈ C·exp(t/T_nut) "
-        "(Eq. 18) from 20 s until θ_nut passes 15°"
-        + (f" or {data.duration_s:g} s have been simulated" if data.duration_s else "")
+        f"(Eq. 18) from {run.fit_start_s:g} s until θ_nut passes {run.stop_nutation_deg:g}°"
+        + (f" or {data.duration_s:g} s have been simulated" if data.duration_s is not None else "")
         + ", as `spinrig simulate` reports it.",
         "",
         "## The nominal rig on the ground and in free space (Figs. 6, 7)",

@@ -2,7 +2,7 @@
 parallel processes (rig_sim.study.run_cases), written as CSV and a PNG plot.
 
 Aliases set several keys at once (``ALIASES``); they also work in ``--set`` of ``calibrate``,
-``extrapolate`` and ``sweep``.
+``extrapolate`` and ``sweep`` (``load_case``).
 """
 
 from __future__ import annotations
@@ -22,6 +22,7 @@ from matplotlib.figure import Figure
 from rig_sim.config import RigConfig, Tank, parse_assignment
 from rig_sim.errors import SpinrigError
 from rig_sim.liquid import scale_cstar_to_spin
+from rig_sim.presets import load_config
 from rig_sim.study import run_cases
 
 from rig_analysis.calibration import with_cstar
@@ -68,12 +69,18 @@ def _radius(config: RigConfig, radius_m: float) -> RigConfig:
 
 
 def _offset(config: RigConfig, distance_m: float) -> RigConfig:
-    """Every tank centre at distance_m from the spin axis, its direction and height kept."""
+    """Every tank centre at distance_m > 0 from the spin axis, its direction and height kept."""
+    if not distance_m > 0.0:
+        raise SweepError(f"tank.offset_m = {distance_m:g} m must be > 0 (a distance from the spin axis; "
+                         "to move the tanks across the axis, set tankN.center_m)")
 
     def moved(tank: Tank) -> dict[str, Any]:
         x, y, z = tank.center_m
-        scale = distance_m / math.hypot(x, y)
-        return {"center_m": (x * scale, y * scale, z)}
+        now = math.hypot(x, y)
+        if now == 0.0:
+            raise SweepError("tank.offset_m: a tank centred on the spin axis has no direction to move in; "
+                             "set tankN.center_m")
+        return {"center_m": (x * distance_m / now, y * distance_m / now, z)}
 
     return _every_tank(config, moved)
 
@@ -109,9 +116,13 @@ def apply_settings(config: RigConfig, settings: dict[str, Any]) -> RigConfig:
     return config
 
 
-def parse_settings(assignments: Sequence[str]) -> dict[str, Any]:
-    """``--set key=value`` arguments (aliases allowed) as {key: value}."""
-    return dict(parse_assignment(a) for a in assignments)
+def load_case(source: str, assignments: Sequence[str] = (), duration_s: float | None = None) -> RigConfig:
+    """Preset or TOML, ``--set key=value`` (configuration keys and the ALIASES, which
+    ``spinrig simulate`` does not take), and ``--duration``, which wins over a --set of it."""
+    settings = dict(parse_assignment(a) for a in assignments)
+    if duration_s is not None:
+        settings["run.duration_s"] = duration_s
+    return apply_settings(load_config(source), settings)
 
 
 def parse_values(text: str) -> list[Any]:
@@ -158,7 +169,7 @@ class SweepResult:
 
     def to_dict(self) -> dict[str, Any]:
         return {"name": self.base.name, "key": self.key, "values": self.values,
-                "points": [{"value": v, **s} for v, s in zip(self.values, self.summaries)]}
+                "points": [{"value": v, **s} for v, s in zip(self.values, self.summaries, strict=True)]}
 
 
 CSV_COLUMNS = ("t_nut_s", "c_deg", "t_nut_half_s", "t_nut_stderr_s", "exponential", "stop_reason", "simulated_s",
@@ -191,7 +202,7 @@ def write_csv(result: SweepResult, path: Path) -> None:
     with path.open("w", newline="") as stream:
         writer = csv.writer(stream)
         writer.writerow((result.key, *CSV_COLUMNS))
-        for value, summary in zip(result.values, result.summaries):
+        for value, summary in zip(result.values, result.summaries, strict=True):
             writer.writerow([_cell(value), *(_cell(summary[c]) for c in CSV_COLUMNS)])
 
 
@@ -203,7 +214,7 @@ def plot_sweep(result: SweepResult, path: Path) -> None:
     fig = Figure(figsize=(6.4, 4.2))
     ax = fig.subplots()
     ax.plot(x, t_nut, "-", color="tab:blue", lw=1)
-    for xi, ti, s in zip(x, t_nut, result.summaries):
+    for xi, ti, s in zip(x, t_nut, result.summaries, strict=True):
         ax.plot(xi, ti, "o", color="tab:blue", mfc="tab:blue" if s["exponential"] else "white")
     if result.log:
         ax.set_xscale("log")

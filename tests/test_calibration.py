@@ -1,9 +1,11 @@
 """Calibration of C* to a measured ground T_nut and extrapolation to orbit (Sec. IV.C, V, Eq. 25)."""
 
 import json
+import math
 import re
 import sys
 import types
+from pathlib import Path
 
 import pytest
 
@@ -18,6 +20,7 @@ from rig_sim.presets import PAPER_TNUT_S, PRESETS
 
 SHORT = {"run.duration_s": 600.0}
 """Synthetic round trips are self-consistent at any duration; 600 s keeps them quick."""
+NOMINAL_RECORDING = Path(__file__).resolve().parents[1] / "recordings" / "nominal.mcap"
 
 
 # ---- measurements and parsing --------------------------------------------------------------
@@ -53,12 +56,39 @@ def test_parsers():
             parse_measurement(bad)
 
 
-def test_measurement_from_recording_uses_the_replay_fit(monkeypatch):
-    fake = types.ModuleType("rig_analysis.replay")
-    fit = types.SimpleNamespace(t_nut_s=310.0, interval_s=(300.0, 321.0))
-    fake.analyze_recording = lambda path: types.SimpleNamespace(fit=fit, config=PRESETS["water_3rps"])
-    monkeypatch.setitem(sys.modules, "rig_analysis.replay", fake)
-    assert measurement_from_recording("x.mcap") == Measurement(310.0, interval_s=(300.0, 321.0), spin_rps=3.0)
+@pytest.fixture
+def fake_recording(monkeypatch):
+    """measurement_from_recording reads a replay fit of the given verdict on the water_3rps preset."""
+
+    def install(verdict="converged", message="T_nut known to +-1.7 % over 900 s"):
+        fit = types.SimpleNamespace(verdict=verdict, message=message, t_nut_s=310.0, interval_s=(300.0, 321.0),
+                                    confidence=0.95)
+        fake = types.ModuleType("rig_analysis.replay")
+        fake.analyze_recording = lambda path: types.SimpleNamespace(fit=fit, config=PRESETS["water_3rps"])
+        monkeypatch.setitem(sys.modules, "rig_analysis.replay", fake)
+
+    return install
+
+
+def test_measurement_from_recording_keeps_the_fits_confidence(fake_recording):
+    fake_recording()
+    measured = measurement_from_recording("x.mcap", PRESETS["water"])  # C* and spin rate aside, the same system
+    assert measured == Measurement(310.0, interval_s=(300.0, 321.0), spin_rps=3.0, confidence=0.95)
+    assert measured.bounds_meaning == "95 % confidence"
+
+
+def test_measurement_from_recording_refuses_an_unconverged_fit(fake_recording):
+    fake_recording("not_yet", "the fit spans 90 s, less than 0.5 T_nut = 155 s")
+    with pytest.raises(CalibrationError, match=r"is not_yet \(the fit spans 90 s.*\): calibrate only to a converged"):
+        measurement_from_recording("x.mcap")
+
+
+def test_recording_of_another_system_is_refused(capsys):
+    """The shipped nominal recording cannot calibrate the tanks-inside rig (refused before any run)."""
+    assert main(["calibrate", "tanks_inside", "--recording", str(NOMINAL_RECORDING)]) == 2
+    err = capsys.readouterr().err
+    assert "was recorded on another system than 'tanks_inside': tank2.center_m, tank3.center_m differ" in err
+    assert "run:" not in err
 
 
 def test_with_cstar_keeps_the_ratio():
@@ -87,11 +117,40 @@ def test_search_needs_few_runs_and_maps_the_interval(power_law):
     point, runs = cal.calibrate_point(PRESETS["nominal"], Measurement(300.0, sigma_s=15.0))
     exact = (1.7 / 300.0) ** (1 / 0.9)
     assert point.cstar == pytest.approx(exact, rel=2e-3)
+    assert abs(math.log(point.t_nut_s / 300.0)) <= cal.TNUT_RTOL
     lo, hi = point.cstar_interval
     assert lo == pytest.approx((1.7 / 315.0) ** (1 / 0.9), rel=2e-3)
     assert hi == pytest.approx((1.7 / 285.0) ** (1 / 0.9), rel=2e-3)
     assert point.t_nut_interval_s == pytest.approx((285.0, 315.0), rel=cal.TNUT_RTOL)
     assert len(runs) <= 6
+    roles = [r.role for r in runs]
+    assert roles == sorted(roles, key=("search", "interval").index) and "interval" in roles
+
+
+def test_interval_runs_are_labelled_interval(power_law):
+    """An unreachable interval end: the C* range ends simulated to say so count as interval runs."""
+    runs = []
+    with pytest.raises(CalibrationError, match="reachable are"):
+        cal.calibrate_point(PRESETS["nominal"], Measurement(300.0, interval_s=(290.0, 1e7)), on_run=runs.append)
+    ends = [r.role for r in runs if any(r.cstar == pytest.approx(c) for c in cal.CSTAR_RANGE)]
+    assert ends == ["interval", "interval"]
+
+
+@pytest.mark.parametrize("max_runs, message", [
+    (12, r"no C\* between .* gives T_nut = 300 s within 0.1 % after 12 brentq iterations"),
+    (40, r"T_nut jumps across 300 s near C\* = 0.005 on 'nominal'"),
+])
+def test_a_jump_in_t_nut_is_an_error(monkeypatch, max_runs, message):
+    """T_nut steps from 400 s to 200 s at C* = 5e-3: no run can land within TNUT_RTOL of 300 s."""
+
+    def step(config, role, progress=None):
+        c = config.friction.cstar_s
+        return cal.RunRecord(role, "ground", 2.0, c, 400.0 if c < 5e-3 else 200.0, True, 0.0, 0.0)
+
+    monkeypatch.setattr(cal, "simulate_run", step)
+    monkeypatch.setattr(cal, "MAX_SEARCH_RUNS", max_runs)
+    with pytest.raises(CalibrationError, match=message):
+        cal.calibrate_point(PRESETS["nominal"], Measurement(300.0))
 
 
 @pytest.mark.parametrize("t_nut", [1.0, 1e7])
@@ -227,18 +286,42 @@ def test_calibrate_file_feeds_extrapolate(tmp_path, capsys):
      r"no C\* in 0.003..0.02 gives T_nut = 10 s on 'nominal': reachable are"),
     (["calibrate", "nominal", "--tnut", "300..abc"], "must be seconds"),
     (["calibrate", "nominal", "--tnut", "280..300", "--tnut-sigma", "5"], "is an interval"),
-    (["calibrate", "nominal", "--measurement", "2:300", "--measurement", "2:290"], "at the same spin rate"),
+    (["calibrate", "nominal", "--measurement", "2:300", "--measurement", "2:290"], "more than one measurement at 2"),
+    (["calibrate", "nominal", "--measurement", "2:300", "--measurement", "3:290", "--measurement", "2:310"],
+     "more than one measurement at 2 rps: give one measurement per spin rate"),
+    (["calibrate", "nominal", "--tnut", "300", "--duration", "300", "--set", "main_body.inertia_kgm2=[3,3,5.5]"],
+     r"the nutation decays at C\* = 0.0055 on 'nominal' \(T_nut = -\d+.* s\): "
+     r"this rig is stable \(oblate spinner\); nothing to calibrate"),
+    (["calibrate", "nominal", "--tnut", "300", "--set", "tank.offset_m=-0.155"], "tank.offset_m = -0.155 m must be"),
     (["calibrate", "nominal", "--measurement", "2-300"], "must be SPIN_RPS:TNUT"),
     (["calibrate", "nominal", "--tnut", "300", "--cstar-range", "0.1:0.01"], "0 < lo < hi"),
     (["extrapolate", "nominal", "--cstar", "5e-3", "--to", "ground"], "the target equals the ground case"),
     (["extrapolate", "--cstar", "5e-3"], "needs the ground case"),
-    (["extrapolate", "--from-calibration", "/nonexistent/cal.json"], "does not exist"),
+    (["extrapolate", "--from-calibration", "/nonexistent/cal.json"], "cannot read the calibration file"),
 ])
 def test_impossible_requests_exit_2(capsys, argv, message):
     assert main(argv) == 2
     err = capsys.readouterr().err
     assert "Traceback" not in err
     assert re.search(message, err.strip().splitlines()[-1])  # one line after the progress notes
+
+
+@pytest.mark.parametrize("damage, message", [
+    (lambda d: d.update(points=[]), "a calibration needs at least one point"),
+    (lambda d: d.update(cstar_range=[1e-4]), "not a spinrig calibration file"),
+    (lambda d: d["points"][0].update(cstar="abc"), "not a spinrig calibration file"),
+    (lambda d: d["points"][0].update(measured_t_nut_s=-1.0), "must be a positive number"),
+    (lambda d: d["config"]["run"].update(spin_rps=-2.0), "spin_rps"),
+    (lambda d: d.update(points=d["points"] * 2), "more than one measurement at 2 rps"),
+])
+def test_damaged_calibration_file_exits_2(tmp_path, capsys, damage, message):
+    data = Calibration(with_cstar(PRESETS["nominal"], 5e-3), (_point(2.0, 5e-3),), ()).to_dict()
+    damage(data)
+    path = tmp_path / "cal.json"
+    path.write_text(json.dumps(data))
+    assert main(["extrapolate", "--from-calibration", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert "Traceback" not in err and str(path) in err and message in err
 
 
 def test_extrapolate_refuses_another_system(tmp_path, capsys):

@@ -66,7 +66,7 @@ def test_ratio_of_the_recordings_is_table2s():
 
 
 def test_calibration_from_the_nominal_recording_finds_the_papers_cstar():
-    measurement = measurement_from_recording(str(RECORDINGS / "nominal.mcap"))
+    measurement = measurement_from_recording(str(RECORDINGS / "nominal.mcap"), PRESETS["nominal"])
     point = calibrate(PRESETS["nominal"], [measurement]).reference
     lo, hi = point.cstar_interval
     assert lo <= 5.5e-3 <= hi

@@ -1,6 +1,7 @@
 """`spinrig sweep` (keys, aliases, values, ranges) and `spinrig report` (figures and Markdown)."""
 
 import csv
+import itertools
 import json
 
 import pytest
@@ -9,6 +10,7 @@ from rig_analysis.cli import main
 from rig_analysis.report import FIGURES
 from rig_analysis.sweep import ALIASES, SweepError, apply_settings, parse_range, parse_values
 from rig_sim.presets import PRESETS
+from rig_sim.study import summarize
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
@@ -28,6 +30,8 @@ def test_values_and_ranges():
     (lambda: parse_range("1:2:0"), "gives no values"),
     (lambda: parse_range("0:1:3", log=True), "needs START and STOP > 0"),
     (lambda: apply_settings(PRESETS["nominal"], {"tank.fill_ratio": "full"}), "must be a number"),
+    (lambda: apply_settings(PRESETS["nominal"], {"tank.offset_m": -0.155}), "must be > 0"),
+    (lambda: apply_settings(PRESETS["nominal"], {"tank.offset_m": 0.0}), "must be > 0"),
 ])
 def test_bad_sweep_input(call, message):
     with pytest.raises(SweepError, match=message):
@@ -37,7 +41,10 @@ def test_bad_sweep_input(call, message):
 def test_aliases_reproduce_the_paper_presets():
     nominal = PRESETS["nominal"]
     for alias, value, preset in (("tank.offset_m", 0.110, "tanks_inside"), ("tank.radius_m", 0.0725, "small_tanks")):
-        assert apply_settings(nominal, {alias: value}).tanks == pytest.approx(PRESETS[preset].tanks)
+        moved = apply_settings(nominal, {alias: value}).tanks
+        for mine, paper in zip(moved, PRESETS[preset].tanks, strict=True):
+            assert mine.center_m == pytest.approx(paper.center_m)
+            assert (mine.radius_m, mine.fill_height_m) == pytest.approx((paper.radius_m, paper.fill_height_m))
     water_3 = apply_settings(PRESETS["water"], {"run.spin_rps_eq25": 3.0})
     assert water_3.friction == PRESETS["water_3rps"].friction and water_3.run.spin_rps == 3.0
     half = apply_settings(nominal, {"tank.fill_ratio": 0.8, "friction.cstar": 2e-3, "friction.n": 0.5})
@@ -52,8 +59,11 @@ def test_aliases_reproduce_the_paper_presets():
     (["sweep", "nominal", "--key", "friction.cstar", "--range", "1e-3:1e-2"], "must be START:STOP:COUNT"),
     (["sweep", "nominal", "--key", "tank.fil_ratio", "--values", "1"], "did you mean 'tank.fill_ratio'"),
     (["sweep", "nominal", "--key", "tank2.center_m", "--values", "0.1"], "must be a list of 3 numbers"),
+    (["sweep", "nominal", "--key", "tank.offset_m", "--values", "0.1,-0.1"], "tank.offset_m = -0.1 m must be > 0"),
+    (["sweep", "nominal", "--key", "friction.cstar", "--values", "1e-3,1e-2", "--log"], "--log goes with --range"),
+    (["report", "--duration", "0"], "run.duration_s = 0 s must be > 0"),
 ])
-def test_impossible_sweeps_exit_2(capsys, argv, message):
+def test_impossible_requests_exit_2(capsys, argv, message):
     assert main(argv) == 2
     err = capsys.readouterr().err
     assert message in err and "Traceback" not in err
@@ -91,7 +101,13 @@ def test_report_writes_figures_and_markdown(tmp_path, capsys):
         assert (tmp_path / name).read_bytes()[:8] == PNG_MAGIC
     text = (tmp_path / "report.md").read_text()
     assert all(f"]({name})" in text for name in FIGURES.values())
-    assert "or 120 s have been simulated" in text
+    assert "from 20 s until θ_nut passes 15° or 120 s have been simulated" in text
+    short = PRESETS["nominal"].replace({"run.duration_s": 120.0})
+    assert out["t_nut_s"]["nominal"] == pytest.approx(summarize(short)["t_nut_s"], rel=1e-9)
+    curve = out["calibration_curve"]
+    for env in ("ground", "space"):  # T_nut falls as C* grows; slower growth in space (Sec. IV.C)
+        assert all(a > b for a, b in itertools.pairwise(curve[env]))
+    assert all(s > g for s, g in zip(curve["space"], curve["ground"], strict=True))
     assert len(out["table2"]) == 3 and len(out["experiments"]) == 5
     for e in out["experiments"]:
         lo, hi = e["orbit_t_nut_interval_s"]
