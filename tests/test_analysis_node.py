@@ -126,6 +126,7 @@ def test_double_sigint_still_finalizes(tmp_path, ros_env, source):
     """Ctrl-C twice: the second signal arrives during finalization and must not cut it short."""
     proc, files, _ = start_node(tmp_path, ros_env, "twice")
     play(source, ros_env, rate=30.0)
+    time.sleep(1.0)  # let the node take what DDS still holds for it
     proc.send_signal(signal.SIGINT)
     time.sleep(0.05)
     code, _, out = stop(proc)
