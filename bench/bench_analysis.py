@@ -32,7 +32,7 @@ from rig_sim.ros_env import ensure_localhost_dds  # noqa: E402
 
 REPLAY_S = 900.0
 NODE_SOURCE_S = 60.0
-RATES = (10.0, 20.0, 40.0, 80.0)
+RATES = (10.0, 20.0, 40.0, 80.0, 160.0)
 """Playback speed factors: x 100 attitude messages per second."""
 
 
