@@ -34,6 +34,8 @@ from rig_sim.errors import SpinrigError
 
 BATCH_S = 1.0
 """Log time covered by one batch of high-rate messages [s]."""
+LOSS_MARGIN = 0.005
+"""Missing frames beyond the sensor's dropout rate plus this fraction mean messages were lost."""
 
 
 class ReplayError(SpinrigError):
@@ -179,10 +181,6 @@ def analyze_recording(path: str | Path, rrd_path: str | Path | None = None) -> R
     if session.fit is None:
         warnings.append("too few nutation windows for a T_nut fit")
     return ReplayResult(path, session.fit, session.config, summary, recorded, warnings)
-
-
-LOSS_MARGIN = 0.005
-"""Missing frames beyond the sensor's dropout rate plus this fraction mean messages were lost."""
 
 
 def _lost_in_transport(session: AnalysisSession) -> bool:
