@@ -10,7 +10,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from rig_analysis.nutation import NutationSample
-from rig_sim.fit import HALF_AGREEMENT_TOL
+from rig_sim.fit import HALF_AGREEMENT_TOL, Line, fit_line
 
 CONFIDENCE = 0.95
 MIN_TRANSIENT_S = 10.0
@@ -30,7 +30,8 @@ MIN_SPAN_T_NUT = 0.5
 DEFAULT_TARGET_REL = 0.02
 """For ``converged`` the interval's half-width must be at most this fraction of T_nut."""
 HALF_Z = 3.0
-"""Halves disagree when their growth rates differ by more than this many standard errors ..."""
+"""Halves disagree when their growth rates differ by more than this many standard errors and by
+more than HALF_AGREEMENT_TOL (rig_sim.fit) of the rate."""
 
 
 @dataclass(frozen=True)
@@ -58,28 +59,6 @@ class TnutEstimate:
         return asdict(self)
 
 
-@dataclass(frozen=True)
-class _Line:
-    rate: float
-    """Growth rate b = 1/T_nut [1/s]."""
-    rate_sigma: float
-    intercept: float
-    chi2_red: float
-
-
-def _weighted_line(t: np.ndarray, y: np.ndarray, sigma: np.ndarray) -> _Line:
-    """y = a + b t by weighted least squares; b's sigma scaled up by sqrt(chi2_red) if > 1."""
-    w = 1.0 / sigma**2
-    t_mean = np.sum(w * t) / np.sum(w)
-    dt = t - t_mean
-    rate = float(np.sum(w * dt * y) / np.sum(w * dt**2))
-    intercept = float(np.sum(w * y) / np.sum(w) - rate * t_mean)
-    resid = y - (intercept + rate * t)
-    chi2_red = float(np.sum(w * resid**2) / max(len(t) - 2, 1))
-    rate_sigma = math.sqrt(1.0 / np.sum(w * dt**2)) * math.sqrt(max(1.0, chi2_red))
-    return _Line(rate, rate_sigma, intercept, chi2_red)
-
-
 def _settled_start(t: np.ndarray, y: np.ndarray, sigma: np.ndarray) -> float:
     """Earliest candidate start whose next EARLY_BLOCK_S (and the first third of it) agrees with the
     trend of the data after it."""
@@ -92,8 +71,8 @@ def _settled_start(t: np.ndarray, y: np.ndarray, sigma: np.ndarray) -> float:
             break
         if not early.any():  # a gap: judge the next candidate
             continue
-        line = _weighted_line(t[later], y[later], sigma[later])
-        pulls = (y[early] - (line.intercept + line.rate * t[early])) / (sigma[early] * math.sqrt(max(1.0, line.chi2_red)))
+        line = fit_line(t[later], y[later], sigma[later])
+        pulls = (y[early] - (line.intercept + line.slope * t[early])) / (sigma[early] * math.sqrt(max(1.0, line.chi2_red)))
         head = pulls[: max(1, len(pulls) // 3)]  # a decaying transient is largest right after the start
         if max(abs(p.mean()) * math.sqrt(len(p)) for p in (pulls, head)) < SETTLED_Z:
             return float(start)
@@ -117,13 +96,13 @@ def estimate_tnut(samples: Sequence[NutationSample], release_s: float | None = N
         return None
     from scipy import stats  # here, not at import: keeps `spinrig --help` fast
 
-    line = _weighted_line(t, y, sigma)
+    line = fit_line(t, y, sigma)
     quantile = float(stats.t.ppf(0.5 + confidence / 2.0, max(len(t) - 2, 1)))
     half = len(t) // 2
-    first, second = _weighted_line(t[:half], y[:half], sigma[:half]), _weighted_line(t[half:], y[half:], sigma[half:])
-    t_nut = 1.0 / line.rate if line.rate != 0.0 else math.inf
-    halves = (1.0 / first.rate if first.rate else math.inf, 1.0 / second.rate if second.rate else math.inf)
-    lo_rate, hi_rate = line.rate - quantile * line.rate_sigma, line.rate + quantile * line.rate_sigma
+    first, second = fit_line(t[:half], y[:half], sigma[:half]), fit_line(t[half:], y[half:], sigma[half:])
+    t_nut = 1.0 / line.slope if line.slope != 0.0 else math.inf
+    halves = (1.0 / first.slope if first.slope else math.inf, 1.0 / second.slope if second.slope else math.inf)
+    lo_rate, hi_rate = line.slope - quantile * line.slope_sigma, line.slope + quantile * line.slope_sigma
     interval = _rate_interval_to_time(lo_rate, hi_rate)
     verdict, message = _verdict(t_nut, interval, t[-1] - t[0], first, second, target_rel)
     return TnutEstimate(
@@ -140,11 +119,11 @@ def _rate_interval_to_time(lo_rate: float, hi_rate: float) -> tuple[float, float
     return (-math.inf, math.inf)
 
 
-def _verdict(t_nut: float, interval: tuple[float, float], span: float, first: _Line, second: _Line,
+def _verdict(t_nut: float, interval: tuple[float, float], span: float, first: Line, second: Line,
              target_rel: float) -> tuple[str, str]:
-    diff = abs(first.rate - second.rate)
-    diff_sigma = math.hypot(first.rate_sigma, second.rate_sigma)
-    rel_diff = diff / abs(0.5 * (first.rate + second.rate)) if first.rate + second.rate else math.inf
+    diff = abs(first.slope - second.slope)
+    diff_sigma = math.hypot(first.slope_sigma, second.slope_sigma)
+    rel_diff = diff / abs(0.5 * (first.slope + second.slope)) if first.slope + second.slope else math.inf
     if diff > HALF_Z * diff_sigma and rel_diff > HALF_AGREEMENT_TOL:
         return "not_exponential", (f"the half-window growth rates differ by {100 * rel_diff:.0f} % "
                                    f"({diff / diff_sigma:.1f} sigma): the growth is not exponential")

@@ -49,27 +49,34 @@ class FitResult:
         return self.half_disagreement <= HALF_AGREEMENT_TOL
 
 
-def _log_linear(t: np.ndarray, log_theta: np.ndarray, weights: np.ndarray | None) -> tuple[float, float, np.ndarray]:
-    """Weighted straight-line fit log_theta = a + b t; returns (a, b, covariance of (a, b))."""
-    w = np.ones_like(t) if weights is None else weights
-    design = np.column_stack([np.ones_like(t), t - t.mean()])
-    lhs = design.T @ (design * w[:, None])
-    coef = np.linalg.solve(lhs, design.T @ (w * log_theta))
-    resid = log_theta - design @ coef
-    dof = max(len(t) - 2, 1)
-    scale = float(np.sum(w * resid**2) / dof) if weights is None else 1.0
-    cov = np.linalg.inv(lhs) * scale
-    intercept = coef[0] - coef[1] * t.mean()
-    return intercept, coef[1], cov
+@dataclass(frozen=True)
+class Line:
+    """y = intercept + slope t, fitted by (weighted) least squares."""
+
+    intercept: float
+    slope: float
+    slope_sigma: float
+    """Standard error of the slope: from the residual scatter without sigmas; from the sigmas,
+    scaled up by sqrt(chi2_red) when that exceeds 1, with them."""
+    chi2_red: float
+    """Reduced chi-square (with unit weights: the residual variance)."""
+
+
+def fit_line(t: np.ndarray, y: np.ndarray, sigma: np.ndarray | None = None) -> Line:
+    """Straight line through (t, y), weighted by 1/sigma^2 when sigmas are given."""
+    w = np.ones_like(t) if sigma is None else 1.0 / np.asarray(sigma, dtype=float) ** 2
+    t_mean = np.sum(w * t) / np.sum(w)
+    dt = t - t_mean
+    slope = float(np.sum(w * dt * y) / np.sum(w * dt**2))
+    intercept = float(np.sum(w * y) / np.sum(w) - slope * t_mean)
+    chi2_red = float(np.sum(w * (y - intercept - slope * t) ** 2) / max(len(t) - 2, 1))
+    scale = chi2_red if sigma is None else max(1.0, chi2_red)
+    return Line(intercept, slope, math.sqrt(scale / np.sum(w * dt**2)), chi2_red)
 
 
 def fit_exponential(t_s: np.ndarray, theta_rad: np.ndarray, start_s: float = 0.0,
-                    end_s: float = math.inf, log_sigma: np.ndarray | None = None) -> FitResult:
-    """Fit theta = C exp(t/T) by least squares on log(theta) over start_s <= t <= end_s.
-
-    ``log_sigma`` (optional, per sample) weights the fit by 1/sigma^2 of log(theta); the standard
-    error then comes from those sigmas instead of from the residual scatter.
-    """
+                    end_s: float = math.inf) -> FitResult:
+    """Fit theta = C exp(t/T) by least squares on log(theta) over start_s <= t <= end_s."""
     t_s = np.asarray(t_s, dtype=float)
     theta_rad = np.asarray(theta_rad, dtype=float)
     mask = (t_s >= start_s) & (t_s <= end_s) & np.isfinite(theta_rad) & (theta_rad > 0.0)
@@ -79,15 +86,15 @@ def fit_exponential(t_s: np.ndarray, theta_rad: np.ndarray, start_s: float = 0.0
             f"only {len(t)} usable samples between {start_s:g} s and {min(end_s, t_s.max(initial=0)):g} s; "
             f"the fit needs at least {2 * MIN_FIT_POINTS}"
         )
-    weights = None if log_sigma is None else 1.0 / np.asarray(log_sigma, dtype=float)[mask] ** 2
     log_theta = np.log(theta)
-    a, b, cov = _log_linear(t, log_theta, weights)
+    line = fit_line(t, log_theta)
+    a, b = line.intercept, line.slope
     if b == 0.0:
         raise FitError("theta_nut neither grows nor decays over the fit window")
     half = len(t) // 2
     halves = []
     for sl in (slice(0, half), slice(half, None)):
-        _, b_half, _ = _log_linear(t[sl], log_theta[sl], None if weights is None else weights[sl])
+        b_half = fit_line(t[sl], log_theta[sl]).slope
         halves.append(1.0 / b_half if b_half != 0.0 else math.inf)
     t_nut = 1.0 / b
     return FitResult(
@@ -96,5 +103,5 @@ def fit_exponential(t_s: np.ndarray, theta_rad: np.ndarray, start_s: float = 0.0
         window_s=(float(t[0]), float(t[-1])),
         t_nut_half_s=(halves[0], halves[1]),
         residuals=log_theta - (a + b * t),
-        t_nut_stderr_s=float(math.sqrt(cov[1, 1]) * t_nut**2),
+        t_nut_stderr_s=line.slope_sigma * t_nut**2,
     )

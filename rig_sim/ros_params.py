@@ -19,7 +19,7 @@ from typing import Any
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.node import Node
 
-from rig_sim.config import RigConfig, Section, Spec, Vector3, param, parameter_rows
+from rig_sim.config import RigConfig, Section, Spec, Vector3, param, parameter_rows, plain_value
 from rig_sim.presets import PRESETS, load_config
 
 FLOAT_LIMIT = sys.float_info.max
@@ -67,11 +67,6 @@ def descriptor(spec: Spec, kind: type) -> ParameterDescriptor:
     return desc
 
 
-def ros_value(value: Any) -> Any:
-    """A config value as a ROS parameter value (vectors as lists)."""
-    return list(value) if isinstance(value, tuple) else value
-
-
 def declare_settings(node: Node) -> tuple[NodeSettings, bool]:
     """Declare the node's own parameters; (settings, publish_truth). Raises ConfigError."""
     values = {}
@@ -87,7 +82,7 @@ def declare_config(node: Node, base: RigConfig) -> RigConfig:
     """Declare every configuration key with ``base``'s value as default; the validated config."""
     overrides = {}
     for key, value, spec in parameter_rows(base):
-        overrides[key] = node.declare_parameter(key, ros_value(value), descriptor(spec, _kind(value))).value
+        overrides[key] = node.declare_parameter(key, plain_value(value), descriptor(spec, _kind(value))).value
     return base.replace(overrides)
 
 
@@ -96,7 +91,7 @@ def parameter_table(config: RigConfig) -> str:
     rows = ["| parameter | default | unit | range | at runtime | description |", "|---|---|---|---|---|---|"]
 
     def row(key: str, value: Any, spec: Spec) -> str:
-        shown = f"`{ros_value(value)}`" if value != "" else '`""`'
+        shown = f"`{plain_value(value)}`" if value != "" else '`""`'
         runtime = "yes (at ~/reset)" if spec.runtime else "read-only"
         return f"| `{key}` | {shown} | {spec.unit} | {spec.range_text()} | {runtime} | {spec.doc} |"
 
