@@ -24,11 +24,11 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
 from recordings_factory import simulate_for_sensor, write_rig_recording  # noqa: E402
 
-from rig_analysis.mcap_io import read_recording  # noqa: E402
+from rig_analysis.recording.mcap import read_recording  # noqa: E402
 from rig_analysis.replay import analyze_recording  # noqa: E402
 from rig_analysis.session import READY_MARK  # noqa: E402
 from rig_sim.presets import PRESETS  # noqa: E402
-from rig_sim.ros_env import ensure_localhost_dds  # noqa: E402
+from rig_sim.ros.dds import ensure_localhost_dds  # noqa: E402
 
 REPLAY_S = 900.0
 NODE_SOURCE_S = 60.0
@@ -53,11 +53,11 @@ def bench_replay(folder: Path) -> None:
 
 def node_rate(folder: Path, source: Path, sent: int, rate: float, env: dict[str, str]) -> int:
     out = folder / f"node-{rate:g}.mcap"
-    node = subprocess.Popen([sys.executable, "-m", "rig_analysis.node", "--ros-args", "-p", f"mcap_path:={out}"],
+    node = subprocess.Popen([sys.executable, "-m", "rig_analysis.ros.node", "--ros-args", "-p", f"mcap_path:={out}"],
                             env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     while READY_MARK not in node.stdout.readline():
         pass
-    subprocess.run([sys.executable, "-m", "rig_analysis.cli", "play", str(source), "--rate", str(rate),
+    subprocess.run([sys.executable, "-m", "rig_analysis.cli.main", "play", str(source), "--rate", str(rate),
                     "--topic", "/rig/attitude"], env=env, check=True, capture_output=True)
     time.sleep(1.0)
     node.send_signal(signal.SIGINT)

@@ -12,8 +12,8 @@ from __future__ import annotations
 import os
 import time
 
-from rig_analysis.calibration import Measurement, calibrate, extrapolate
-from rig_analysis.sweep import parse_range, run_sweep
+from rig_analysis.studies.calibration import Measurement, calibrate, extrapolate
+from rig_analysis.studies.sweep import parse_range, run_sweep
 from rig_sim.presets import PRESETS
 from rig_sim.simulation import simulate
 

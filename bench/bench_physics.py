@@ -57,7 +57,7 @@ def main() -> None:
 
     if not args.skip_study:
         start = time.perf_counter()
-        subprocess.run([sys.executable, "-m", "rig_analysis.cli", "study", "paper", "--jobs", "2", "--json"],
+        subprocess.run([sys.executable, "-m", "rig_analysis.cli.main", "study", "paper", "--jobs", "2", "--json"],
                        check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=os.environ)
         print(f"spinrig study paper --jobs 2: {time.perf_counter() - start:.1f} s wall "
               f"({os.cpu_count()} cores)")

@@ -96,7 +96,7 @@ def run_pair(node_args: list[str], window_s: float) -> dict:
     subscriber = subprocess.Popen([sys.executable, __file__, "--subscribe", str(window_s)], stdout=subprocess.PIPE,
                                   text=True)
     time.sleep(1.0)
-    node = subprocess.Popen([sys.executable, "-m", "rig_sim.node", "--ros-args", *node_args],
+    node = subprocess.Popen([sys.executable, "-m", "rig_sim.ros.node", "--ros-args", *node_args],
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
         out, _ = subscriber.communicate(timeout=DISCOVERY_TIMEOUT_S + window_s + 30)

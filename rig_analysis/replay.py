@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from rig_analysis.mcap_io import SPINRIG_METADATA, Recording, RecordingError, read_recording
+from rig_analysis.recording.mcap import SPINRIG_METADATA, Recording, RecordingError, read_recording
 from rig_analysis.rerun_log import RerunLog
 from rig_analysis.session import (
     ATTITUDE_TOPIC,

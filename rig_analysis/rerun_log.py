@@ -17,12 +17,12 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
-from rig_analysis.mcap_io import RecordingError
+from rig_analysis.recording.mcap import RecordingError
 from rig_analysis.nutation import NutationSample, spin_axis
 from rig_analysis.tnut import TnutEstimate
 from rig_sim.config import RigConfig
 from rig_sim.liquid import liquid_body
-from rig_sim.rig import reference_frame, solve_equilibrium, tank_centers
+from rig_sim.model import reference_frame, solve_equilibrium, tank_centers
 from rig_sim.rotations import euler_xyz_series
 
 APPLICATION_ID = "spinrig"

@@ -16,7 +16,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from rig_analysis.cdr import CdrError, decode_joint_states, decode_pose_covariance
+from rig_analysis.recording.cdr import CdrError, decode_joint_states, decode_pose_covariance
 from rig_analysis.nutation import DEFAULT_WINDOW_S, NutationEstimator, NutationSample
 from rig_analysis.rerun_log import RerunLog
 from rig_analysis.tnut import DEFAULT_TARGET_REL, TnutEstimate, estimate_tnut

@@ -206,7 +206,7 @@ class Solver(Section):
 
 @dataclass(frozen=True)
 class Sensor(Section):
-    """The rig's visual attitude sensor (rig_sim.sensor). Errors are small rotations about the axes
+    """The rig's visual attitude sensor (rig_sim.emulator.sensor). Errors are small rotations about the axes
     of the inertial (sensor) frame: measured = exp(error) * true, error = white + bias + drift. The
     rig node may change these while running; a change takes effect at the next ~/reset."""
 

@@ -14,7 +14,7 @@ from rig_sim.config import RigConfig
 from rig_sim.dynamics import RigModel, derivatives, invariants
 from rig_sim.errors import SimulationError
 from rig_sim.fit import FitResult, fit_exponential
-from rig_sim.rig import Equilibrium, build_model, release_state, solve_equilibrium
+from rig_sim.model import Equilibrium, build_model, release_state, solve_equilibrium
 from rig_sim.rotations import euler_xyz_series
 
 CHUNK_S = 50.0

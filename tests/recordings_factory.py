@@ -9,9 +9,9 @@ from rclpy.serialization import serialize_message
 from rosbags.typesys import Stores, get_typestore
 from std_msgs.msg import String
 
-from rig_analysis.mcap_io import Ros2McapWriter
+from rig_analysis.recording.mcap import Ros2McapWriter
 from rig_sim.config import RigConfig
-from rig_sim.sensor import VisualSensor
+from rig_sim.emulator.sensor import VisualSensor
 from rig_sim.simulation import SimulationResult, simulate
 
 T0_S = 100.0

@@ -14,7 +14,7 @@ import time
 import pytest
 from rosbags.highlevel import AnyReader
 
-from rig_analysis.mcap_io import read_recording
+from rig_analysis.recording.mcap import read_recording
 from rig_analysis.replay import analyze_recording, deserialize
 from rig_analysis.session import READY_MARK
 from rig_sim.presets import PRESETS
@@ -34,7 +34,7 @@ def source(tmp_path_factory):
 def start_node(tmp_path, ros_env, name="live", sim_time=True):
     files = {k: tmp_path / f"{name}.{k}" for k in ("mcap", "rrd", "json")}
     proc = subprocess.Popen(
-        [sys.executable, "-m", "rig_analysis.node", "--ros-args", "-p", f"use_sim_time:={str(sim_time).lower()}",
+        [sys.executable, "-m", "rig_analysis.ros.node", "--ros-args", "-p", f"use_sim_time:={str(sim_time).lower()}",
          "-p", f"mcap_path:={files['mcap']}", "-p", f"rrd_path:={files['rrd']}",
          "-p", f"summary_path:={files['json']}"],
         env=ros_env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
@@ -50,7 +50,7 @@ def start_node(tmp_path, ros_env, name="live", sim_time=True):
 
 
 def play(source, ros_env, rate=PLAY_RATE, wait=True):
-    command = [sys.executable, "-m", "rig_analysis.cli", "play", str(source), "--rate", str(rate)]
+    command = [sys.executable, "-m", "rig_analysis.cli.main", "play", str(source), "--rate", str(rate)]
     if wait:
         subprocess.run(command, env=ros_env, check=True, timeout=120, capture_output=True)
         return None
@@ -116,7 +116,7 @@ def test_sigkill_keeps_all_but_the_last_second(tmp_path, ros_env, source):
 
 @pytest.mark.parametrize("value", ["100.0", "1", "abc"])
 def test_bad_parameter_exits_2(ros_env, value):
-    proc = subprocess.run([sys.executable, "-m", "rig_analysis.node", "--ros-args", "-p", f"window_s:={value}"],
+    proc = subprocess.run([sys.executable, "-m", "rig_analysis.ros.node", "--ros-args", "-p", f"window_s:={value}"],
                           env=ros_env, capture_output=True, text=True, timeout=60)
     assert proc.returncode == 2
     assert "parameter window_s" in proc.stderr and "Traceback" not in proc.stderr

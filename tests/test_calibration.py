@@ -9,12 +9,12 @@ from pathlib import Path
 
 import pytest
 
-from rig_analysis import calibration as cal
-from rig_analysis.calibration import (
+from rig_analysis.studies import calibration as cal
+from rig_analysis.studies.calibration import (
     Calibration, CalibrationError, Measurement, PointCalibration, calibrate, extrapolate, load_calibration,
     measurement_from_recording, parse_measurement, parse_tnut, simulate_run, with_cstar,
 )
-from rig_analysis.cli import main
+from rig_analysis.cli.main import main
 from rig_sim.liquid import scale_cstar_to_spin
 from rig_sim.presets import PAPER_TNUT_S, PRESETS
 

@@ -6,7 +6,7 @@ import sys
 
 import pytest
 
-from rig_analysis.cli import main
+from rig_analysis.cli.main import main
 
 JSON_KEYS = {"t_nut_s", "c_deg", "t_nut_half_s", "equilibrium_deg", "slosh_hz", "h_drift_rel", "wall_s"}
 
@@ -43,7 +43,7 @@ def test_invalid_input_exits_2_with_a_message(capsys, argv, message):
 def test_console_script_reports_bad_toml_without_traceback(tmp_path):
     bad = tmp_path / "bad.toml"
     bad.write_text("[liquid]\ndensity_kgm3 = 'heavy'\n")
-    proc = subprocess.run([sys.executable, "-m", "rig_analysis.cli", "simulate", str(bad)],
+    proc = subprocess.run([sys.executable, "-m", "rig_analysis.cli.main", "simulate", str(bad)],
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode == 2
     assert "liquid.density_kgm3 = 'heavy' must be a number" in proc.stderr

@@ -7,7 +7,7 @@ import pytest
 
 from rig_sim.dynamics import derivatives, invariants, mass_matrix_and_forces
 from rig_sim.presets import PRESETS
-from rig_sim.rig import rigid_state
+from rig_sim.model import rigid_state
 from rig_sim.simulation import Integrator, prepare, simulate
 
 TIGHT = {"solver.rtol": 1e-12, "solver.atol": 1e-14}

@@ -16,7 +16,7 @@ from mcap_ros2.decoder import DecoderFactory
 from rclpy.serialization import deserialize_message
 from rosbags.highlevel import AnyReader
 
-from rig_analysis.mcap_io import ROSBAG2_METADATA, message_definition, read_recording
+from rig_analysis.recording.mcap import ROSBAG2_METADATA, message_definition, read_recording
 from rig_sim.presets import PRESETS
 from recordings_factory import simulate_for_sensor, write_rig_recording
 
@@ -103,7 +103,7 @@ WRITER = textwrap.dedent("""
     import sys, time
     from rclpy.serialization import serialize_message
     from std_msgs.msg import String
-    from rig_analysis.mcap_io import Ros2McapWriter
+    from rig_analysis.recording.mcap import Ros2McapWriter
     writer = Ros2McapWriter(sys.argv[1])
     writer.add_topic("/count", "std_msgs/msg/String")
     i = 0

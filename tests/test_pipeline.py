@@ -6,14 +6,14 @@ import sys
 
 import pytest
 
-from rig_analysis.mcap_io import read_recording
+from rig_analysis.recording.mcap import read_recording
 from rig_analysis.replay import analyze_recording
 
 pytestmark = pytest.mark.slow
 
 
 def test_pipeline_converges_records_and_summarises(tmp_path, ros_env):
-    proc = subprocess.run([sys.executable, "-m", "rig_analysis.cli", "pipeline", "cm_above",
+    proc = subprocess.run([sys.executable, "-m", "rig_analysis.cli.main", "pipeline", "cm_above",
                            "--out-dir", str(tmp_path), "--json"],
                           env=ros_env, capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr[-3000:]
@@ -32,6 +32,6 @@ def test_pipeline_converges_records_and_summarises(tmp_path, ros_env):
 
 
 def test_pipeline_refuses_a_space_case(tmp_path, ros_env):
-    proc = subprocess.run([sys.executable, "-m", "rig_analysis.cli", "pipeline", "space", "--out-dir", str(tmp_path)],
+    proc = subprocess.run([sys.executable, "-m", "rig_analysis.cli.main", "pipeline", "space", "--out-dir", str(tmp_path)],
                           env=ros_env, capture_output=True, text=True, timeout=60)
     assert proc.returncode == 2 and "free-space case" in proc.stderr

@@ -1,4 +1,4 @@
-"""Rig emulator. First the run's phases without ROS (rig_sim.rig_phase) and the node's outbox;
+"""Rig emulator. First the run's phases without ROS (rig_sim.emulator.phases) and the node's outbox;
 then the rig node over loopback, nodes in separate processes: sensor statistics, quantization,
 latency and dropouts, /clock and a use_sim_time follower, truth topics, diagnostics, same seed ->
 same series, remapping and --params-file, services, parameter rejection, invalid start-up, a
@@ -28,11 +28,11 @@ from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
 from rig_sim.config import RigConfig
-from rig_sim.node import Outbox
+from rig_sim.ros.node import Outbox
 from rig_sim.presets import PRESETS
-from rig_sim.rig_phase import NORMAL_STOPS, FrameBatch, Phase, PhaseError, RigRun, RigSetup, Segment, Timing, phase_at
+from rig_sim.emulator.phases import NORMAL_STOPS, FrameBatch, Phase, PhaseError, RigRun, RigSetup, Segment, Timing, phase_at
 from rig_sim.simulation import Integrator
-from rig_sim.sensor import quat_conjugate, quat_multiply, quat_to_rotvec
+from rig_sim.emulator.sensor import quat_conjugate, quat_multiply, quat_to_rotvec
 
 from ros_helpers import (NodeProcess, Recording, RosProbe, ament_executable, module_command, stamp_s, wait_until)
 
@@ -412,7 +412,7 @@ def test_same_seed_same_series_remapping_and_params_file(main_run, tmp_path, ros
     params_file.write_text(json.dumps(params))  # JSON is YAML
     node_a = [str(Path(sys.prefix) / "bin/rig_node"), "--ros-args", "--params-file", str(params_file),
               "-r", "__ns:=/a", "-r", "__node:=rig_a", "-r", "/clock:=/a/clock"]
-    node_b = module_command("rig_sim.node", "--params-file", str(params_file), "-r", "__node:=rig_b",
+    node_b = module_command("rig_sim.ros.node", "--params-file", str(params_file), "-r", "__node:=rig_b",
                             "-r", "/rig/attitude:=/b/attitude", "-r", "/clock:=/b/clock")
     with RosProbe("seeds") as probe:
         attitude_a = probe.record(PoseWithCovarianceStamped, "/a/rig/attitude")
@@ -456,7 +456,7 @@ rate_hz = 50.0
 def test_services_and_runtime_parameters(tmp_path, ros_env):
     toml = tmp_path / "four_tanks.toml"
     toml.write_text(FOUR_TANKS)
-    command = module_command("rig_sim.node", "-p", f"config_file:={toml}", "-p", "spin_up_s:=1.0",
+    command = module_command("rig_sim.ros.node", "-p", f"config_file:={toml}", "-p", "spin_up_s:=1.0",
                              "-p", "release_delay_s:=-1.0")
     with RosProbe("operator") as probe:
         states = probe.record(JointState, "/rig/truth/state")
@@ -541,7 +541,7 @@ INVALID_STARTS = [
 
 
 def test_invalid_configuration_exits_2_with_one_error_line(tmp_path, ros_env):
-    nodes = [NodeProcess(module_command("rig_sim.node", *args), ros_env, tmp_path / f"rig{i}.log")
+    nodes = [NodeProcess(module_command("rig_sim.ros.node", *args), ros_env, tmp_path / f"rig{i}.log")
              for i, (args, _) in enumerate(INVALID_STARTS)]  # all at once: start-up dominates
     for node, (args, message) in zip(nodes, INVALID_STARTS, strict=True):
         with node:
@@ -553,7 +553,8 @@ def test_invalid_configuration_exits_2_with_one_error_line(tmp_path, ros_env):
 
 
 FAILING_SOLVER = """import sys
-from rig_sim import node, simulation
+from rig_sim import simulation
+from rig_sim.ros import node
 def fail(_integrator, _times):
     raise ValueError("injected failure")
 simulation.Integrator.advance = fail

@@ -3,12 +3,12 @@
 import numpy as np
 import pytest
 
-from rig_analysis.cdr import CdrError, decode_joint_states, decode_pose_covariance
+from rig_analysis.recording.cdr import CdrError, decode_joint_states, decode_pose_covariance
 from rig_analysis.session import AnalysisSession
 from recordings_factory import attitude_message, joint_state_cdr, simulate_for_sensor
 from rclpy.serialization import serialize_message
 from rig_sim.presets import PRESETS
-from rig_sim.sensor import VisualSensor
+from rig_sim.emulator.sensor import VisualSensor
 
 
 def test_joint_states_of_mixed_layouts_decode_at_their_own_offsets():

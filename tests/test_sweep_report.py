@@ -6,9 +6,9 @@ import json
 
 import pytest
 
-from rig_analysis.cli import main
-from rig_analysis.report import FIGURES
-from rig_analysis.sweep import ALIASES, SweepError, apply_settings, parse_range, parse_values
+from rig_analysis.cli.main import main
+from rig_analysis.studies.report import FIGURES
+from rig_analysis.studies.sweep import ALIASES, SweepError, apply_settings, parse_range, parse_values
 from rig_sim.presets import PRESETS
 from rig_sim.study import summarize
 

@@ -14,9 +14,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
-from rig_analysis.mcap_io import read_recording
+from rig_analysis.recording.mcap import read_recording
 from rig_analysis.replay import ReplayError, message_class
-from rig_sim.ros_env import ensure_localhost_dds
+from rig_sim.ros.dds import ensure_localhost_dds
 
 CLOCK_PERIOD_S = 0.01
 """Wall-clock period of /clock messages."""

@@ -7,7 +7,7 @@ admissible range and ``read_only`` for what must not change mid-run. Floating-po
 use dynamic typing so that ``-p time_scale:=20`` (an INTEGER on the command line) is accepted;
 the model then checks type and range, and its ConfigError names key, value and rule.
 
-``python -m rig_sim.ros_params [PRESET_OR_TOML]`` prints the parameter table of the README.
+``python -m rig_sim.ros.parameters [PRESET_OR_TOML]`` prints the parameter table of the README.
 """
 
 from __future__ import annotations

@@ -22,10 +22,10 @@ from rig_sim.presets import PAPER_TABLE2, PAPER_TNUT_S, PRESETS
 from rig_sim.simulation import SimulationResult, simulate
 from rig_sim.study import summarize
 
-from rig_analysis.calibration import (
+from rig_analysis.studies.calibration import (
     Calibration, Extrapolation, Measurement, calibrate, extrapolate, format_interval, with_cstar,
 )
-from rig_analysis.sweep import DPI
+from rig_analysis.studies.sweep import DPI
 
 GLYCERIN_ASSUMED_REL = 0.05
 """The paper gives "about 300 s" for glycerin without an interval (Sec. IV.A); we assume +-5 %,

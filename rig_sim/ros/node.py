@@ -1,6 +1,6 @@
 """``rig_node``: the gas-bearing rig on ROS 2, seen through its visual sensor.
 
-A thin adapter around :class:`rig_sim.rig_phase.RigRun`, with three threads:
+A thin adapter around :class:`rig_sim.emulator.phases.RigRun`, with three threads:
 
 - the executor (main thread): the services ``~/release`` and ``~/reset`` and parameter changes;
 - the physics worker: produces frames (truth and sensor samples) in sim-time chunks ahead of the
@@ -49,9 +49,9 @@ from std_srvs.srv import Trigger
 from rig_sim.config import RigConfig, parameter_rows
 from rig_sim.errors import ConfigError, SpinrigError
 from rig_sim.presets import load_config
-from rig_sim.rig_phase import NORMAL_STOPS, FrameBatch, PhaseError, RigRun, RigSetup, Timing, phase_at, release_time
-from rig_sim.ros_env import ensure_localhost_dds
-from rig_sim.ros_params import SETTING_KEYS, NodeSettings, declare_config, declare_settings
+from rig_sim.emulator.phases import NORMAL_STOPS, FrameBatch, PhaseError, RigRun, RigSetup, Timing, phase_at, release_time
+from rig_sim.ros.dds import ensure_localhost_dds
+from rig_sim.ros.parameters import SETTING_KEYS, NodeSettings, declare_config, declare_settings
 
 try:
     from rclpy._rclpy_pybind11 import RCLError, UnknownROSArgsError

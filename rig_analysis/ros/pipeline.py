@@ -19,7 +19,7 @@ from rig_analysis.tnut import DEFAULT_TARGET_REL
 from rig_sim.config import parse_assignment
 from rig_sim.errors import SpinrigError
 from rig_sim.presets import PRESETS, load_config
-from rig_sim.ros_env import ensure_localhost_dds
+from rig_sim.ros.dds import ensure_localhost_dds
 
 READY_TIMEOUT_S = 60.0
 STOP_TIMEOUT_S = 10.0
@@ -101,7 +101,7 @@ def run_pipeline(source: str, out_dir: Path, time_scale: float, timeout_s: float
     for key in overrides:
         rig_args += ["-p", f"{key}:={_ros_value(flat[key])}"]
     rig_args += ["-p", f"time_scale:={_ros_value(float(time_scale))}"]
-    analysis = _Child("analysis", [sys.executable, "-m", "rig_analysis.node", "--ros-args",
+    analysis = _Child("analysis", [sys.executable, "-m", "rig_analysis.ros.node", "--ros-args",
                                    "-p", "use_sim_time:=true", "-p", f"mcap_path:={mcap}", "-p", f"rrd_path:={rrd}",
                                    "-p", f"summary_path:={summary_path}", "-p", "exit_on_converged:=true",
                                    "-p", f"target_rel:={_ros_value(float(target_rel))}"],
@@ -111,7 +111,7 @@ def run_pipeline(source: str, out_dir: Path, time_scale: float, timeout_s: float
     try:
         if not analysis.wait_ready(READY_TIMEOUT_S):
             raise PipelineError("the analysis node did not come up (see its log above)")
-        rig = _Child("rig", [sys.executable, "-m", "rig_sim.node", "--ros-args", *rig_args], env)
+        rig = _Child("rig", [sys.executable, "-m", "rig_sim.ros.node", "--ros-args", *rig_args], env)
         note(f"pipeline: {config.name} at time_scale {time_scale:g}, ROS_DOMAIN_ID {env['ROS_DOMAIN_ID']}, "
              "localhost DDS; waiting for the T_nut fit to converge")
         while analysis.proc.poll() is None:

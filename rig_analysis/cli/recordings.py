@@ -10,7 +10,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-from rig_analysis.cli_common import print_json
+from rig_analysis.cli.common import print_json
 from rig_analysis.progress import ProgressLine, note
 from rig_analysis.tnut import DEFAULT_TARGET_REL
 from rig_sim.errors import SpinrigError
@@ -50,7 +50,7 @@ def cmd_replay(args: argparse.Namespace) -> int:
 
 
 def cmd_play(args: argparse.Namespace) -> int:
-    from rig_analysis.play import play
+    from rig_analysis.ros.play import play
 
     progress = ProgressLine(f"play {Path(args.recording).name}")
     stats = play(args.recording, args.rate, args.topic or None, progress)
@@ -75,7 +75,7 @@ def cmd_view(args: argparse.Namespace) -> int:
 
 
 def cmd_pipeline(args: argparse.Namespace) -> int:
-    from rig_analysis.pipeline import run_pipeline
+    from rig_analysis.ros.pipeline import run_pipeline
 
     if not 1e-4 <= args.target <= 0.5:
         raise SpinrigError(f"--target = {args.target:g} must lie in [0.0001, 0.5]")

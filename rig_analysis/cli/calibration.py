@@ -10,11 +10,11 @@ from typing import TYPE_CHECKING, Any
 
 from rig_sim.config import RigConfig
 
-from rig_analysis.cli_common import positive_int, print_json
+from rig_analysis.cli.common import positive_int, print_json
 from rig_analysis.progress import ProgressLine, note
 
 if TYPE_CHECKING:
-    from rig_analysis.calibration import Calibration, Extrapolation, RunRecord
+    from rig_analysis.studies.calibration import Calibration, Extrapolation, RunRecord
 
 # The command modules import SciPy, Numba and matplotlib; they load inside the commands so that
 # every other `spinrig` command starts fast.
@@ -87,10 +87,10 @@ def _common(p: argparse.ArgumentParser) -> None:
 
 
 def cmd_calibrate(args: argparse.Namespace) -> int:
-    from rig_analysis.calibration import (
+    from rig_analysis.studies.calibration import (
         CalibrationError, calibrate, measurement_from_recording, parse_cstar_range, parse_measurement, parse_tnut,
     )
-    from rig_analysis.sweep import load_case
+    from rig_analysis.studies.sweep import load_case
 
     config = load_case(args.config, args.set, args.duration)
     if args.tnut_sigma is not None and args.tnut is None:
@@ -127,7 +127,7 @@ def format_run(run: RunRecord) -> str:
 
 
 def format_calibration(calibration: Calibration, out: str | None) -> str:
-    from rig_analysis.calibration import format_interval
+    from rig_analysis.studies.calibration import format_interval
 
     f = calibration.config.friction
     ratio = f.cstar_a / f.cstar_s
@@ -157,10 +157,10 @@ def format_calibration(calibration: Calibration, out: str | None) -> str:
 
 
 def cmd_extrapolate(args: argparse.Namespace) -> int:
-    from rig_analysis.calibration import (
+    from rig_analysis.studies.calibration import (
         CalibrationError, extrapolate, load_calibration, require_same_system, with_cstar,
     )
-    from rig_analysis.sweep import load_case
+    from rig_analysis.studies.sweep import load_case
 
     if args.from_calibration:
         if args.set or args.duration is not None:
@@ -184,7 +184,7 @@ def cmd_extrapolate(args: argparse.Namespace) -> int:
 
 
 def format_extrapolation(result: Extrapolation, label: str) -> str:
-    from rig_analysis.calibration import format_interval
+    from rig_analysis.studies.calibration import format_interval
 
     run = result.target.run
     lines = [
@@ -204,7 +204,7 @@ def format_extrapolation(result: Extrapolation, label: str) -> str:
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:
-    from rig_analysis.sweep import SweepError, load_case, parse_range, parse_values, run_sweep, write_outputs
+    from rig_analysis.studies.sweep import SweepError, load_case, parse_range, parse_values, run_sweep, write_outputs
 
     if args.log and args.values is not None:
         raise SweepError("--log goes with --range (geometric spacing); --values are used as listed")
@@ -233,7 +233,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
 
 def cmd_report(args: argparse.Namespace) -> int:
-    from rig_analysis.report import collect, summary_dict, write_report
+    from rig_analysis.studies.report import collect, summary_dict, write_report
 
     data = collect(args.jobs, args.duration, note)
     path = write_report(data, Path(args.out_dir))

@@ -35,7 +35,7 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
-from rig_analysis.mcap_io import COMPRESSION, SPINRIG_METADATA, Ros2McapWriter, qos_profile
+from rig_analysis.recording.mcap import COMPRESSION, SPINRIG_METADATA, Ros2McapWriter, qos_profile
 from rig_analysis.nutation import DEFAULT_WINDOW_S, NutationSample
 from rig_analysis.replay import Batcher
 from rig_analysis.rerun_log import RerunLog
@@ -54,7 +54,7 @@ from rig_analysis.session import (
 )
 from rig_analysis.tnut import DEFAULT_TARGET_REL
 from rig_sim.errors import SpinrigError
-from rig_sim.ros_env import ensure_localhost_dds
+from rig_sim.ros.dds import ensure_localhost_dds
 
 try:
     from rclpy._rclpy_pybind11 import RCLError

@@ -25,7 +25,7 @@ from rig_sim.liquid import scale_cstar_to_spin
 from rig_sim.presets import load_config
 from rig_sim.study import run_cases
 
-from rig_analysis.calibration import with_cstar
+from rig_analysis.studies.calibration import with_cstar
 
 DPI = 110
 """Resolution of the PNG figures [dots per inch]."""

@@ -30,8 +30,8 @@ from rig_sim.config import RigConfig
 from rig_sim.dynamics import RigModel, derivatives, invariants
 from rig_sim.errors import SimulationError, SpinrigError
 from rig_sim.liquid import RPS_TO_RAD_S
-from rig_sim.rig import Equilibrium, rigid_state
-from rig_sim.sensor import Measurements, VisualSensor, quat_multiply
+from rig_sim.model import Equilibrium, rigid_state
+from rig_sim.emulator.sensor import Measurements, VisualSensor, quat_multiply
 from rig_sim.simulation import Integrator, nutation_angle, prepare, series_from_states
 
 CHUNK_S = 1.0

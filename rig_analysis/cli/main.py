@@ -10,8 +10,8 @@ from typing import Any, Callable, Sequence
 from rig_sim.errors import SpinrigError
 from rig_sim.presets import PRESET_DESCRIPTIONS, load_config
 
-from rig_analysis import calibration_cli, recording_cli
-from rig_analysis.cli_common import load_with_overrides, positive_int, print_json
+from rig_analysis.cli import calibration as calibration_cli, recordings as recording_cli
+from rig_analysis.cli.common import load_with_overrides, positive_int, print_json
 from rig_analysis.progress import ProgressLine, note
 
 EXIT_USAGE = 2
