@@ -12,7 +12,8 @@ from __future__ import annotations
 import os
 import time
 
-from rig_analysis.studies.calibration import Measurement, calibrate, extrapolate
+from rig_analysis.studies.calibration import Measurement, calibrate
+from rig_analysis.studies.extrapolation import extrapolate
 from rig_analysis.studies.sweep import parse_range, run_sweep
 from rig_sim.presets import PRESETS
 from rig_sim.simulation import simulate
@@ -44,7 +45,7 @@ def main() -> None:
     values = parse_range(SWEEP_RANGE, log=True)
     sweep = timed(f"sweep friction.cstar over {len(values)} values ({JOBS} processes)",
                   lambda: run_sweep(nominal, "friction.cstar", values, JOBS, log=True))
-    simulated = sum(s["simulated_s"] for s in sweep.summaries)
+    simulated = sum(s.simulated_s for s in sweep.summaries)
     print(f"  {simulated:.0f} s simulated in total")
 
 

@@ -27,7 +27,9 @@ from rig_analysis.session import (
     TRUTH_MOMENTUM_TOPIC,
     TRUTH_STATE_TOPIC,
     AnalysisSession,
+    AnalysisSummary,
 )
+from rig_analysis.text import dropped_counts
 from rig_analysis.tnut import TnutEstimate
 from rig_sim.config import RigConfig
 from rig_sim.errors import SpinrigError
@@ -49,7 +51,7 @@ class ReplayResult:
     path: Path
     fit: TnutEstimate | None
     config: RigConfig | None
-    summary: dict[str, Any]
+    summary: AnalysisSummary
     recorded_fit: dict[str, str] | None
     """The last fit the live node published into the recording (``/analysis/tnut``), if any."""
     warnings: list[str]
@@ -174,7 +176,7 @@ def analyze_recording(path: str | Path, rrd_path: str | Path | None = None) -> R
     summary = session.summary()
     if session.counts.dropped:
         warnings.append(f"dropped {session.counts.dropped} attitude messages: " + ", ".join(
-            f"{k} {v}" for k, v in summary["inputs"].items() if k not in ("attitude", "missing") and v))
+            f"{reason} {n}" for reason, n in dropped_counts(summary) if n))
     if _lost_in_transport(session):
         warnings.append(f"{100 * session.missing_fraction:.1f} % of the sensor frames are missing, more than the "
                         f"sensor's {100 * session.config.sensor.dropout_prob:.1f} % dropouts: messages were lost")

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import math
 import tomllib
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from typing import Any, Sequence
 
 import numpy as np
@@ -19,6 +19,7 @@ import numpy as np
 from rig_analysis.recording.cdr import CdrError, decode_joint_states, decode_pose_covariance
 from rig_analysis.nutation import DEFAULT_WINDOW_S, NutationEstimator, NutationSample
 from rig_analysis.rerun_log import RerunLog
+from rig_analysis.text import summary_markdown
 from rig_analysis.tnut import DEFAULT_TARGET_REL, TnutEstimate, estimate_tnut
 from rig_sim.config import RigConfig
 from rig_sim.errors import SpinrigError
@@ -61,6 +62,52 @@ class InputCounts:
     @property
     def dropped(self) -> int:
         return self.non_finite + self.out_of_order + self.duplicate + self.undecodable
+
+
+@dataclass(frozen=True)
+class AnalysisSummary:
+    """What one analysis found: the T_nut fit, the truth fit over the same window, input counts.
+
+    ``to_dict`` is the JSON of ``NAME-summary.json`` (the analysis node), ``spinrig replay --json``
+    and ``spinrig pipeline --json``; ``from_dict`` reads it back."""
+
+    config_name: str | None
+    """Name of the rig configuration received on /rig/config (JSON key ``config``)."""
+    fit: TnutEstimate | None
+    truth_t_nut_s: float | None
+    """T_nut of the truth theta_nut over the fit's window [s]."""
+    error_vs_truth: float | None
+    """fit.t_nut_s / truth_t_nut_s - 1."""
+    release_stamp_s: float | None
+    segments: int
+    n_windows: int
+    inputs: InputCounts
+    missing_fraction: float | None
+    sensor_dropout_prob: float | None
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "config": self.config_name,
+            "fit": self.fit.as_dict() if self.fit else None,
+            "truth_t_nut_s": self.truth_t_nut_s,
+            "error_vs_truth": self.error_vs_truth,
+            "release_stamp_s": self.release_stamp_s,
+            "segments": self.segments,
+            "n_windows": self.n_windows,
+            "inputs": asdict(self.inputs),
+            "missing_fraction": self.missing_fraction,
+            "sensor_dropout_prob": self.sensor_dropout_prob,
+        }
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> "AnalysisSummary":
+        fit = data["fit"]
+        if fit is not None:
+            fit = TnutEstimate(**{**fit, "interval_s": tuple(fit["interval_s"]),
+                                  "t_nut_half_s": tuple(fit["t_nut_half_s"])})
+        return cls(data["config"], fit, data["truth_t_nut_s"], data["error_vs_truth"], data["release_stamp_s"],
+                   data["segments"], data["n_windows"], InputCounts(**data["inputs"]), data["missing_fraction"],
+                   data["sensor_dropout_prob"])
 
 
 @dataclass
@@ -244,22 +291,21 @@ class AnalysisSession:
         except SpinrigError:
             return None
 
-    def summary(self) -> dict[str, Any]:
-        """JSON-ready summary: the fit, the truth fit over the same window, input counts."""
+    def summary(self) -> AnalysisSummary:
+        """The fit, the truth fit over the same window and a copy of the input counts, as of now."""
         truth = self.truth_fit()
-        dropout = self.config.sensor.dropout_prob if self.config is not None else None
-        return {
-            "config": self.config.name if self.config else None,
-            "fit": self.fit.as_dict() if self.fit else None,
-            "truth_t_nut_s": truth.t_nut_s if truth else None,
-            "error_vs_truth": (self.fit.t_nut_s / truth.t_nut_s - 1.0) if truth and self.fit else None,
-            "release_stamp_s": self.release_s,
-            "segments": self.segments,
-            "n_windows": len(self.samples),
-            "inputs": asdict(self.counts),
-            "missing_fraction": self.missing_fraction,
-            "sensor_dropout_prob": dropout,
-        }
+        return AnalysisSummary(
+            config_name=self.config.name if self.config else None,
+            fit=self.fit,
+            truth_t_nut_s=truth.t_nut_s if truth else None,
+            error_vs_truth=(self.fit.t_nut_s / truth.t_nut_s - 1.0) if truth and self.fit else None,
+            release_stamp_s=self.release_s,
+            segments=self.segments,
+            n_windows=len(self.samples),
+            inputs=replace(self.counts),
+            missing_fraction=self.missing_fraction,
+            sensor_dropout_prob=self.config.sensor.dropout_prob if self.config is not None else None,
+        )
 
     @property
     def missing_fraction(self) -> float | None:
@@ -268,24 +314,5 @@ class AnalysisSession:
         return self.counts.missing / expected if self.config is not None and expected else None
 
     def summary_markdown(self) -> str:
-        s = self.summary()
-        fit = self.fit
-        lines = [f"# T_nut analysis: {s['config'] or 'unknown rig'}", ""]
-        if fit is None:
-            lines.append("No fit yet: too few nutation windows.")
-        else:
-            lo, hi = fit.interval_s
-            lines += [f"- verdict: **{fit.verdict}** ({fit.message})",
-                      f"- T_nut = {fit.t_nut_s:.1f} s, {100 * fit.confidence:.0f} % interval [{lo:.1f}, {hi:.1f}] s",
-                      f"- C = {fit.c_deg:.4f} deg, fit window {fit.fit_start_s:.0f} .. {fit.fit_end_s:.0f} s after release",
-                      f"- half-window T_nut {fit.t_nut_half_s[0]:.1f} s / {fit.t_nut_half_s[1]:.1f} s"]
-            if s["truth_t_nut_s"] is not None:
-                lines.append(f"- truth fit over the same window: {s['truth_t_nut_s']:.1f} s "
-                             f"(error {100 * s['error_vs_truth']:+.2f} %)")
-        counts = s["inputs"]
-        lines.append(f"- attitude messages used: {counts['attitude']}, dropped: "
-                     + ", ".join(f"{k} {v}" for k, v in counts.items() if k not in ("attitude", "missing")))
-        if s["missing_fraction"] is not None:
-            lines.append(f"- frames missing between stamps: {counts['missing']} ({100 * s['missing_fraction']:.1f} %; "
-                         f"the sensor drops {100 * s['sensor_dropout_prob']:.1f} %)")
-        return "\n".join(lines) + "\n"
+        """The summary as Markdown, for the Rerun summary panel."""
+        return summary_markdown(self.summary())

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 from concurrent.futures import ProcessPoolExecutor, as_completed
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from typing import Any, Callable
 
 from rig_sim.config import RigConfig
@@ -40,34 +40,72 @@ class Row:
     def ratio(self) -> float:
         return self.value / self.paper
 
-    def as_dict(self) -> dict[str, Any]:
+    def to_dict(self) -> dict[str, Any]:
         return {"quantity": self.quantity, "section": self.section, "value": self.value, "paper": self.paper,
                 "unit": self.unit, "ratio": self.ratio}
 
 
-def summarize(config: RigConfig, progress: Callable[[float, float], None] | None = None) -> dict[str, Any]:
-    """Run one case and return its JSON-ready summary (the keys of ``spinrig simulate --json``)."""
+@dataclass(frozen=True)
+class CaseSummary:
+    """The fitted T_nut (Eq. 18) and the other outputs of one simulated case."""
+
+    name: str
+    environment: str
+    """``ground`` (gas bearing) or ``space`` (free joint)."""
+    t_nut_s: float
+    """Nutation time constant [s] (negative if theta_nut decays)."""
+    c_deg: float
+    """Amplitude C of theta_nut = C exp(t / T_nut) at release [deg]."""
+    t_nut_half_s: tuple[float, float]
+    """T_nut fitted to the first and to the second half of the fit window [s]."""
+    t_nut_stderr_s: float
+    exponential: bool
+    """The two halves agree (rig_sim.fit.HALF_AGREEMENT_TOL)."""
+    fit_window_s: tuple[float, float]
+    """First and last sample time of the fit, from release [s]."""
+    equilibrium_deg: tuple[float, ...]
+    """Equilibrium vertical slosh angle q_ix of each liquid [deg]."""
+    slosh_hz: float
+    """Basic frequency of the vertical slosh [Hz]."""
+    h_drift_rel: float
+    """max | |H(t)| - |H(0)| | / |H(0)| over the run (conserved in space only)."""
+    stop_reason: str
+    simulated_s: float
+    final_nutation_deg: float
+    n_rhs: int
+    """Right-hand side evaluations of the integrator."""
+    wall_s: float
+    paper_t_nut_s: float | None
+    """The paper's T_nut [s] when the case is a paper preset's physical system."""
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready: the keys of ``spinrig simulate --json`` (the field names), tuples as lists."""
+        return {key: list(value) if isinstance(value, tuple) else value for key, value in asdict(self).items()}
+
+
+def summarize(config: RigConfig, progress: Callable[[float, float], None] | None = None) -> CaseSummary:
+    """Run one case and fit T_nut, as ``spinrig simulate`` reports it."""
     result = simulate(config, progress)
     fit = result.fit()
-    return {
-        "name": config.name,
-        "environment": config.run.environment,
-        "t_nut_s": fit.t_nut_s,
-        "c_deg": fit.c_deg,
-        "t_nut_half_s": list(fit.t_nut_half_s),
-        "t_nut_stderr_s": fit.t_nut_stderr_s,
-        "exponential": fit.exponential,
-        "fit_window_s": list(fit.window_s),
-        "equilibrium_deg": list(result.equilibrium.q_x_deg),
-        "slosh_hz": result.slosh_frequency_hz(),
-        "h_drift_rel": result.h_drift_rel,
-        "stop_reason": result.stop_reason,
-        "simulated_s": float(result.t_s[-1]),
-        "final_nutation_deg": math.degrees(float(result.theta_nut_rad[-1])),
-        "n_rhs": result.n_rhs,
-        "wall_s": result.wall_s,
-        "paper_t_nut_s": paper_t_nut_s(config),
-    }
+    return CaseSummary(
+        name=config.name,
+        environment=config.run.environment,
+        t_nut_s=fit.t_nut_s,
+        c_deg=fit.c_deg,
+        t_nut_half_s=tuple(fit.t_nut_half_s),
+        t_nut_stderr_s=fit.t_nut_stderr_s,
+        exponential=bool(fit.exponential),
+        fit_window_s=tuple(fit.window_s),
+        equilibrium_deg=tuple(result.equilibrium.q_x_deg),
+        slosh_hz=result.slosh_frequency_hz(),
+        h_drift_rel=result.h_drift_rel,
+        stop_reason=result.stop_reason,
+        simulated_s=float(result.t_s[-1]),
+        final_nutation_deg=math.degrees(float(result.theta_nut_rad[-1])),
+        n_rhs=result.n_rhs,
+        wall_s=result.wall_s,
+        paper_t_nut_s=paper_t_nut_s(config),
+    )
 
 
 def study_cases() -> dict[str, RigConfig]:
@@ -79,9 +117,9 @@ def study_cases() -> dict[str, RigConfig]:
 
 
 def run_cases(cases: dict[str, RigConfig], jobs: int,
-              on_done: Callable[[str, dict[str, Any], int, int], None] | None = None) -> dict[str, dict[str, Any]]:
+              on_done: Callable[[str, CaseSummary, int, int], None] | None = None) -> dict[str, CaseSummary]:
     """Summaries of all cases, ``jobs`` processes at a time; on_done(name, summary, done, total)."""
-    out: dict[str, dict[str, Any]] = {}
+    out: dict[str, CaseSummary] = {}
     with ProcessPoolExecutor(max_workers=jobs) as pool:
         futures = {pool.submit(summarize, cfg): name for name, cfg in cases.items()}
         try:
@@ -113,13 +151,13 @@ def closed_form_rows() -> list[Row]:
     return rows
 
 
-def simulated_rows(s: dict[str, dict[str, Any]]) -> list[Row]:
+def simulated_rows(s: dict[str, CaseSummary]) -> list[Row]:
     """Rows from the case summaries of :func:`study_cases`."""
-    t = {name: summary["t_nut_s"] for name, summary in s.items()}
+    t = {name: summary.t_nut_s for name, summary in s.items()}
     rows = [Row(f"T_nut {name}", "IV-V", t[name], paper, "s") for name, paper in PAPER_TNUT_S.items()]
     rows += [
-        Row("C nominal", "IV.A", s["nominal"]["c_deg"], PAPER_C_DEG, "deg"),
-        Row("basic slosh frequency", "IV.A", s["nominal"]["slosh_hz"], PAPER_SLOSH_HZ, "Hz"),
+        Row("C nominal", "IV.A", s["nominal"].c_deg, PAPER_C_DEG, "deg"),
+        Row("basic slosh frequency", "IV.A", s["nominal"].slosh_hz, PAPER_SLOSH_HZ, "Hz"),
         Row("T_nut(2 deg) / T_nut(0.1 deg)", "III.C", t["nominal_2deg"] / t["nominal"], PAPER_TYPICAL_RATIO),
     ]
     rows += [Row(f"ratio {label}", "Table 2", t[case] / t[reference], numerical)
@@ -129,7 +167,7 @@ def simulated_rows(s: dict[str, dict[str, Any]]) -> list[Row]:
             PAPER_TNUT_S["space"] / PAPER_TNUT_S["nominal"]),
         Row("ratio space / ground, smaller tanks", "IV.C", t["space_small_tanks"] / t["small_tanks"],
             PAPER_TNUT_S["space_small_tanks"] / PAPER_TNUT_S["small_tanks"]),
-        Row("|H| drift, space, 1000 s, rtol 1e-11 (paper: bound)", "IV.C", s["space_tight"]["h_drift_rel"],
+        Row("|H| drift, space, 1000 s, rtol 1e-11 (paper: bound)", "IV.C", s["space_tight"].h_drift_rel,
             PAPER_H_DRIFT_REL),
     ]
     return rows

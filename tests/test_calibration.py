@@ -11,9 +11,11 @@ import pytest
 
 from rig_analysis.studies import calibration as cal
 from rig_analysis.studies.calibration import (
-    Calibration, CalibrationError, Measurement, PointCalibration, calibrate, extrapolate, load_calibration,
-    measurement_from_recording, parse_measurement, parse_tnut, simulate_run, with_cstar,
+    Calibration, CalibrationError, Measurement, PointCalibration, calibrate, load_calibration,
+    measurement_from_recording, parse_measurement, parse_tnut, with_cstar,
 )
+from rig_analysis.studies.extrapolation import extrapolate
+from rig_analysis.studies.runs import RunRecord, simulate_run
 from rig_analysis.cli.main import main
 from rig_sim.liquid import scale_cstar_to_spin
 from rig_sim.presets import PAPER_TNUT_S, PRESETS
@@ -108,7 +110,7 @@ def power_law(monkeypatch):
 
     def fake_run(config, role, progress=None):
         c = config.friction.cstar_s
-        return cal.RunRecord(role, config.run.environment, config.run.spin_rps, c, 1.7 * c**-0.9, True, 0.0, 0.0)
+        return RunRecord(role, config.run.environment, config.run.spin_rps, c, 1.7 * c**-0.9, True, 0.0, 0.0)
 
     monkeypatch.setattr(cal, "simulate_run", fake_run)
 
@@ -145,7 +147,7 @@ def test_a_jump_in_t_nut_is_an_error(monkeypatch, max_runs, message):
 
     def step(config, role, progress=None):
         c = config.friction.cstar_s
-        return cal.RunRecord(role, "ground", 2.0, c, 400.0 if c < 5e-3 else 200.0, True, 0.0, 0.0)
+        return RunRecord(role, "ground", 2.0, c, 400.0 if c < 5e-3 else 200.0, True, 0.0, 0.0)
 
     monkeypatch.setattr(cal, "simulate_run", step)
     monkeypatch.setattr(cal, "MAX_SEARCH_RUNS", max_runs)
@@ -162,7 +164,7 @@ def test_unreachable_measurement_names_the_reachable_range(power_law, t_nut):
 def test_non_monotone_curve_is_refused(monkeypatch):
     def u_shaped(config, role, progress=None):
         c = config.friction.cstar_s
-        return cal.RunRecord(role, "ground", 2.0, c, 30.0 * (c / 0.25 + 0.25 / c), True, 0.0, 0.0)
+        return RunRecord(role, "ground", 2.0, c, 30.0 * (c / 0.25 + 0.25 / c), True, 0.0, 0.0)
 
     monkeypatch.setattr(cal, "simulate_run", u_shaped)
     with pytest.raises(CalibrationError, match="does not fall as C"):
@@ -196,7 +198,7 @@ def test_two_spin_rates_fit_the_exponent():
 
 def test_calibration_file_round_trip(tmp_path):
     calibration = Calibration(with_cstar(PRESETS["small_tanks"], 3e-3), (_point(2.0, 3e-3),),
-                              (cal.RunRecord("search", "ground", 2.0, 3e-3, 1500.0, True, 7000.0, 4.0),))
+                              (RunRecord("search", "ground", 2.0, 3e-3, 1500.0, True, 7000.0, 4.0),))
     path = tmp_path / "cal.json"
     path.write_text(json.dumps(calibration.to_dict()))
     assert load_calibration(path) == calibration

@@ -16,12 +16,12 @@ def summaries():
 @pytest.mark.parametrize("case", list(PAPER_TNUT_S))
 def test_t_nut_matches_the_paper(summaries, case):
     s = summaries[case]
-    assert s["t_nut_s"] == pytest.approx(PAPER_TNUT_S[case], rel=0.02)
-    assert s["exponential"], f"half-data T_nut disagree: {s['t_nut_half_s']}"
+    assert s.t_nut_s == pytest.approx(PAPER_TNUT_S[case], rel=0.02)
+    assert s.exponential, f"half-data T_nut disagree: {s.t_nut_half_s}"
 
 
 def test_nominal_amplitude(summaries):
-    assert summaries["nominal"]["c_deg"] == pytest.approx(0.102, rel=0.02)
+    assert summaries["nominal"].c_deg == pytest.approx(0.102, rel=0.02)
 
 
 @pytest.mark.parametrize("quantity, expected", [
@@ -35,8 +35,8 @@ def test_table2_numerical_ratios(summaries, quantity, expected):
 
 
 def test_t_nut_insensitive_to_initial_nutation(summaries):
-    assert summaries["nominal_2deg"]["t_nut_s"] == pytest.approx(summaries["nominal"]["t_nut_s"], rel=0.01)
+    assert summaries["nominal_2deg"].t_nut_s == pytest.approx(summaries["nominal"].t_nut_s, rel=0.01)
 
 
 def test_space_keeps_angular_momentum(summaries):
-    assert summaries["space_tight"]["h_drift_rel"] < 1e-9
+    assert summaries["space_tight"].h_drift_rel < 1e-9

@@ -17,8 +17,8 @@ def test_pipeline_converges_records_and_summarises(tmp_path, ros_env):
                            "--out-dir", str(tmp_path), "--json"],
                           env=ros_env, capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr[-3000:]
-    summary = json.loads(proc.stdout[proc.stdout.index("{"):])
-    assert "estimated T_nut" in proc.stdout and "spinrig view" in proc.stdout
+    summary = json.loads(proc.stdout)  # --json: one JSON document is all of stdout
+    assert "estimated T_nut" in proc.stderr and "spinrig view" in proc.stderr  # the text goes to stderr
     fit = summary["fit"]
     assert fit["verdict"] == "converged"
     assert fit["t_nut_s"] == pytest.approx(summary["truth_t_nut_s"], rel=0.03)

@@ -27,15 +27,15 @@ def test_estimate_within_3_percent_of_the_truth_fit(shipped):
     name, result = shipped
     assert result.config == PRESETS[name]
     assert result.fit.verdict == "converged"
-    assert result.fit.t_nut_s == pytest.approx(result.summary["truth_t_nut_s"], rel=0.03)
-    assert result.fit.interval_s[0] <= result.summary["truth_t_nut_s"] <= result.fit.interval_s[1]
+    assert result.fit.t_nut_s == pytest.approx(result.summary.truth_t_nut_s, rel=0.03)
+    assert result.fit.interval_s[0] <= result.summary.truth_t_nut_s <= result.fit.interval_s[1]
 
 
 def test_no_message_was_lost(shipped):
     _, result = shipped
     assert not result.warnings
-    assert result.summary["missing_fraction"] <= result.config.sensor.dropout_prob + 0.005
-    assert result.summary["inputs"]["attitude"] > 15_000
+    assert result.summary.missing_fraction <= result.config.sensor.dropout_prob + 0.005
+    assert result.summary.inputs.attitude > 15_000
 
 
 def test_replay_equals_the_live_nodes_fit(shipped):

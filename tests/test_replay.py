@@ -29,7 +29,7 @@ def test_replay_recovers_t_nut_and_reads_the_rig_config(clean, nominal):
     _, result = clean
     assert result.config == nominal.config
     assert result.fit.verdict == "converged"
-    assert result.fit.t_nut_s == pytest.approx(result.summary["truth_t_nut_s"], rel=0.03)
+    assert result.fit.t_nut_s == pytest.approx(result.summary.truth_t_nut_s, rel=0.03)
     assert result.fit.interval_s[0] < result.fit.t_nut_s < result.fit.interval_s[1]
     assert not result.warnings
 
@@ -39,7 +39,7 @@ def test_replay_cli_json(clean, capsys):
     assert main(["replay", str(path), "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
     assert out["fit"]["t_nut_s"] == pytest.approx(result.fit.t_nut_s, rel=1e-12)
-    assert out["inputs"]["attitude"] == result.summary["inputs"]["attitude"]
+    assert out["inputs"]["attitude"] == result.summary.inputs.attitude
 
 
 def _edit(nominal, tmp_path, name, hook):
@@ -58,8 +58,8 @@ def test_nan_duplicate_and_out_of_order_messages_are_dropped_and_counted(nominal
         return t, q
 
     result = _edit(nominal, tmp_path, "bad", corrupt)
-    inputs = result.summary["inputs"]
-    assert inputs["non_finite"] == 10 and inputs["duplicate"] == 1 and inputs["out_of_order"] == 1
+    inputs = result.summary.inputs
+    assert inputs.non_finite == 10 and inputs.duplicate == 1 and inputs.out_of_order == 1
     assert any("dropped 12 attitude messages" in w for w in result.warnings)
     assert result.fit.t_nut_s == pytest.approx(clean[1].fit.t_nut_s, rel=2e-3)
 
@@ -70,7 +70,7 @@ def test_a_gap_costs_windows_not_the_fit(nominal, tmp_path, clean):
         return t[keep], q[keep]
 
     result = _edit(nominal, tmp_path, "gap", gap)
-    assert result.summary["n_windows"] < clean[1].summary["n_windows"] - 6
+    assert result.summary.n_windows < clean[1].summary.n_windows - 6
     assert result.fit.t_nut_s == pytest.approx(clean[1].fit.t_nut_s, rel=0.01)
 
 

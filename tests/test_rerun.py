@@ -33,7 +33,7 @@ def test_entities_and_row_counts(rrd):
     for chunk in reader.stream():
         if not chunk.is_static:
             rows[chunk.entity_path] += chunk.num_rows
-    assert rows["/plots/nutation/measured"] == analysis.summary["n_windows"]
+    assert rows["/plots/nutation/measured"] == analysis.summary.n_windows
     assert rows["/plots/nutation/fit"] == 200
     seconds = 120.0
     for entity in ("/plots/nutation/truth", "/plots/liquids/tank2", "/plots/liquids/tank3",

@@ -103,7 +103,7 @@ def test_report_writes_figures_and_markdown(tmp_path, capsys):
     assert all(f"]({name})" in text for name in FIGURES.values())
     assert "from 20 s until θ_nut passes 15° or 120 s have been simulated" in text
     short = PRESETS["nominal"].replace({"run.duration_s": 120.0})
-    assert out["t_nut_s"]["nominal"] == pytest.approx(summarize(short)["t_nut_s"], rel=1e-9)
+    assert out["t_nut_s"]["nominal"] == pytest.approx(summarize(short).t_nut_s, rel=1e-9)
     curve = out["calibration_curve"]
     for env in ("ground", "space"):  # T_nut falls as C* grows; slower growth in space (Sec. IV.C)
         assert all(a > b for a, b in itertools.pairwise(curve[env]))

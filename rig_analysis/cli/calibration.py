@@ -6,15 +6,21 @@ import argparse
 import json
 import os
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 from rig_sim.config import RigConfig
 
-from rig_analysis.cli.common import positive_int, print_json
+from rig_analysis.cli.common import JSON_HELP, emit, format_done, positive_int
 from rig_analysis.progress import ProgressLine, note
+from rig_analysis.text import format_interval
 
 if TYPE_CHECKING:
-    from rig_analysis.studies.calibration import Calibration, Extrapolation, RunRecord
+    from rig_sim.study import CaseSummary
+
+    from rig_analysis.studies.calibration import Calibration
+    from rig_analysis.studies.extrapolation import Extrapolation
+    from rig_analysis.studies.runs import RunRecord
+    from rig_analysis.studies.sweep import SweepResult
 
 # The command modules import SciPy, Numba and matplotlib; they load inside the commands so that
 # every other `spinrig` command starts fast.
@@ -68,7 +74,7 @@ def register(add) -> None:
     p.add_argument("--out-dir", default="out/report", metavar="DIR", help="default %(default)s")
     _jobs(p, "parallel processes")
     p.add_argument("--duration", type=float, metavar="S", help="cap every run at S simulated seconds (quick look)")
-    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--json", action="store_true", help=JSON_HELP)
 
 
 def _jobs(p: argparse.ArgumentParser, text: str) -> None:
@@ -80,7 +86,7 @@ def _common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override a parameter or an alias, e.g. friction.n=0.5 (repeatable)")
     p.add_argument("--duration", type=float, metavar="S", help="longest simulated time per run [s]")
-    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--json", action="store_true", help=JSON_HELP)
 
 
 # ---- calibrate -----------------------------------------------------------------------------
@@ -112,10 +118,7 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
     record = calibration.to_dict()
     if args.out:
         Path(args.out).write_text(json.dumps(record, indent=2) + "\n")
-    if args.json:
-        print_json(record)
-        return 0
-    print(format_calibration(calibration, args.out))
+    emit(record, format_calibration(calibration, args.out), args.json)
     return 0
 
 
@@ -127,8 +130,7 @@ def format_run(run: RunRecord) -> str:
 
 
 def format_calibration(calibration: Calibration, out: str | None) -> str:
-    from rig_analysis.studies.calibration import format_interval
-
+    """The calibrated configuration, each measurement with its C* and simulated T_nut, the spin scaling, the runs."""
     f = calibration.config.friction
     ratio = f.cstar_a / f.cstar_s
     lines = [f"calibrated      {calibration.config.name} (ground, {calibration.config.liquid.name}, "
@@ -157,9 +159,8 @@ def format_calibration(calibration: Calibration, out: str | None) -> str:
 
 
 def cmd_extrapolate(args: argparse.Namespace) -> int:
-    from rig_analysis.studies.calibration import (
-        CalibrationError, extrapolate, load_calibration, require_same_system, with_cstar,
-    )
+    from rig_analysis.studies.calibration import CalibrationError, load_calibration, require_same_system, with_cstar
+    from rig_analysis.studies.extrapolation import extrapolate
     from rig_analysis.studies.sweep import load_case
 
     if args.from_calibration:
@@ -176,16 +177,12 @@ def cmd_extrapolate(args: argparse.Namespace) -> int:
         source = with_cstar(load_case(args.config, args.set, args.duration), args.cstar)
         label = f"C* = {args.cstar:.4e} given"
     result = extrapolate(source, args.to, args.spin_rps, args.jobs, lambda run: note(f"run: {format_run(run)}"))
-    if args.json:
-        print_json(result.to_dict())
-        return 0
-    print(format_extrapolation(result, label))
+    emit(result.to_dict(), format_extrapolation(result, label), args.json)
     return 0
 
 
 def format_extrapolation(result: Extrapolation, label: str) -> str:
-    from rig_analysis.studies.calibration import format_interval
-
+    """Source, target with its C*, target and ground T_nut, their ratio, the runs."""
     run = result.target.run
     lines = [
         f"source          {label}",
@@ -212,21 +209,23 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     values = parse_values(args.values) if args.values is not None else parse_range(args.range, args.log)
     note(f"sweep {config.name}: {args.key} over {len(values)} values on {args.jobs} processes")
 
-    def on_done(index: str, summary: dict[str, Any], done: int, total: int) -> None:
-        note(f"[{done}/{total}] {args.key} = {values[int(index)]}: T_nut = {summary['t_nut_s']:.1f} s "
-             f"({summary['simulated_s']:.0f} s simulated in {summary['wall_s']:.1f} s)")
+    def on_done(index: str, summary: CaseSummary, done: int, total: int) -> None:
+        note(f"[{done}/{total}] {args.key} = {values[int(index)]}: {format_done(summary)}")
 
     result = run_sweep(config, args.key, values, args.jobs, args.log, on_done)
     csv_path, png_path = write_outputs(result, Path(args.out_dir))
-    if args.json:
-        print_json({**result.to_dict(), "csv": str(csv_path), "png": str(png_path)})
-        return 0
-    print(f"| {args.key} | T_nut [s] | half-data T_nut [s] | exponential |\n|---|---|---|---|")
-    for value, s in zip(result.values, result.summaries, strict=True):
-        first, second = s["t_nut_half_s"]
-        print(f"| {value} | {s['t_nut_s']:.1f} | {first:.1f} / {second:.1f} | {'yes' if s['exponential'] else 'no'} |")
-    print(f"written {csv_path}, {png_path}")
+    emit({**result.to_dict(), "csv": str(csv_path), "png": str(png_path)},
+         f"{format_sweep(result)}\nwritten {csv_path}, {png_path}", args.json)
     return 0
+
+
+def format_sweep(result: SweepResult) -> str:
+    """Markdown table: value | T_nut | half-data T_nut | exponential."""
+    lines = [f"| {result.key} | T_nut [s] | half-data T_nut [s] | exponential |", "|---|---|---|---|"]
+    for value, s in zip(result.values, result.summaries, strict=True):
+        first, second = s.t_nut_half_s
+        lines.append(f"| {value} | {s.t_nut_s:.1f} | {first:.1f} / {second:.1f} | {'yes' if s.exponential else 'no'} |")
+    return "\n".join(lines)
 
 
 # ---- report --------------------------------------------------------------------------------
@@ -237,8 +236,5 @@ def cmd_report(args: argparse.Namespace) -> int:
 
     data = collect(args.jobs, args.duration, note)
     path = write_report(data, Path(args.out_dir))
-    if args.json:
-        print_json(summary_dict(data, path))
-        return 0
-    print(f"written {path} and its figures in {path.parent}")
+    emit(summary_dict(data, path), f"written {path} and its figures in {path.parent}", args.json)
     return 0

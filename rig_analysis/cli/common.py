@@ -1,13 +1,23 @@
-"""Helpers shared by the ``spinrig`` subcommands: loading configurations and printing JSON."""
+"""Helpers shared by the ``spinrig`` subcommands: loading configurations and printing results.
+
+Output rule of every command: stdout carries the result and nothing else, as text or, with
+``--json``, as one JSON document; progress, notes, node logs and (with ``--json``) the human
+text go to stderr."""
 
 from __future__ import annotations
 
 import argparse
 import json
-from typing import Any, Sequence
+import sys
+from typing import TYPE_CHECKING, Any, Sequence
 
 from rig_sim.config import RigConfig, parse_assignment
 from rig_sim.presets import load_config
+
+if TYPE_CHECKING:
+    from rig_sim.study import CaseSummary
+
+JSON_HELP = "print the result as one JSON document on stdout (its text goes to stderr)"
 
 
 def load_with_overrides(source: str, assignments: Sequence[str] = (), duration_s: float | None = None) -> RigConfig:
@@ -18,8 +28,19 @@ def load_with_overrides(source: str, assignments: Sequence[str] = (), duration_s
     return load_config(source).replace(overrides)
 
 
-def print_json(obj: Any) -> None:
-    print(json.dumps(obj, indent=2, default=json_default))
+def emit(record: Any, text: str, as_json: bool) -> None:
+    """A command's result: ``record`` as JSON on stdout and ``text`` on stderr (``--json``), or
+    ``text`` on stdout."""
+    if as_json:
+        print(text, file=sys.stderr, flush=True)
+        print(json.dumps(record, indent=2, default=json_default))
+    else:
+        print(text)
+
+
+def format_done(summary: CaseSummary) -> str:
+    """``T_nut = 310.5 s (616 s simulated in 0.6 s)``: one finished run of a study or sweep."""
+    return f"T_nut = {summary.t_nut_s:.1f} s ({summary.simulated_s:.0f} s simulated in {summary.wall_s:.1f} s)"
 
 
 def json_default(obj: Any) -> Any:

@@ -5,14 +5,18 @@ from __future__ import annotations
 import argparse
 import os
 import sys
-from typing import Any, Callable, Sequence
+from typing import TYPE_CHECKING, Callable, Sequence
 
 from rig_sim.errors import SpinrigError
 from rig_sim.presets import PRESET_DESCRIPTIONS, load_config
 
 from rig_analysis.cli import calibration as calibration_cli, recordings as recording_cli
-from rig_analysis.cli.common import load_with_overrides, positive_int, print_json
+from rig_analysis.cli.common import JSON_HELP, emit, format_done, load_with_overrides, positive_int
 from rig_analysis.progress import ProgressLine, note
+
+if TYPE_CHECKING:
+    from rig_sim.config import RigConfig
+    from rig_sim.study import CaseSummary, Row
 
 EXIT_USAGE = 2
 EXIT_INTERRUPTED = 130
@@ -28,30 +32,31 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     progress = ProgressLine(f"simulate {config.name}")
     summary = summarize(config, progress)
     progress.close()
-    if args.json:
-        print_json(summary)
-        return 0
-    paper = summary["paper_t_nut_s"]
-    first, second = summary["t_nut_half_s"]
+    emit(summary.to_dict(), format_case(config, summary), args.json)
+    return 0
+
+
+def format_case(config: RigConfig, s: CaseSummary) -> str:
+    """The lines of ``spinrig simulate``: T_nut (and the paper's), C, halves, fit window, equilibrium."""
+    paper = s.paper_t_nut_s
+    first, second = s.t_nut_half_s
     lines = [
         f"case            {config.name} ({config.run.environment}, {config.liquid.name}, "
         f"{config.run.spin_rps:g} rps, C*_a = {config.friction.cstar_a:.4g}, C*_s = {config.friction.cstar_s:.4g})",
-        f"T_nut           {summary['t_nut_s']:.1f} s" + (f"   (paper {paper:g} s, ratio {summary['t_nut_s'] / paper:.4f})"
-                                                         if paper else ""),
-        f"C               {summary['c_deg']:.4f} deg",
+        f"T_nut           {s.t_nut_s:.1f} s"
+        + (f"   (paper {paper:g} s, ratio {s.t_nut_s / paper:.4f})" if paper else ""),
+        f"C               {s.c_deg:.4f} deg",
         f"half-data T_nut {first:.1f} s / {second:.1f} s"
-        + ("" if summary["exponential"] else "   WARNING: halves disagree, growth not exponential"),
-        f"fit window      {summary['fit_window_s'][0]:.1f} .. {summary['fit_window_s'][1]:.1f} s "
-        f"(stopped by {summary['stop_reason']}, theta_nut = {summary['final_nutation_deg']:.2f} deg)",
-        "equilibrium     " + ", ".join(f"q_{k}x = {q:.3f} deg" for k, q in
-                                       zip(range(2, 2 + len(summary["equilibrium_deg"])), summary["equilibrium_deg"])),
-        f"slosh frequency {summary['slosh_hz']:.3f} Hz",
+        + ("" if s.exponential else "   WARNING: halves disagree, growth not exponential"),
+        f"fit window      {s.fit_window_s[0]:.1f} .. {s.fit_window_s[1]:.1f} s "
+        f"(stopped by {s.stop_reason}, theta_nut = {s.final_nutation_deg:.2f} deg)",
+        "equilibrium     " + ", ".join(f"q_{k}x = {q:.3f} deg" for k, q in enumerate(s.equilibrium_deg, start=2)),
+        f"slosh frequency {s.slosh_hz:.3f} Hz",
     ]
     if config.is_space:
-        lines.append(f"|H| drift       {summary['h_drift_rel']:.2e} (relative)")
-    lines.append(f"wall time       {summary['wall_s']:.2f} s for {summary['simulated_s']:.0f} simulated s")
-    print("\n".join(lines))
-    return 0
+        lines.append(f"|H| drift       {s.h_drift_rel:.2e} (relative)")
+    lines.append(f"wall time       {s.wall_s:.2f} s for {s.simulated_s:.0f} simulated s")
+    return "\n".join(lines)
 
 
 # ---- study ---------------------------------------------------------------------------------
@@ -63,20 +68,17 @@ def cmd_study(args: argparse.Namespace) -> int:
     cases = study_cases()
     note(f"study paper: {len(cases)} simulations on {args.jobs} processes")
 
-    def on_done(name: str, summary: dict[str, Any], done: int, total: int) -> None:
-        note(f"[{done}/{total}] {name}: T_nut = {summary['t_nut_s']:.1f} s "
-             f"({summary['simulated_s']:.0f} s simulated in {summary['wall_s']:.1f} s)")
+    def on_done(name: str, summary: CaseSummary, done: int, total: int) -> None:
+        note(f"[{done}/{total}] {name}: {format_done(summary)}")
 
     summaries = run_cases(cases, args.jobs, on_done)
     rows = closed_form_rows() + simulated_rows(summaries)
-    if args.json:
-        print_json({"rows": [r.as_dict() for r in rows], "cases": summaries})
-        return 0
-    print(format_rows(rows))
+    emit({"rows": [r.to_dict() for r in rows], "cases": {name: s.to_dict() for name, s in summaries.items()}},
+         format_rows(rows), args.json)
     return 0
 
 
-def format_rows(rows: list) -> str:
+def format_rows(rows: list[Row]) -> str:
     """Markdown table: quantity | section | spinrig | paper | ratio."""
     out = ["| quantity | paper section | spinrig | paper | ratio |", "|---|---|---|---|---|"]
     for r in rows:
@@ -131,12 +133,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override a parameter, e.g. friction.cstar_a=4e-3 (repeatable)")
     p.add_argument("--duration", type=float, metavar="S", help="longest simulated time [s]")
-    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--json", action="store_true", help=JSON_HELP)
 
     p = add("study", cmd_study, "recompute every numerical result of the seed paper")
     p.add_argument("which", choices=["paper"])
     p.add_argument("--jobs", type=positive_int, default=os.cpu_count() or 1, metavar="N", help="parallel processes")
-    p.add_argument("--json", action="store_true")
+    p.add_argument("--json", action="store_true", help=JSON_HELP)
 
     recording_cli.register(add)
     calibration_cli.register(add)

@@ -9,13 +9,21 @@ import shutil
 import subprocess
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-from rig_analysis.cli.common import print_json
+from rig_analysis.cli.common import JSON_HELP, emit
 from rig_analysis.progress import ProgressLine, note
+from rig_analysis.text import plain, tnut_lines
 from rig_analysis.tnut import DEFAULT_TARGET_REL
 from rig_sim.errors import SpinrigError
 
+if TYPE_CHECKING:
+    from rig_analysis.replay import ReplayResult
+    from rig_analysis.ros.pipeline import PipelineResult
+
 EXIT_NOT_CONVERGED = 1
+PIPELINE_INDENT = "  "
+"""The pipeline's lines sit under its title line."""
 
 
 def cmd_replay(args: argparse.Namespace) -> int:
@@ -24,29 +32,23 @@ def cmd_replay(args: argparse.Namespace) -> int:
     result = analyze_recording(args.recording, args.rrd)
     for warning in result.warnings:
         note(f"spinrig replay: warning: {warning}")
-    if args.json:
-        print_json({**result.summary, "recording": str(result.path), "recorded_fit": result.recorded_fit,
-                    "rrd": args.rrd, "warnings": result.warnings})
-        return 0
-    fit = result.fit
-    print(f"recording   {result.path} ({result.summary['inputs']['attitude']} attitude messages, "
-          f"rig: {result.summary['config'] or 'unknown'})")
-    if fit is None:
-        print("T_nut       no fit: too few nutation windows")
-        return 0
-    lo, hi = fit.interval_s
-    print(f"T_nut       {fit.t_nut_s:.1f} s, {100 * fit.confidence:.0f} % interval [{lo:.1f}, {hi:.1f}] s "
-          f"({fit.verdict}: {fit.message})")
-    print(f"C           {fit.c_deg:.4f} deg; fit window {fit.fit_start_s:.0f} .. {fit.fit_end_s:.0f} s after release; "
-          f"halves {fit.t_nut_half_s[0]:.1f} / {fit.t_nut_half_s[1]:.1f} s")
-    if result.summary["truth_t_nut_s"] is not None:
-        print(f"truth       {result.summary['truth_t_nut_s']:.1f} s over the same window "
-              f"(estimate error {100 * result.summary['error_vs_truth']:+.2f} %)")
-    if result.recorded_fit:
-        print(f"live node   T_nut {float(result.recorded_fit['t_nut_s']):.1f} s ({result.recorded_fit['verdict']})")
-    if args.rrd:
-        print(f"rerun       {args.rrd}   (open: spinrig view {args.rrd})")
+    record = {**result.summary.to_dict(), "recording": str(result.path), "recorded_fit": result.recorded_fit,
+              "rrd": args.rrd, "warnings": result.warnings}
+    emit(record, format_replay(result, args.rrd), args.json)
     return 0
+
+
+def format_replay(result: ReplayResult, rrd: str | None) -> str:
+    """The recording, the T_nut lines (rig_analysis.text), the live node's last fit, the .rrd written."""
+    summary = result.summary
+    lines = [("recording", f"{result.path} ({summary.inputs.attitude} attitude messages, "
+                           f"rig: {summary.config_name or 'unknown'})"), *tnut_lines(summary)]
+    if result.recorded_fit:
+        lines.append(("live node", f"T_nut {float(result.recorded_fit['t_nut_s']):.1f} s "
+                                   f"({result.recorded_fit['verdict']})"))
+    if rrd:
+        lines.append(("rerun", f"{rrd}   (open: spinrig view {rrd})"))
+    return plain(lines)
 
 
 def cmd_play(args: argparse.Namespace) -> int:
@@ -81,13 +83,23 @@ def cmd_pipeline(args: argparse.Namespace) -> int:
         raise SpinrigError(f"--target = {args.target:g} must lie in [0.0001, 0.5]")
     if not 0.01 <= args.time_scale <= 1000.0:
         raise SpinrigError(f"--time-scale = {args.time_scale:g} must lie in [0.01, 1000]")
-    summary = run_pipeline(args.config, Path(args.out_dir), args.time_scale, args.timeout, args.set, args.target)
-    if args.json:
-        print_json(summary)
-    if not summary.get("fit") or summary["fit"]["verdict"] != "converged":
+    result = run_pipeline(args.config, Path(args.out_dir), args.time_scale, args.timeout, args.set, args.target)
+    emit(result.to_dict(), format_pipeline(result), args.json)
+    if not result.converged:
         note("spinrig pipeline: the T_nut fit did not converge")
         return EXIT_NOT_CONVERGED
     return 0
+
+
+def format_pipeline(result: PipelineResult) -> str:
+    """A title line, the T_nut lines (rig_analysis.text), then the files and how to open them."""
+    title = (f"spinrig pipeline: {result.summary.config_name} (time_scale {result.time_scale:g}, "
+             f"{result.wall_s:.0f} s wall)")
+    lines = [*tnut_lines(result.summary),
+             ("MCAP", f"{result.mcap}   (spinrig replay {result.mcap})"),
+             ("Rerun", str(result.rrd)),
+             ("open it with", f"spinrig view {result.rrd}   (or: rerun --bind 127.0.0.1 {result.rrd})")]
+    return f"{title}\n{plain(lines, indent=PIPELINE_INDENT)}"
 
 
 def register(add) -> None:
@@ -95,7 +107,7 @@ def register(add) -> None:
     p = add("replay", cmd_replay, "analyse an MCAP recording offline (no ROS graph needed)")
     p.add_argument("recording", metavar="REC.mcap")
     p.add_argument("--rrd", metavar="OUT.rrd", help="also write the analysis to a Rerun file")
-    p.add_argument("--json", action="store_true")
+    p.add_argument("--json", action="store_true", help=JSON_HELP)
 
     p = add("play", cmd_play, "publish a recording back onto its topics with /clock, like ros2 bag play")
     p.add_argument("recording", metavar="REC.mcap")
@@ -117,4 +129,4 @@ def register(add) -> None:
     p.add_argument("--timeout", type=float, default=600.0, metavar="S", help="give up after this many wall seconds")
     p.add_argument("--target", type=float, default=DEFAULT_TARGET_REL, metavar="REL",
                    help="converged when the T_nut interval half-width is below this fraction of T_nut")
-    p.add_argument("--json", action="store_true")
+    p.add_argument("--json", action="store_true", help=JSON_HELP)

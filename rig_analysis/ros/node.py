@@ -255,7 +255,7 @@ class AnalysisNode(Node):
             rerun.log_final(session.fit, session.fit_origin_s - session.origin_s, session.summary_markdown())
         if self.summary_path is not None:
             self.summary_path.parent.mkdir(parents=True, exist_ok=True)
-            self.summary_path.write_text(json.dumps(session.summary(), indent=2, default=str) + "\n")
+            self.summary_path.write_text(json.dumps(session.summary().to_dict(), indent=2, default=str) + "\n")
 
 
 def main(args: list[str] | None = None) -> int:

@@ -1,5 +1,6 @@
 """``spinrig pipeline``: the rig node and the analysis node in separate processes on localhost
-DDS, accelerated time, until the T_nut fit converges; then a summary of what was recorded."""
+DDS, accelerated time, until the T_nut fit converges; then the summary of what was recorded
+(printing it is the CLI's job)."""
 
 from __future__ import annotations
 
@@ -10,11 +11,12 @@ import subprocess
 import sys
 import threading
 import time
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Sequence
 
 from rig_analysis.progress import note
-from rig_analysis.session import READY_MARK
+from rig_analysis.session import READY_MARK, AnalysisSummary
 from rig_analysis.tnut import DEFAULT_TARGET_REL
 from rig_sim.config import parse_assignment
 from rig_sim.errors import SpinrigError
@@ -82,9 +84,32 @@ class _Child:
         return self.proc.returncode
 
 
+@dataclass(frozen=True)
+class PipelineResult:
+    """The analysis node's summary of one pipeline run and the files it wrote."""
+
+    summary: AnalysisSummary
+    mcap: Path
+    rrd: Path
+    summary_path: Path
+    """NAME-summary.json, written by the analysis node."""
+    wall_s: float
+    time_scale: float
+    """Simulated seconds per wall second."""
+
+    @property
+    def converged(self) -> bool:
+        return self.summary.fit is not None and self.summary.fit.verdict == "converged"
+
+    def to_dict(self) -> dict[str, Any]:
+        """The summary's keys, then ``mcap``, ``rrd``, ``summary`` (paths), ``wall_s``, ``time_scale``."""
+        return {**self.summary.to_dict(), "mcap": str(self.mcap), "rrd": str(self.rrd),
+                "summary": str(self.summary_path), "wall_s": self.wall_s, "time_scale": self.time_scale}
+
+
 def run_pipeline(source: str, out_dir: Path, time_scale: float, timeout_s: float,
-                 assignments: Sequence[str] = (), target_rel: float = DEFAULT_TARGET_REL) -> dict[str, Any]:
-    """Run the whole rig session; returns the analysis summary with the file paths."""
+                 assignments: Sequence[str] = (), target_rel: float = DEFAULT_TARGET_REL) -> PipelineResult:
+    """Run the whole rig session (node logs and progress on stderr); returns what it found and wrote."""
     config = load_config(source)
     overrides = dict(parse_assignment(a) for a in assignments)
     config = config.replace(overrides)  # validated here, before any process starts
@@ -129,26 +154,5 @@ def run_pipeline(source: str, out_dir: Path, time_scale: float, timeout_s: float
         raise PipelineError(f"node exit codes: analysis {analysis_code}, rig {rig_code}")
     if not summary_path.is_file():
         raise PipelineError(f"the analysis node wrote no summary to {summary_path}")
-    summary = json.loads(summary_path.read_text())
-    summary.update({"mcap": str(mcap), "rrd": str(rrd), "summary": str(summary_path),
-                    "wall_s": time.monotonic() - start, "time_scale": time_scale})
-    print(format_summary(summary))
-    return summary
-
-
-def format_summary(s: dict[str, Any]) -> str:
-    fit = s.get("fit")
-    lines = [f"spinrig pipeline: {s.get('config')} (time_scale {s['time_scale']:g}, {s['wall_s']:.0f} s wall)"]
-    if fit:
-        lo, hi = fit["interval_s"]
-        lines.append(f"  estimated T_nut  {fit['t_nut_s']:.1f} s, {100 * fit['confidence']:.0f} % interval "
-                     f"[{lo:.1f}, {hi:.1f}] s ({fit['verdict']})")
-        if s.get("truth_t_nut_s") is not None:
-            lines.append(f"  truth fit        {s['truth_t_nut_s']:.1f} s over the same window "
-                         f"(error {100 * s['error_vs_truth']:+.2f} %)")
-    else:
-        lines.append("  no T_nut fit (too little data)")
-    lines += [f"  MCAP             {s['mcap']}   (spinrig replay {s['mcap']})",
-              f"  Rerun            {s['rrd']}",
-              f"  open it with     spinrig view {s['rrd']}   (or: rerun --bind 127.0.0.1 {s['rrd']})"]
-    return "\n".join(lines)
+    summary = AnalysisSummary.from_dict(json.loads(summary_path.read_text()))
+    return PipelineResult(summary, mcap, rrd, summary_path, time.monotonic() - start, time_scale)

@@ -1,12 +1,14 @@
-"""Calibration of the liquid friction C* to a measured ground T_nut, and extrapolation of the
-calibrated system to free space or to another spin rate (Sec. IV.C, V; Eq. 25).
+"""Calibration of the liquid friction C* to measured ground T_nut values (Sec. IV.C, V): the
+measurements, the search for C*, the calibration with its spin scaling (Eq. 25 or fitted) and its
+file. Extrapolating the calibrated system is rig_analysis.studies.extrapolation.
 
 Duration policy: every T_nut here is the one ``spinrig simulate`` reports for the same
-configuration. The ``[run]`` section is used as given (by default each run goes until theta_nut
-passes 15 deg, so the fit always spans theta_nut = 0.1 -> 15 deg, about 5 T_nut), hence a
-calibration, its extrapolation and a plain simulation of the calibrated configuration agree.
-A shorter ``run.duration_s`` is faster and moves T_nut by ~0.1 % (nominal: 309.2 s over 900 s
-against 309.5 s to 15 deg); use the same setting for calibration and extrapolation.
+configuration (rig_analysis.studies.runs). The ``[run]`` section is used as given (by default
+each run goes until theta_nut passes 15 deg, so the fit always spans theta_nut = 0.1 -> 15 deg,
+about 5 T_nut), hence a calibration, its extrapolation and a plain simulation of the calibrated
+configuration agree. A shorter ``run.duration_s`` is faster and moves T_nut by ~0.1 % (nominal:
+309.2 s over 900 s against 309.5 s to 15 deg); use the same setting for calibration and
+extrapolation.
 
 C* is C*_s; C*_a follows with the configuration's ratio C*_a/C*_s (1 in every preset), and the
 exponents N_a, N_s stay as configured.
@@ -29,7 +31,9 @@ from rig_sim.config import RigConfig
 from rig_sim.errors import SpinrigError
 from rig_sim.liquid import EQ25_EXPONENT, scale_cstar_to_spin
 from rig_sim.presets import physical_differences
-from rig_sim.simulation import Progress, simulate
+from rig_sim.simulation import Progress
+
+from rig_analysis.studies.runs import RunRecord, simulate_run
 
 CSTAR_RANGE = (1e-4, 0.1)
 """Default search range of C*. For the nominal rig (N = 1) T_nut falls monotonically with C* from
@@ -174,24 +178,6 @@ def parse_cstar_range(text: str | None) -> tuple[float, float]:
         raise CalibrationError(f"--cstar-range {text!r} must be LO:HI, e.g. 1e-4:0.1") from None
 
 
-@dataclass(frozen=True)
-class RunRecord:
-    """One simulation made by a calibration or an extrapolation."""
-
-    role: str
-    """``search`` (towards the measured T_nut), ``interval`` (towards an interval end),
-    ``ground`` or ``target`` (extrapolation)."""
-    environment: str
-    spin_rps: float
-    cstar: float
-    """C*_s of the run (C*_a follows with the configuration's ratio)."""
-    t_nut_s: float
-    exponential: bool
-    """The two half-window fits agree (rig_sim.fit.HALF_AGREEMENT_TOL)."""
-    simulated_s: float
-    wall_s: float
-
-
 def with_cstar(config: RigConfig, cstar: float) -> RigConfig:
     """``config`` with C*_s = cstar and C*_a = cstar * C*_a/C*_s (its own ratio kept)."""
     friction = config.friction
@@ -199,14 +185,6 @@ def with_cstar(config: RigConfig, cstar: float) -> RigConfig:
         raise CalibrationError(
             "friction.cstar_s = 0: C* cannot keep the ratio C*_a/C*_s; set friction.cstar_s > 0")
     return config.replace({"friction.cstar_s": cstar, "friction.cstar_a": cstar * friction.cstar_a / friction.cstar_s})
-
-
-def simulate_run(config: RigConfig, role: str, progress: Progress | None = None) -> RunRecord:
-    """Simulate ``config`` and fit T_nut (Eq. 18), as ``spinrig simulate`` does."""
-    result = simulate(config, progress)
-    fit = result.fit()
-    return RunRecord(role, config.run.environment, config.run.spin_rps, config.friction.cstar_s, float(fit.t_nut_s),
-                     bool(fit.exponential), float(result.t_s[-1]), result.wall_s)
 
 
 def require_ground(config: RigConfig) -> None:
@@ -531,107 +509,6 @@ def load_calibration(path: str | Path) -> Calibration:
         raise CalibrationError(f"{path}: {exc}") from exc
     except (ValueError, KeyError, TypeError, AttributeError, IndexError) as exc:
         raise CalibrationError(f"{path} is not a spinrig calibration file ({exc!r})") from exc
-
-
-@dataclass(frozen=True)
-class Extrapolation:
-    """T_nut of a ground-calibrated system in free space or on the ground at another spin rate."""
-
-    target: RigConfig
-    """The target case with the central C*."""
-    cstar: float
-    cstar_interval: tuple[float, float] | None
-    t_nut_s: float
-    t_nut_interval_s: tuple[float, float] | None
-    """(lo, hi) [s]: T_nut at cstar_interval's (hi, lo)."""
-    ground_t_nut_s: float
-    """The calibrated ground T_nut [s] at the reference spin rate."""
-    ground_t_nut_interval_s: tuple[float, float] | None
-    runs: tuple[RunRecord, ...]
-
-    @property
-    def ratio(self) -> float:
-        """T_nut(target) / T_nut(calibrated ground)."""
-        return self.t_nut_s / self.ground_t_nut_s
-
-    @property
-    def ratio_interval(self) -> tuple[float, float] | None:
-        """The ratio at the interval ends, like ends paired (low T_nut with low T_nut)."""
-        if self.t_nut_interval_s is None or self.ground_t_nut_interval_s is None:
-            return None
-        return tuple(sorted(t / g for t, g in zip(self.t_nut_interval_s, self.ground_t_nut_interval_s, strict=True)))
-
-    def to_dict(self) -> dict[str, Any]:
-        run = self.target.run
-        return {
-            "name": self.target.name,
-            "environment": run.environment,
-            "spin_rps": run.spin_rps,
-            "cstar": self.cstar,
-            "cstar_interval": self.cstar_interval,
-            "t_nut_s": self.t_nut_s,
-            "t_nut_interval_s": self.t_nut_interval_s,
-            "ground_t_nut_s": self.ground_t_nut_s,
-            "ground_t_nut_interval_s": self.ground_t_nut_interval_s,
-            "ratio": self.ratio,
-            "ratio_interval": self.ratio_interval,
-            "runs": [dataclasses.asdict(r) for r in self.runs],
-        }
-
-
-def extrapolate(source: Calibration | RigConfig, environment: str = "space", spin_rps: float | None = None,
-                jobs: int = 1, on_run: Callable[[RunRecord], None] | None = None) -> Extrapolation:
-    """The calibrated system (a Calibration, or a ground config with its C* as given) in
-    ``environment`` at ``spin_rps`` (default: the ground spin), C* scaled to that spin.
-
-    Simulates the target at C* and at the C* interval ends (and, for a plain config, the ground
-    case for the ratio), ``jobs`` processes at a time.
-    """
-    calibration = source if isinstance(source, Calibration) else None
-    ground = calibration.config if calibration else source
-    require_ground(ground)
-    if spin_rps is not None and not spin_rps > 0.0:
-        raise CalibrationError(f"target spin rate {spin_rps:g} rps must be > 0")
-    spin = spin_rps or ground.run.spin_rps
-    if environment == "ground" and spin == ground.run.spin_rps:
-        raise CalibrationError(
-            f"the target equals the ground case ({spin:g} rps): give --spin-rps for another spin rate, or --to space")
-    if calibration:
-        cstar, cstar_interval = calibration.cstar_at(spin)
-    else:
-        cstar, cstar_interval = scale_cstar_to_spin(ground.friction.cstar_s, ground.run.spin_rps, spin), None
-    target = with_cstar(ground.replace({"run.environment": environment, "run.spin_rps": spin}), cstar)
-    cases: list[tuple[RigConfig, str]] = [(target, "target")]
-    if cstar_interval is not None:
-        cases += [(with_cstar(target, c), "target") for c in reversed(cstar_interval)]
-    if calibration is None:
-        cases.append((ground, "ground"))
-    runs = _run_all(cases, jobs)
-    for run in runs:
-        if on_run is not None:
-            on_run(run)
-    t_interval = (runs[1].t_nut_s, runs[2].t_nut_s) if cstar_interval is not None else None
-    if calibration:
-        ground_t, ground_interval = calibration.reference.t_nut_s, calibration.reference.t_nut_interval_s
-    else:
-        ground_t, ground_interval = runs[-1].t_nut_s, None
-    return Extrapolation(target, cstar, cstar_interval, runs[0].t_nut_s, t_interval, ground_t, ground_interval,
-                         tuple(runs))
-
-
-def _run_all(cases: list[tuple[RigConfig, str]], jobs: int) -> list[RunRecord]:
-    """simulate_run for each (config, role), in order; in ``jobs`` processes when jobs > 1."""
-    if jobs <= 1 or len(cases) == 1:
-        return [simulate_run(c, role) for c, role in cases]
-    with ProcessPoolExecutor(max_workers=min(jobs, len(cases))) as pool:
-        return list(pool.map(simulate_run, *zip(*cases, strict=True)))
-
-
-def format_interval(value: float, interval: Sequence[float] | None, fmt: str) -> str:
-    """``value (lo to hi)``, or the value alone, each formatted with ``fmt``."""
-    if interval is None:
-        return format(value, fmt)
-    return f"{value:{fmt}} ({interval[0]:{fmt}} to {interval[1]:{fmt}})"
 
 
 def _fit_exponent(spins: Sequence[float], cstars: Sequence[float]) -> float:

@@ -20,12 +20,12 @@ from matplotlib.figure import Figure
 from rig_sim.config import RigConfig
 from rig_sim.presets import PAPER_TABLE2, PAPER_TNUT_S, PRESETS
 from rig_sim.simulation import SimulationResult, simulate
-from rig_sim.study import summarize
+from rig_sim.study import CaseSummary, summarize
 
-from rig_analysis.studies.calibration import (
-    Calibration, Extrapolation, Measurement, calibrate, extrapolate, format_interval, with_cstar,
-)
+from rig_analysis.studies.calibration import Calibration, Measurement, calibrate, with_cstar
+from rig_analysis.studies.extrapolation import Extrapolation, extrapolate
 from rig_analysis.studies.sweep import DPI
+from rig_analysis.text import format_interval
 
 GLYCERIN_ASSUMED_REL = 0.05
 """The paper gives "about 300 s" for glycerin without an interval (Sec. IV.A); we assume +-5 %,
@@ -77,7 +77,7 @@ class ReportData:
 
     ground: SimulationResult
     space: SimulationResult
-    cases: dict[str, dict[str, Any]]
+    cases: dict[str, CaseSummary]
     """summarize() of each of CASES."""
     curve: dict[str, list[float]]
     """T_nut [s] at each CSTAR_CURVE value, for ``ground`` and ``space``."""
@@ -119,7 +119,7 @@ def collect(jobs: int, duration_s: float | None = None, note: Callable[[str], No
                 results.append((e, calibration, extrapolation))
             return ReportData(
                 ground, space, {n: f.result() for n, f in cases.items()},
-                {env: [f.result()["t_nut_s"] for f in futures] for env, futures in curve.items()},
+                {env: [f.result().t_nut_s for f in futures] for env, futures in curve.items()},
                 results, duration_s)
         except BaseException:
             pool.shutdown(cancel_futures=True)
@@ -176,13 +176,13 @@ def plot_liquids(result: SimulationResult, path: Path, title: str) -> None:
     _save(fig, path)
 
 
-def table2_rows(cases: dict[str, dict[str, Any]]) -> list[tuple[str, float, float, float]]:
+def table2_rows(cases: dict[str, CaseSummary]) -> list[tuple[str, float, float, float]]:
     """(case, spinrig ratio, paper numerical, paper experimental) of Table 2."""
-    return [(label, cases[case]["t_nut_s"] / cases[nominal]["t_nut_s"], paper, experiment)
+    return [(label, cases[case].t_nut_s / cases[nominal].t_nut_s, paper, experiment)
             for label, case, nominal, paper, experiment in PAPER_TABLE2]
 
 
-def plot_table2(cases: dict[str, dict[str, Any]], path: Path) -> None:
+def plot_table2(cases: dict[str, CaseSummary], path: Path) -> None:
     """Table 2 as grouped bars: T_nut / T_nut(nominal), spinrig against the paper."""
     rows = table2_rows(cases)
     x = np.arange(len(rows))
@@ -280,9 +280,9 @@ def markdown(data: ReportData) -> str:
         "",
         "## The nominal rig on the ground and in free space (Figs. 6, 7)",
         "",
-        f"Ground: T_nut = {c['nominal']['t_nut_s']:.1f} s (paper {PAPER_TNUT_S['nominal']:g} s); "
-        f"free space: {c['space']['t_nut_s']:.1f} s (paper {PAPER_TNUT_S['space']:g} s), "
-        f"ratio {c['space']['t_nut_s'] / c['nominal']['t_nut_s']:.3f} "
+        f"Ground: T_nut = {c['nominal'].t_nut_s:.1f} s (paper {PAPER_TNUT_S['nominal']:g} s); "
+        f"free space: {c['space'].t_nut_s:.1f} s (paper {PAPER_TNUT_S['space']:g} s), "
+        f"ratio {c['space'].t_nut_s / c['nominal'].t_nut_s:.3f} "
         f"(paper {PAPER_TNUT_S['space'] / PAPER_TNUT_S['nominal']:.3f}).",
         "",
         f"![theta_nut, ground]({FIGURES['nutation_ground']})",
@@ -341,7 +341,7 @@ def summary_dict(data: ReportData, report_path: Path) -> dict[str, Any]:
     return {
         "report": str(report_path),
         "figures": [str(report_path.parent / name) for name in FIGURES.values()],
-        "t_nut_s": {name: s["t_nut_s"] for name, s in data.cases.items()},
+        "t_nut_s": {name: s.t_nut_s for name, s in data.cases.items()},
         "table2": [{"case": label, "spinrig": ours, "paper_numerical": paper, "paper_experimental": exp}
                    for label, ours, paper, exp in table2_rows(data.cases)],
         "calibration_curve": {"cstar": list(CSTAR_CURVE), **data.curve},

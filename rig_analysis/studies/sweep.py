@@ -23,7 +23,7 @@ from rig_sim.config import RigConfig, Tank, parse_assignment
 from rig_sim.errors import SpinrigError
 from rig_sim.liquid import scale_cstar_to_spin
 from rig_sim.presets import load_config
-from rig_sim.study import run_cases
+from rig_sim.study import CaseSummary, run_cases
 
 from rig_analysis.studies.calibration import with_cstar
 
@@ -163,13 +163,13 @@ class SweepResult:
     base: RigConfig
     key: str
     values: list[Any]
-    summaries: list[dict[str, Any]]
+    summaries: list[CaseSummary]
     """rig_sim.study.summarize() of each value, in the order of ``values``."""
     log: bool = False
 
     def to_dict(self) -> dict[str, Any]:
         return {"name": self.base.name, "key": self.key, "values": self.values,
-                "points": [{"value": v, **s} for v, s in zip(self.values, self.summaries, strict=True)]}
+                "points": [{"value": v, **s.to_dict()} for v, s in zip(self.values, self.summaries, strict=True)]}
 
 
 CSV_COLUMNS = ("t_nut_s", "c_deg", "t_nut_half_s", "t_nut_stderr_s", "exponential", "stop_reason", "simulated_s",
@@ -189,7 +189,7 @@ def sweep_configs(base: RigConfig, key: str, values: Sequence[Any]) -> list[RigC
 
 
 def run_sweep(base: RigConfig, key: str, values: Sequence[Any], jobs: int, log: bool = False,
-              on_done: Callable[[str, dict[str, Any], int, int], None] | None = None) -> SweepResult:
+              on_done: Callable[[str, CaseSummary, int, int], None] | None = None) -> SweepResult:
     """Simulate ``base`` with ``key`` at each value, ``jobs`` processes at a time;
     on_done(index as str, summary, done, total) after each."""
     configs = sweep_configs(base, key, values)
@@ -203,19 +203,19 @@ def write_csv(result: SweepResult, path: Path) -> None:
         writer = csv.writer(stream)
         writer.writerow((result.key, *CSV_COLUMNS))
         for value, summary in zip(result.values, result.summaries, strict=True):
-            writer.writerow([_cell(value), *(_cell(summary[c]) for c in CSV_COLUMNS)])
+            writer.writerow([_cell(value), *(_cell(getattr(summary, c)) for c in CSV_COLUMNS)])
 
 
 def plot_sweep(result: SweepResult, path: Path) -> None:
     """T_nut against the swept value (filled markers: exponential growth; hollow: halves disagree)."""
     numeric = all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in result.values)
     x = list(result.values) if numeric else list(range(len(result.values)))
-    t_nut = [s["t_nut_s"] for s in result.summaries]
+    t_nut = [s.t_nut_s for s in result.summaries]
     fig = Figure(figsize=(6.4, 4.2))
     ax = fig.subplots()
     ax.plot(x, t_nut, "-", color="tab:blue", lw=1)
     for xi, ti, s in zip(x, t_nut, result.summaries, strict=True):
-        ax.plot(xi, ti, "o", color="tab:blue", mfc="tab:blue" if s["exponential"] else "white")
+        ax.plot(xi, ti, "o", color="tab:blue", mfc="tab:blue" if s.exponential else "white")
     if result.log:
         ax.set_xscale("log")
     if not numeric:

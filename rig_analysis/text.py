@@ -1,0 +1,81 @@
+"""Human text of results, one wording wherever it is shown: the T_nut lines of an analysis
+(``spinrig replay``, ``spinrig pipeline`` and the Rerun summary panel) and value intervals.
+
+Pure functions of result objects. They live here, not in ``rig_analysis.cli``, because the
+session writes the Rerun panel's Markdown and ``studies.report`` its tables, and neither may
+import the command line. A text is a list of (label, value) lines, rendered with :func:`plain`
+(aligned columns) or :func:`markdown` (a bullet list).
+"""
+
+from __future__ import annotations
+
+from dataclasses import fields
+from typing import TYPE_CHECKING, Sequence
+
+if TYPE_CHECKING:
+    from rig_analysis.session import AnalysisSummary
+
+Lines = list[tuple[str, str]]
+"""(label, value) pairs."""
+NO_FIT = "no fit: too few nutation windows"
+NOT_DROPPED = ("attitude", "missing")
+"""InputCounts fields that count used messages and absent frames, not dropped messages."""
+
+
+def format_interval(value: float, interval: Sequence[float] | None, fmt: str) -> str:
+    """``value (lo to hi)``, or the value alone, each formatted with ``fmt``."""
+    if interval is None:
+        return format(value, fmt)
+    return f"{value:{fmt}} ({interval[0]:{fmt}} to {interval[1]:{fmt}})"
+
+
+def tnut_lines(summary: AnalysisSummary) -> Lines:
+    """Estimated T_nut and its interval, verdict, C, fit window, halves and the truth fit."""
+    fit = summary.fit
+    if fit is None:
+        return [("estimated T_nut", NO_FIT)]
+    lo, hi = fit.interval_s
+    lines = [
+        ("estimated T_nut", f"{fit.t_nut_s:.1f} s, {100 * fit.confidence:.0f} % interval [{lo:.1f}, {hi:.1f}] s"),
+        ("verdict", f"{fit.verdict} ({fit.message})"),
+        ("C", f"{fit.c_deg:.4f} deg"),
+        ("fit window", f"{fit.fit_start_s:.0f} .. {fit.fit_end_s:.0f} s after release"),
+        ("half-window T_nut", f"{fit.t_nut_half_s[0]:.1f} s / {fit.t_nut_half_s[1]:.1f} s"),
+    ]
+    if summary.truth_t_nut_s is not None:
+        lines.append(("truth fit", f"{summary.truth_t_nut_s:.1f} s over the same window "
+                                   f"(error {100 * summary.error_vs_truth:+.2f} %)"))
+    return lines
+
+
+def input_lines(summary: AnalysisSummary) -> Lines:
+    """Attitude messages used and dropped by reason; frames missing against the sensor's dropouts."""
+    counts = summary.inputs
+    dropped = ", ".join(f"{reason} {n}" for reason, n in dropped_counts(summary))
+    lines = [("attitude messages", f"{counts.attitude} used, dropped: {dropped}")]
+    if summary.missing_fraction is not None:
+        lines.append(("frames missing", f"{counts.missing} between stamps ({100 * summary.missing_fraction:.1f} %; "
+                                        f"the sensor drops {100 * summary.sensor_dropout_prob:.1f} %)"))
+    return lines
+
+
+def dropped_counts(summary: AnalysisSummary) -> list[tuple[str, int]]:
+    """(reason, count) of every kind of dropped input, in InputCounts' order."""
+    return [(f.name, getattr(summary.inputs, f.name)) for f in fields(summary.inputs) if f.name not in NOT_DROPPED]
+
+
+def summary_markdown(summary: AnalysisSummary) -> str:
+    """The Rerun summary panel: a title, the T_nut lines and the input counts."""
+    title = f"# T_nut analysis: {summary.config_name or 'unknown rig'}"
+    return f"{title}\n\n{markdown(tnut_lines(summary) + input_lines(summary))}"
+
+
+def plain(lines: Lines, indent: str = "") -> str:
+    """One line per pair, the values aligned after the longest label."""
+    width = max(len(label) for label, _ in lines)
+    return "\n".join(f"{indent}{label:<{width}}  {value}" for label, value in lines)
+
+
+def markdown(lines: Lines) -> str:
+    """A Markdown bullet list ``- label: value``, newline-terminated."""
+    return "".join(f"- {label}: {value}\n" for label, value in lines)
