@@ -1,8 +1,321 @@
-"""spinrig analysis: nutation and T_nut from attitude, recordings (MCAP, Rerun), the CLI."""
+"""spinrig's analysis: θ_nut and T_nut from attitude alone, recordings, calibration and extrapolation.
 
-from importlib.metadata import PackageNotFoundError, version
+The public API, for scripts and notebooks::
 
-try:
-    __version__ = version("spinrig")
-except PackageNotFoundError:  # running from a source tree that is not installed
-    __version__ = "0+unknown"
+    import rig_analysis
+
+    replay = rig_analysis.analyse("recordings/nominal.mcap")
+    print(replay.fit.t_nut_s, replay.fit.interval_s)       # T_nut [s] and its 95 % interval
+    calibration = rig_analysis.calibrate("nominal", rig_analysis.Measurement(300.0, sigma_s=15.0))
+    orbit = rig_analysis.extrapolate(calibration)           # the same system in free space
+
+Conventions of every public object: SI units (angles in rad) except where a name ends in
+``_deg`` (or ``_rps``: rev/s); ``rig_world`` is the inertial frame, Z up against gravity, origin
+at the bearing; the body frame is that of the main body (Z_1 its spin axis); quaternions are
+(w, x, y, z), scalar first, body -> world (v_world = R(q) v_body). Times of a recording are its
+stamps [s]; T_nut fits are relative to the rig's release.
+
+Importing this package loads none of its modules (nor NumPy, SciPy, rclpy or Rerun): each name is
+imported on first use (PEP 562). The ROS 2 node lives in :mod:`rig_analysis.ros`, the ``spinrig``
+command line in :mod:`rig_analysis.cli`.
+"""
+
+from __future__ import annotations
+
+import importlib
+import os
+from typing import TYPE_CHECKING, Any, Sequence
+
+if TYPE_CHECKING:
+    import numpy as np
+
+    from rig_analysis.nutation import NutationSample
+    from rig_analysis.replay import ReplayError, ReplayResult
+    from rig_analysis.studies.calibration import Calibration, CalibrationError, Extrapolation, Measurement
+    from rig_analysis.tnut import TnutEstimate
+    from rig_sim.config import RigConfig
+
+_LAZY: dict[str, str] = {
+    "Measurement": "rig_analysis.studies.calibration",
+    "Calibration": "rig_analysis.studies.calibration",
+    "Extrapolation": "rig_analysis.studies.calibration",
+    "CalibrationError": "rig_analysis.studies.calibration",
+    "ReplayResult": "rig_analysis.replay",
+    "ReplayError": "rig_analysis.replay",
+    "TnutEstimate": "rig_analysis.tnut",
+    "NutationSample": "rig_analysis.nutation",
+}
+"""Public name -> the module that defines it, imported when the name is first used."""
+
+__all__ = ["analyse", "calibrate", "extrapolate", "estimate_nutation", "estimate_tnut", *_LAZY]
+
+CALIBRATION_SUFFIX = ".json"
+"""``extrapolate`` reads a source path with this suffix as a calibration file (``spinrig calibrate
+--out``), any other path as a TOML configuration."""
+
+
+def __getattr__(name: str) -> Any:
+    if name == "__version__":
+        from importlib.metadata import PackageNotFoundError, version
+
+        try:
+            value = version("spinrig")
+        except PackageNotFoundError:  # running from a source tree that is not installed
+            value = "0+unknown"
+    elif name in _LAZY:
+        value = getattr(importlib.import_module(_LAZY[name]), name)
+    else:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    globals()[name] = value  # later look-ups bypass __getattr__
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted([*__all__, "__version__"])
+
+
+def _config(source: RigConfig | str | os.PathLike[str]) -> RigConfig:
+    from rig_sim import load_config
+    from rig_sim.config import RigConfig
+
+    return source if isinstance(source, RigConfig) else load_config(source)
+
+
+def analyse(path: str | os.PathLike[str], rrd_path: str | os.PathLike[str] | None = None) -> ReplayResult:
+    """Analyse an MCAP recording offline, exactly as the live analysis node did (``spinrig replay``).
+
+    The recorded messages go through the same analysis session as in ``analysis_node``, in
+    log-time order: θ_nut from ``/rig/attitude`` alone over 4 s windows, then the T_nut fit
+    (Eq. 18) with its data-chosen start, 95 % interval and verdict. The truth topics, if
+    recorded, are used for comparison only.
+
+    Parameters
+    ----------
+    path : str or path-like
+        The ``.mcap`` file (rosbag2 layout, as ``analysis_node`` or ``spinrig pipeline`` write
+        it). A damaged file is analysed up to the damage, with a warning.
+    rrd_path : str or path-like, optional
+        Also write the analysis as a Rerun log to this ``.rrd`` file.
+
+    Returns
+    -------
+    ReplayResult
+        ``fit`` (a TnutEstimate, or None with too few windows: ``verdict`` ``converged`` /
+        ``not_yet`` / ``not_exponential``, ``t_nut_s`` [s], ``interval_s`` [s], ``confidence``,
+        ``c_deg`` [deg], ``fit_start_s`` and ``fit_end_s`` [s after release]); ``config`` (the
+        rig's RigConfig from ``/rig/config``, or None); ``summary`` (JSON-ready: the fit,
+        ``truth_t_nut_s`` fitted to the truth over the same window, input counts,
+        ``missing_fraction``); ``recorded_fit`` (the last fit the live node published, as
+        strings); ``warnings`` (damage, dropped or lost messages).
+
+    Raises
+    ------
+    ReplayError
+        The file holds no readable MCAP data or no ``/rig/attitude`` messages.
+
+    Examples
+    --------
+    >>> import rig_analysis
+    >>> replay = rig_analysis.analyse("recordings/nominal.mcap")
+    >>> replay.fit.verdict, round(replay.fit.t_nut_s, 1)
+    ('converged', 311.1)
+    """
+    from rig_analysis.replay import analyze_recording
+
+    return analyze_recording(path, rrd_path)
+
+
+def calibrate(ground: RigConfig | str | os.PathLike[str], measured: Measurement | float | Sequence[Measurement], *,
+              cstar_range: tuple[float, float] | None = None, jobs: int = 1) -> Calibration:
+    """The liquid friction C* for which the simulated ground rig gives the measured T_nut (Sec. IV, V).
+
+    C* is C*_s; C*_a keeps the configuration's ratio C*_a/C*_s (1 in every preset); N_a, N_s stay
+    as configured. Each simulation runs as ``spinrig simulate`` would (by default until θ_nut
+    passes 15°); set ``run.duration_s`` lower in ``ground`` for faster, slightly different runs.
+
+    Parameters
+    ----------
+    ground : RigConfig, str or path-like
+        The ground rig (``run.environment = "ground"``): a configuration, a preset name or a TOML
+        path (see ``rig_sim.load_config``).
+    measured : Measurement, float or sequence of Measurement
+        The measured T_nut [s]: a number (no uncertainty), a Measurement (with ``sigma_s`` [s],
+        one standard deviation, or ``interval_s`` (lo, hi) [s], and ``spin_rps`` [rev/s]), or one
+        Measurement per spin rate; with several spin rates C* ∝ spin^-k is fitted (else k = 1/2,
+        Eq. 25).
+    cstar_range : (float, float), optional
+        Where to search C* (default 1e-4 to 0.1, where T_nut falls monotonically with C* for
+        N = 1).
+    jobs : int, default 1
+        Processes for several measurements.
+
+    Returns
+    -------
+    Calibration
+        ``config`` (the ground configuration with the calibrated C*), ``reference`` (the first
+        measurement's point: ``cstar``, ``cstar_interval``, ``t_nut_s`` and ``t_nut_interval_s``
+        [s] simulated at them), ``spin_exponent`` k, ``runs`` (every simulation made) and
+        ``to_dict()`` (the record ``spinrig calibrate --out`` writes).
+
+    Raises
+    ------
+    CalibrationError
+        A space case, no C* in the range gives the T_nut, the nutation decays, or repeated spin
+        rates; the message says what to change.
+    ConfigError
+        An invalid configuration.
+
+    Examples
+    --------
+    >>> import rig_analysis
+    >>> cal = rig_analysis.calibrate("nominal", rig_analysis.Measurement(300.0, sigma_s=15.0))
+    >>> f"{cal.reference.cstar:.4e}"
+    '5.7043e-03'
+    """
+    from rig_analysis.studies.calibration import CSTAR_RANGE, Measurement, calibrate as calibrate_config
+
+    if isinstance(measured, Measurement):
+        measurements: Sequence[Measurement] = [measured]
+    elif isinstance(measured, (int, float)):
+        measurements = [Measurement(float(measured))]
+    else:
+        measurements = list(measured)
+    return calibrate_config(_config(ground), measurements, cstar_range or CSTAR_RANGE, jobs)
+
+
+def extrapolate(source: Calibration | RigConfig | str | os.PathLike[str], to: str = "space",
+                spin_rps: float | None = None, *, jobs: int = 1) -> Extrapolation:
+    """T_nut of a ground-calibrated system in free space, or on the ground at another spin rate.
+
+    The target is the ground system with the bearing replaced by a free joint and gravity dropped
+    (``to="space"``, Sec. IV.C), or kept on the ground (``to="ground"``) at ``spin_rps``; C* is
+    scaled to the target spin with the calibration's exponent (Eq. 25 for one measurement). The
+    target is simulated at C* and at the ends of its interval.
+
+    Parameters
+    ----------
+    source : Calibration, RigConfig, str or path-like
+        A Calibration (from :func:`calibrate`), a path ending in ``.json`` (a file written by
+        ``spinrig calibrate --out``), or a ground configuration, preset name or TOML path whose C*
+        is taken as given (no interval).
+    to : {"space", "ground"}, default "space"
+        The target environment.
+    spin_rps : float, optional
+        Target spin rate [rev/s]; default: the ground case's.
+    jobs : int, default 1
+        Processes for the simulations.
+
+    Returns
+    -------
+    Extrapolation
+        ``t_nut_s`` and ``t_nut_interval_s`` [s] of the target, ``cstar`` and ``cstar_interval``
+        used, ``ground_t_nut_s`` [s], ``ratio`` and ``ratio_interval`` (target over ground),
+        ``target`` (its RigConfig) and ``runs``.
+
+    Raises
+    ------
+    CalibrationError
+        The source is not a ground case, the target equals it, or the calibration file is
+        damaged.
+
+    Examples
+    --------
+    >>> import rig_analysis
+    >>> orbit = rig_analysis.extrapolate("water", to="ground", spin_rps=3.0)
+    >>> round(orbit.t_nut_s, 1), round(orbit.ratio, 3)
+    (933.9, 0.931)
+    """
+    from rig_analysis.studies.calibration import Calibration, extrapolate as extrapolate_source, load_calibration
+
+    if isinstance(source, (str, os.PathLike)) and os.fspath(source).endswith(CALIBRATION_SUFFIX):
+        source = load_calibration(source)
+    elif not isinstance(source, Calibration):
+        source = _config(source)
+    return extrapolate_source(source, to, spin_rps, jobs)
+
+
+def estimate_nutation(t_s: np.ndarray, quaternions: np.ndarray, window_s: float | None = None,
+                      t0_s: float | None = None) -> list[NutationSample]:
+    """θ_nut from a measured attitude series alone, one estimate per window (the analysis node's method).
+
+    Over each window the main body's Z_1 axis is fitted as a cone: a moving centre (the slow
+    precession, the sensor's bias and drift) plus a circular motion at the coning rate found from
+    the window's own spectrum; θ_nut is the cone's half-angle. A window needs half the samples
+    its length implies; gaps and dropouts only remove samples.
+
+    Parameters
+    ----------
+    t_s : (N,) array_like
+        Sample times [s], increasing (any time base, e.g. the stamps).
+    quaternions : (N, 4) array_like
+        Main body attitude, (w, x, y, z), body -> ``rig_world`` (need not be normalised).
+    window_s : float, optional
+        Window length [s]; default 4 s, five nutation periods of the nominal rig (the analysis
+        node's ``window_s``).
+    t0_s : float, optional
+        Start of the first window [s] (e.g. the release); default ``t_s[0]``.
+
+    Returns
+    -------
+    list of NutationSample
+        ``t_s`` (window centre [s]), ``theta_rad`` and its 1-σ ``sigma_rad`` [rad], ``coning_hz``
+        (the spin axis' coning rate in ``rig_world`` [Hz], + counter-clockwise about Z) and
+        ``n_samples``.
+
+    Examples
+    --------
+    >>> import numpy as np, rig_sim, rig_analysis
+    >>> result = rig_sim.simulate("nominal", {"run.duration_s": 60.0})
+    >>> windows = rig_analysis.estimate_nutation(result.t_s, result.main_quaternion)
+    >>> w = windows[-1]
+    >>> len(windows), round(w.t_s, 3), round(w.coning_hz, 2)
+    (15, 57.975, 1.26)
+    >>> bool(abs(w.theta_rad / np.interp(w.t_s, result.t_s, result.theta_nut_rad) - 1) < 0.02)
+    True
+    """
+    from rig_analysis.nutation import DEFAULT_WINDOW_S, estimate_series
+
+    return estimate_series(t_s, quaternions, DEFAULT_WINDOW_S if window_s is None else window_s, t0_s)
+
+
+def estimate_tnut(samples: Sequence[NutationSample], release_s: float | None = None,
+                  confidence: float | None = None, target_rel: float | None = None) -> TnutEstimate | None:
+    """Fit θ_nut = C exp((t - t_release) / T_nut) (Eq. 18) to window estimates, with interval and verdict.
+
+    Weighted least squares on log θ_nut from a fit start chosen from the data (the earliest,
+    from 10 s after release, after which the transient has settled); the interval comes from the
+    slope's standard error (Student t); the paper's half-data check gives the verdict.
+
+    Parameters
+    ----------
+    samples : sequence of NutationSample
+        Window estimates, e.g. from :func:`estimate_nutation`.
+    release_s : float, optional
+        Release time [s] in the samples' time base; default: the first sample's time.
+    confidence : float, optional
+        Probability of the interval; default 0.95.
+    target_rel : float, optional
+        ``converged`` needs the interval's half-width within this fraction of T_nut (and a fit
+        spanning at least half a time constant); default 0.02, the analysis node's
+        ``target_rel``.
+
+    Returns
+    -------
+    TnutEstimate or None
+        None with fewer than 12 usable windows; else ``verdict`` (``converged``, ``not_yet``,
+        ``not_exponential``), ``message``, ``t_nut_s`` and ``interval_s`` [s], ``c_deg`` [deg],
+        ``fit_start_s``, ``fit_end_s`` [s after release], ``t_nut_half_s``, ``n_windows``,
+        ``chi2_red``.
+
+    Examples
+    --------
+    >>> import rig_sim, rig_analysis
+    >>> result = rig_sim.simulate("nominal", {"run.duration_s": 400.0})
+    >>> fit = rig_analysis.estimate_tnut(rig_analysis.estimate_nutation(result.t_s, result.main_quaternion))
+    >>> fit.verdict, abs(fit.t_nut_s / 309.9 - 1) < 0.02
+    ('converged', True)
+    """
+    from rig_analysis.tnut import CONFIDENCE, DEFAULT_TARGET_REL, estimate_tnut as fit_windows
+
+    return fit_windows(samples, release_s, CONFIDENCE if confidence is None else confidence,
+                       DEFAULT_TARGET_REL if target_rel is None else target_rel)

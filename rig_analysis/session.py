@@ -12,17 +12,19 @@ from __future__ import annotations
 import math
 import tomllib
 from dataclasses import asdict, dataclass, field
-from typing import Any, Sequence
+from typing import TYPE_CHECKING, Any, Sequence
 
 import numpy as np
 
 from rig_analysis.recording.cdr import CdrError, decode_joint_states, decode_pose_covariance
 from rig_analysis.nutation import DEFAULT_WINDOW_S, NutationEstimator, NutationSample
-from rig_analysis.rerun_log import RerunLog
 from rig_analysis.tnut import DEFAULT_TARGET_REL, TnutEstimate, estimate_tnut
 from rig_sim.config import RigConfig
 from rig_sim.errors import SpinrigError
 from rig_sim.fit import FitResult, fit_exponential
+
+if TYPE_CHECKING:
+    from rig_analysis.rerun_log import RerunLog
 
 NS = 1e-9
 
