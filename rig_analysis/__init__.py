@@ -31,14 +31,15 @@ if TYPE_CHECKING:
 
     from rig_analysis.nutation import NutationSample
     from rig_analysis.replay import ReplayError, ReplayResult
-    from rig_analysis.studies.calibration import Calibration, CalibrationError, Extrapolation, Measurement
+    from rig_analysis.studies.calibration import Calibration, CalibrationError, Measurement
+    from rig_analysis.studies.extrapolation import Extrapolation
     from rig_analysis.tnut import TnutEstimate
     from rig_sim.config import RigConfig
 
 _LAZY: dict[str, str] = {
     "Measurement": "rig_analysis.studies.calibration",
     "Calibration": "rig_analysis.studies.calibration",
-    "Extrapolation": "rig_analysis.studies.calibration",
+    "Extrapolation": "rig_analysis.studies.extrapolation",
     "CalibrationError": "rig_analysis.studies.calibration",
     "ReplayResult": "rig_analysis.replay",
     "ReplayError": "rig_analysis.replay",
@@ -103,7 +104,7 @@ def analyse(path: str | os.PathLike[str], rrd_path: str | os.PathLike[str] | Non
         ``fit`` (a TnutEstimate, or None with too few windows: ``verdict`` ``converged`` /
         ``not_yet`` / ``not_exponential``, ``t_nut_s`` [s], ``interval_s`` [s], ``confidence``,
         ``c_deg`` [deg], ``fit_start_s`` and ``fit_end_s`` [s after release]); ``config`` (the
-        rig's RigConfig from ``/rig/config``, or None); ``summary`` (JSON-ready: the fit,
+        rig's RigConfig from ``/rig/config``, or None); ``summary`` (an AnalysisSummary: the fit,
         ``truth_t_nut_s`` fitted to the truth over the same window, input counts,
         ``missing_fraction``); ``recorded_fit`` (the last fit the live node published, as
         strings); ``warnings`` (damage, dropped or lost messages).
@@ -225,7 +226,8 @@ def extrapolate(source: Calibration | RigConfig | str | os.PathLike[str], to: st
     >>> round(orbit.t_nut_s, 1), round(orbit.ratio, 3)
     (933.9, 0.931)
     """
-    from rig_analysis.studies.calibration import Calibration, extrapolate as extrapolate_source, load_calibration
+    from rig_analysis.studies.calibration import Calibration, load_calibration
+    from rig_analysis.studies.extrapolation import extrapolate as extrapolate_source
 
     if isinstance(source, (str, os.PathLike)) and os.fspath(source).endswith(CALIBRATION_SUFFIX):
         source = load_calibration(source)
