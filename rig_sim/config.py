@@ -1,10 +1,13 @@
-"""One configuration model for the rig: frozen dataclasses, validated on construction.
+"""One configuration model: frozen dataclasses, validated on construction.
 
-Every physical and modelling parameter is declared once here, with its unit, range and
-description. The same declarations drive TOML files, ``--set key=value`` overrides, the ROS
-parameters of the rig node and the README's parameter table. Flat keys are dotted paths such as
-``main_body.mass_kg``, ``tank2.radius_m`` (tanks are numbered like the paper's liquid bodies,
-2 and 3) or ``friction.cstar_a``. SI units, except angles in degrees and spin in rev/s at the edges.
+Every physical and modelling parameter of the rig is declared once here, with its type, unit,
+range and description (:func:`param`); so are the rig node's and the analysis node's own settings
+(``rig_sim.emulator.settings``, ``rig_analysis.settings``), as :class:`Section` s like the rig's.
+The same declarations drive TOML files, ``--set key=value`` overrides, the ROS parameters of both
+nodes (``rig_sim.ros.parameters``) and the parameter tables of docs/parameters.md
+(:func:`markdown_table`). Flat keys are dotted paths such as ``main_body.mass_kg``,
+``tank2.radius_m`` (tanks are numbered like the paper's liquid bodies, 2 and 3) or
+``friction.cstar_a``. SI units, except angles in degrees and spin in rev/s at the edges.
 """
 
 from __future__ import annotations
@@ -16,12 +19,14 @@ import operator
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Iterator, get_type_hints
+from typing import Any, Iterable, Iterator, get_type_hints
 
 from rig_sim.errors import ConfigError
 from rig_sim.liquid import paper_shape_min_fill_ratio, shape_functions
 
 Vector3 = tuple[float, float, float]
+OptionalPath = Path | None
+"""Field type of a file path; None (given as ``""``) for none."""
 
 FIRST_TANK_NUMBER = 2
 """Tanks carry the paper's body numbers: the liquids are bodies 2 and 3 (body 1 is the stage)."""
@@ -41,15 +46,32 @@ class Spec:
     le: float | None = None
     choices: tuple[str, ...] | None = None
     runtime: bool = False
-    """True if the rig node may change it while running (otherwise read-only there)."""
+    """True if the node that owns it accepts a change while running (otherwise a read-only ROS
+    parameter); the rig node applies such changes at its next ~/reset."""
 
-    def range_text(self) -> str:
-        """Human-readable admissible range, e.g. ``> 0`` or ``[0, 90)``."""
+    @property
+    def low(self) -> float | None:
+        """Lower bound, exclusive (gt) or inclusive (ge); None if unbounded."""
+        return self.gt if self.gt is not None else self.ge
+
+    @property
+    def high(self) -> float | None:
+        """Upper bound, exclusive (lt) or inclusive (le); None if unbounded."""
+        return self.lt if self.lt is not None else self.le
+
+    def range_text(self, kind: Any) -> str:
+        """Human-readable admissible values of a field of type ``kind``, e.g. ``> 0, <= 1000``."""
         if self.choices:
             return " / ".join(self.choices)
+        if kind is bool:
+            return "true / false"
+        if kind is str:
+            return "any"
+        if kind == OptionalPath:
+            return 'file path, "" for none'
         low = f"> {self.gt:g}" if self.gt is not None else f">= {self.ge:g}" if self.ge is not None else ""
         high = f"< {self.lt:g}" if self.lt is not None else f"<= {self.le:g}" if self.le is not None else ""
-        return ", ".join(part for part in (low, high) if part) or "any"
+        return ", ".join(part for part in (low, high) if part) or ("any integer" if kind is int else "finite")
 
 
 def param(default: Any, unit: str, doc: str, **rules: Any) -> Any:
@@ -57,15 +79,38 @@ def param(default: Any, unit: str, doc: str, **rules: Any) -> Any:
     return field(default=default, metadata={"spec": Spec(unit, doc, **rules)})
 
 
+@dataclass(frozen=True)
+class Entry:
+    """One parameter: its flat key, its value, its declaration and its field type."""
+
+    key: str
+    value: Any
+    spec: Spec
+    kind: Any
+    """float, int, bool, str, Vector3 or OptionalPath."""
+
+
 class Section:
     """Base of the leaf sections: checks every field against its :class:`Spec` on construction."""
 
     def __post_init__(self) -> None:
+        for entry in self.entries():
+            object.__setattr__(self, entry.key, validate(entry.key, entry.value, entry.kind, entry.spec))
+
+    def entries(self, prefix: str = "") -> list[Entry]:
+        """An :class:`Entry` per field, in declaration order, keys prefixed by ``prefix``."""
         hints = get_type_hints(type(self))
-        for f in dataclasses.fields(self):
-            value = _coerce(getattr(self, f.name), hints[f.name], f.name)
-            object.__setattr__(self, f.name, value)
-            _check_range(f.metadata["spec"], f.name, value)
+        return [Entry(prefix + f.name, getattr(self, f.name), f.metadata["spec"], hints[f.name])
+                for f in dataclasses.fields(self)]
+
+
+def validate(name: str, value: Any, kind: Any, spec: Spec) -> Any:
+    """``value`` converted to the field type ``kind`` and checked against ``spec``; a ConfigError
+    names field, value and rule. An integer is a valid value of a float field (TOML, ``--set`` and
+    ROS parameters alike); nothing else is converted."""
+    value = _coerce(value, kind, name)
+    _check_range(spec, name, value)
+    return value
 
 
 def _coerce(value: Any, hint: Any, name: str) -> Any:
@@ -80,10 +125,20 @@ def _coerce(value: Any, hint: Any, name: str) -> Any:
         if isinstance(value, bool) or not isinstance(value, int):
             raise ConfigError(f"{name} = {value!r} must be an integer")
         return value
+    if hint is bool:
+        if not isinstance(value, bool):
+            raise ConfigError(f"{name} = {value!r} must be true or false")
+        return value
     if hint is str:
         if not isinstance(value, str):
             raise ConfigError(f"{name} = {value!r} must be a string")
         return value
+    if hint == OptionalPath:
+        if value is None or isinstance(value, Path):
+            return value
+        if not isinstance(value, str):
+            raise ConfigError(f"{name} = {value!r} must be a file path (a string)")
+        return Path(value) if value else None
     if hint == Vector3:
         if isinstance(value, (str, bytes)) or not hasattr(value, "__len__") or len(value) != 3:
             raise ConfigError(f"{name} = {value!r} must be a list of 3 numbers")
@@ -97,7 +152,7 @@ _BOUNDS = (("gt", operator.gt, ">"), ("ge", operator.ge, ">="), ("lt", operator.
 def _check_range(spec: Spec, name: str, value: Any) -> None:
     if spec.choices is not None and value not in spec.choices:
         raise ConfigError(f"{name} = {value!r} must be one of {', '.join(spec.choices)}")
-    if isinstance(value, str):
+    if value is None or isinstance(value, (str, bool, Path)):
         return
     unit = f" {spec.unit}" if spec.unit and spec.unit != "1" else ""
     items = [(f"{name}[{i}]", v) for i, v in enumerate(value)] if isinstance(value, tuple) else [(name, value)]
@@ -294,7 +349,7 @@ class RigConfig:
         for key, value in overrides.items():
             section, _, name = key.partition(".")
             if section not in tree or not isinstance(tree[section], dict) or name not in tree[section]:
-                raise ConfigError(_unknown_key_message(key, self.flat()))
+                raise ConfigError(unknown_key_message(key, self.flat()))
             tree[section][name] = value
         return RigConfig.from_dict(tree)
 
@@ -322,7 +377,7 @@ class RigConfig:
         known = base.to_dict()
         unknown = [k for k in tree if k not in known and not _is_tank_key(k)]
         for k in unknown:
-            raise ConfigError(_unknown_key_message(k, known))
+            raise ConfigError(unknown_key_message(k, known))
         kwargs: dict[str, Any] = {"name": tree.get("name", base.name)}
         if not isinstance(kwargs["name"], str):
             raise ConfigError(f"name = {kwargs['name']!r} must be a string")
@@ -332,6 +387,10 @@ class RigConfig:
             )
         kwargs["tanks"] = _build_tanks(tree, base)
         return cls(**kwargs)
+
+    def entries(self) -> list[Entry]:
+        """An :class:`Entry` (flat key, value in this config, spec, type) per parameter, in schema order."""
+        return [entry for section_name, section in self.sections() for entry in section.entries(f"{section_name}.")]
 
     def sections(self) -> Iterator[tuple[str, Section]]:
         """(name, section) in schema order: main_body, the tanks, then the other sections."""
@@ -353,15 +412,6 @@ def read_toml(path: Path) -> dict[str, Any]:
         raise ConfigError(f"{path} is not valid TOML: {exc}") from exc
 
 
-def parameter_rows(config: "RigConfig") -> list[tuple[str, Any, Spec]]:
-    """(flat key, value in ``config``, spec) for every parameter, in schema order."""
-    rows = []
-    for section_name, section in config.sections():
-        for f in dataclasses.fields(section):
-            rows.append((f"{section_name}.{f.name}", getattr(section, f.name), f.metadata["spec"]))
-    return rows
-
-
 def _is_tank_key(key: str) -> bool:
     return key.startswith("tank") and key[4:].isdigit()
 
@@ -372,7 +422,7 @@ def _build_section(cls: type[Section], section_name: str, given: Any, base: Sect
     names = {f.name for f in dataclasses.fields(cls)}
     for key in given:
         if key not in names:
-            raise ConfigError(_unknown_key_message(f"{section_name}.{key}", {f"{section_name}.{n}": 0 for n in names}))
+            raise ConfigError(unknown_key_message(f"{section_name}.{key}", {f"{section_name}.{n}": 0 for n in names}))
     values = {n: given.get(n, getattr(base, n)) for n in names}
     try:
         return cls(**values)
@@ -448,15 +498,45 @@ def _check_tank(number: int, tank: Tank, cfg: RigConfig) -> None:
         )
 
 
-def _unknown_key_message(key: str, known: dict[str, Any]) -> str:
+def unknown_key_message(key: str, known: Iterable[str]) -> str:
+    """The message for an unknown key, with the closest of the ``known`` keys as a hint."""
     close = difflib.get_close_matches(key, list(known), n=1)
     hint = f"; did you mean {close[0]!r}?" if close else ""
     return f"unknown key {key!r}{hint}"
 
 
 def plain_value(value: Any) -> Any:
-    """A field value as TOML, JSON and ROS parameters take it (vectors as lists)."""
-    return list(value) if isinstance(value, tuple) else value
+    """A field value as TOML, JSON and ROS parameters take it (vectors as lists, paths as strings,
+    no path as ``""``)."""
+    if isinstance(value, tuple):
+        return list(value)
+    if isinstance(value, Path):
+        return str(value)
+    return "" if value is None else value
+
+
+TYPE_NAMES: dict[Any, str] = {float: "double", int: "integer", bool: "bool", str: "string",
+                              Vector3: "double[3]", OptionalPath: "string (path)"}
+"""Field types as the parameter tables show them (the ROS parameter types; a path is a string)."""
+
+
+def markdown_table(entries: list[Entry]) -> str:
+    """Markdown table of ``entries``: parameter, type, default, unit, range, runtime, description.
+    "runtime": whether the node that owns the parameter accepts a change while running."""
+    rows = ["| parameter | type | default | unit | range | runtime | description |",
+            "|---|---|---|---|---|---|---|"]
+    for e in entries:
+        rows.append(f"| `{e.key}` | {TYPE_NAMES[e.kind]} | `{_shown(e.value)}` | {e.spec.unit} | "
+                    f"{e.spec.range_text(e.kind)} | {'yes' if e.spec.runtime else 'read-only'} | {e.spec.doc} |")
+    return "\n".join(rows)
+
+
+def _shown(value: Any) -> str:
+    """A default as a ROS ``-p`` or TOML literal."""
+    value = plain_value(value)
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    return '""' if value == "" else str(value)
 
 
 def _toml_value(value: Any) -> str:

@@ -7,8 +7,10 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Sequence
 
-from rig_sim.config import Friction, Liquid, MainBody, RigConfig, Run, Tank, read_toml
+from rig_sim.aliases import apply_overrides
+from rig_sim.config import Friction, Liquid, MainBody, RigConfig, Run, Tank, parse_assignment, read_toml
 from rig_sim.errors import ConfigError
 from rig_sim.liquid import scale_cstar_to_spin
 
@@ -126,17 +128,27 @@ def paper_t_nut_s(config: RigConfig) -> float | None:
     return PAPER_TNUT_S[config.name]
 
 
-def load_config(preset_or_path: str) -> RigConfig:
-    """A preset by name, or a TOML file.
+def load_config(source: str, assignments: Sequence[str] = (), duration_s: float | None = None) -> RigConfig:
+    """The configuration loader of every command and node: a preset by name or a TOML file, then
+    ``--set key=value`` assignments (configuration keys and the aliases of rig_sim.aliases), then
+    ``duration_s`` (``--duration``), which wins over an assignment of run.duration_s.
 
     A TOML file starts from the preset named by its top-level ``preset`` key (default ``nominal``)
     and overrides the keys it gives; its ``name`` defaults to the file's stem.
     """
-    if preset_or_path in PRESETS:
-        return PRESETS[preset_or_path]
-    path = Path(preset_or_path)
+    overrides = dict(parse_assignment(a) for a in assignments)
+    if duration_s is not None:
+        overrides["run.duration_s"] = duration_s
+    config = _read_source(source)
+    return apply_overrides(config, overrides) if overrides else config
+
+
+def _read_source(source: str) -> RigConfig:
+    if source in PRESETS:
+        return PRESETS[source]
+    path = Path(source)
     if not path.is_file():
-        raise ConfigError(f"{preset_or_path!r} is neither a preset ({', '.join(PRESETS)}) nor a TOML file")
+        raise ConfigError(f"{source!r} is neither a preset ({', '.join(PRESETS)}) nor a TOML file")
     tree = read_toml(path)
     base_name = tree.pop("preset", "nominal")
     if base_name not in PRESETS:

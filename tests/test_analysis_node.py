@@ -114,12 +114,15 @@ def test_sigkill_keeps_all_but_the_last_second(tmp_path, ros_env, source):
     assert (killed_ns - last_ns) * 1e-9 <= 1.2
 
 
-@pytest.mark.parametrize("value", ["100.0", "1", "abc"])
-def test_bad_parameter_exits_2(ros_env, value):
+@pytest.mark.parametrize("value, message", [("100.0", "window_s = 100 s must be <= 60 s"),
+                                            ("1", "window_s = 1 s must be >= 2 s"),
+                                            ("abc", "window_s = 'abc' must be a number")])
+def test_bad_parameter_exits_2(ros_env, value, message):
     proc = subprocess.run([sys.executable, "-m", "rig_analysis.ros.node", "--ros-args", "-p", f"window_s:={value}"],
                           env=ros_env, capture_output=True, text=True, timeout=60)
     assert proc.returncode == 2
-    assert "parameter window_s" in proc.stderr and "Traceback" not in proc.stderr
+    errors = [line for line in proc.stderr.splitlines() if "ERROR" in line and "[analysis_node]" in line]
+    assert len(errors) == 1 and message in errors[0] and "Traceback" not in proc.stderr, proc.stderr
 
 
 def test_double_sigint_still_finalizes(tmp_path, ros_env, source):

@@ -12,9 +12,10 @@ import pytest
 from rig_analysis.studies import calibration as cal
 from rig_analysis.studies.calibration import (
     Calibration, CalibrationError, Measurement, PointCalibration, calibrate, extrapolate, load_calibration,
-    measurement_from_recording, parse_measurement, parse_tnut, simulate_run, with_cstar,
+    measurement_from_recording, parse_measurement, parse_tnut, simulate_run,
 )
 from rig_analysis.cli.main import main
+from rig_sim.aliases import with_cstar
 from rig_sim.liquid import scale_cstar_to_spin
 from rig_sim.presets import PAPER_TNUT_S, PRESETS
 
@@ -89,14 +90,6 @@ def test_recording_of_another_system_is_refused(capsys):
     err = capsys.readouterr().err
     assert "was recorded on another system than 'tanks_inside': tank2.center_m, tank3.center_m differ" in err
     assert "run:" not in err
-
-
-def test_with_cstar_keeps_the_ratio():
-    config = PRESETS["nominal"].replace({"friction.cstar_a": 2e-3, "friction.cstar_s": 4e-3})
-    friction = with_cstar(config, 1e-3).friction
-    assert (friction.cstar_a, friction.cstar_s) == pytest.approx((0.5e-3, 1e-3))
-    with pytest.raises(CalibrationError, match="cstar_s = 0"):
-        with_cstar(config.replace({"friction.cstar_s": 0.0}), 1e-3)
 
 
 # ---- the root finder on a closed-form T_nut(C*) --------------------------------------------

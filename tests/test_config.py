@@ -1,14 +1,22 @@
-"""The configuration model: validation messages, TOML round trip, presets."""
+"""The configuration model: validation messages, TOML round trip, presets, the node settings, the
+generated docs/parameters.md, aliases and the one loader."""
 
+import json
 import math
+from pathlib import Path
 
 import pytest
 
-from rig_sim.config import RigConfig, parse_assignment
+from rig_analysis.cli.main import main, parameters_markdown
+from rig_analysis.settings import AnalysisSettings
+from rig_sim.aliases import ALIASES, apply_overrides, with_cstar
+from rig_sim.config import TYPE_NAMES, RigConfig, markdown_table, parse_assignment
+from rig_sim.emulator.settings import NodeSettings
 from rig_sim.errors import ConfigError
-from rig_sim.presets import PRESETS, load_config
+from rig_sim.presets import PAPER_TNUT_S, PRESETS, load_config
 
 NOMINAL = PRESETS["nominal"]
+PARAMETERS_DOC = Path(__file__).resolve().parents[1] / "docs" / "parameters.md"
 
 INVALID = [
     ({"tank2.radius_m": -0.1}, "tank2.radius_m = -0.1 m must be > 0"),
@@ -121,3 +129,113 @@ def test_tank_count_round_trips_and_can_shrink(tmp_path):
         RigConfig.from_dict({"tank_count": 1, "tank3": {"radius_m": 0.05}}, base=NOMINAL)
     with pytest.raises(ConfigError, match="tank_count = 0 must be an integer >= 1"):
         RigConfig.from_dict({"tank_count": 0}, base=NOMINAL)
+
+
+# ---- the node settings: bool, path and choice fields ----------------------------------------
+
+
+@pytest.mark.parametrize("values, message", [
+    ({"window_s": 1}, "window_s = 1 s must be >= 2 s"),
+    ({"window_s": 100.0}, "window_s = 100 s must be <= 60 s"),
+    ({"window_s": "abc"}, "window_s = 'abc' must be a number"),
+    ({"target_rel": 1.0}, "target_rel = 1 must be <= 0.5"),
+    ({"target_rel": 0.0}, "target_rel = 0 must be >= 0.0001"),
+    ({"mcap_compression": "lz4"}, "mcap_compression = 'lz4' must be one of none, zstd"),
+    ({"exit_on_converged": 1}, "exit_on_converged = 1 must be true or false"),
+    ({"mcap_path": 3}, "mcap_path = 3 must be a file path (a string)"),
+])
+def test_analysis_settings_name_field_value_and_rule(values, message):
+    with pytest.raises(ConfigError) as info:
+        AnalysisSettings(**values)
+    assert str(info.value) == message
+
+
+def test_settings_convert_integers_and_empty_paths():
+    settings = AnalysisSettings(window_s=5, mcap_path="out/run.mcap", rrd_path="")
+    assert settings.window_s == 5.0 and isinstance(settings.window_s, float)
+    assert settings.mcap_path == Path("out/run.mcap") and settings.rrd_path is None and settings.summary_path is None
+    assert [e.value for e in AnalysisSettings().entries()] == [None, "zstd", None, None, 4.0, 0.02, False]
+    assert NodeSettings().source == "nominal" and NodeSettings(config_file="/x/rig.toml").source == "/x/rig.toml"
+    assert NodeSettings(time_scale=20).time_scale == 20.0
+    with pytest.raises(ConfigError, match="publish_truth = 'yes' must be true or false"):
+        NodeSettings(publish_truth="yes")
+    with pytest.raises(ConfigError, match="time_scale = 5000 must be <= 1000"):
+        NodeSettings(time_scale=5000)
+
+
+def test_every_entry_has_a_kind_and_a_table_row():
+    for entries in (NOMINAL.entries(), NodeSettings().entries(), AnalysisSettings().entries()):
+        table = markdown_table(entries).splitlines()
+        assert len(table) == 2 + len(entries)
+        for entry, row in zip(entries, table[2:], strict=True):
+            assert row.startswith(f"| `{entry.key}` | {TYPE_NAMES[entry.kind]} |")
+            assert entry.spec.doc in row and entry.spec.range_text(entry.kind) in row
+    assert [e.key for e in NOMINAL.entries()] == list(NOMINAL.flat())
+
+
+def test_docs_parameters_md_is_the_generated_one():
+    """docs/parameters.md is generated; regenerate it with `spinrig params > docs/parameters.md`."""
+    assert PARAMETERS_DOC.read_text() == parameters_markdown(), "regenerate: spinrig params > docs/parameters.md"
+    text = PARAMETERS_DOC.read_text()
+    for entry in [*NOMINAL.entries(), *NodeSettings().entries(), *AnalysisSettings().entries()]:
+        assert f"| `{entry.key}` |" in text
+    assert all(f"| `{alias}` |" in text for alias in ALIASES)
+
+
+# ---- aliases and the one loader ---------------------------------------------------------------
+
+
+@pytest.mark.parametrize("call, message", [
+    (lambda: apply_overrides(NOMINAL, {"tank.fill_ratio": "full"}), "must be a number"),
+    (lambda: apply_overrides(NOMINAL, {"tank.offset_m": -0.155}), "must be > 0"),
+    (lambda: apply_overrides(NOMINAL, {"tank.offset_m": 0.0}), "must be > 0"),
+    (lambda: apply_overrides(NOMINAL, {"friction.cstr": 1e-3}), "unknown key 'friction.cstr'; did you mean "
+                                                                "'friction.cstar'?"),
+])
+def test_bad_alias_input(call, message):
+    with pytest.raises(ConfigError, match=message):
+        call()
+
+
+def test_aliases_reproduce_the_paper_presets():
+    nominal = PRESETS["nominal"]
+    for alias, value, preset in (("tank.offset_m", 0.110, "tanks_inside"), ("tank.radius_m", 0.0725, "small_tanks")):
+        moved = apply_overrides(nominal, {alias: value}).tanks
+        for mine, paper in zip(moved, PRESETS[preset].tanks, strict=True):
+            assert mine.center_m == pytest.approx(paper.center_m)
+            assert (mine.radius_m, mine.fill_height_m) == pytest.approx((paper.radius_m, paper.fill_height_m))
+    water_3 = apply_overrides(PRESETS["water"], {"run.spin_rps_eq25": 3.0})
+    assert water_3.friction == PRESETS["water_3rps"].friction and water_3.run.spin_rps == 3.0
+    half = apply_overrides(nominal, {"tank.fill_ratio": 0.8, "friction.cstar": 2e-3, "friction.n": 0.5})
+    assert [t.fill_height_m for t in half.tanks] == pytest.approx([0.078, 0.078])
+    f = half.friction
+    assert (f.cstar_a, f.cstar_s, f.n_a, f.n_s) == (2e-3, 2e-3, 0.5, 0.5)
+    assert set(ALIASES) >= {"friction.cstar", "tank.fill_height_m"}
+
+
+def test_with_cstar_keeps_the_ratio():
+    config = PRESETS["nominal"].replace({"friction.cstar_a": 2e-3, "friction.cstar_s": 4e-3})
+    friction = with_cstar(config, 1e-3).friction
+    assert (friction.cstar_a, friction.cstar_s) == pytest.approx((0.5e-3, 1e-3))
+    with pytest.raises(ConfigError, match="cstar_s = 0"):
+        with_cstar(config.replace({"friction.cstar_s": 0.0}), 1e-3)
+
+
+def test_one_loader_takes_keys_aliases_and_the_duration(tmp_path):
+    config = load_config("nominal", ["friction.cstar=4e-3", "run.spin_rps=3"], duration_s=100)
+    assert (config.friction.cstar_a, config.friction.cstar_s, config.run.spin_rps) == (4e-3, 4e-3, 3.0)
+    assert config.run.duration_s == 100.0
+    assert load_config("nominal", ["run.duration_s=50"], duration_s=100).run.duration_s == 100.0  # --duration wins
+    path = tmp_path / "mine.toml"
+    path.write_text('preset = "water"\n')
+    assert load_config(str(path), ["tank.fill_ratio=0.5"]).tanks[0].fill_height_m == pytest.approx(0.04875)
+    assert load_config("nominal") is PRESETS["nominal"]
+
+
+def test_simulate_takes_an_alias(capsys):
+    """`spinrig simulate --set friction.cstar=...`: T_nut ~ 1/C* at small C* (the friction torque of
+    Eq. 12 is linear in C*), so 4e-3 instead of 5.5e-3 lengthens the nominal 309.9 s by ~5.5/4."""
+    assert main(["simulate", "nominal", "--set", "friction.cstar=4e-3", "--duration", "60", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["paper_t_nut_s"] is None  # no longer the paper's system
+    assert out["t_nut_s"] == pytest.approx(PAPER_TNUT_S["nominal"] * 5.5e-3 / 4e-3, rel=0.1)

@@ -487,7 +487,7 @@ def test_services_and_runtime_parameters(tmp_path, ros_env):
             assert "sensor.rate_hz" in reasons[0] and "1000" in reasons[0] and "5000" in reasons[0]
             assert reasons[1] == "sensor.rate_hz = 0 Hz must be > 0 Hz"
             assert reasons[2] == "sensor.dropout_prob = 1 must be < 1"
-            assert reasons[3] == "sensor.noise_deg = 'loud' must be a list of 3 numbers"
+            assert reasons[3] == "Wrong parameter type, expected 'Type.DOUBLE_ARRAY' got 'Type.STRING'"  # static type
             assert "read-only" in reasons[4] and "run.spin_rps" in reasons[4]
             assert "read-only" in reasons[5] and "time_scale" in reasons[5]
             described = probe.describe_parameters("rig_node", ["sensor.rate_hz", "run.spin_rps"])

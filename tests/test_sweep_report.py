@@ -8,7 +8,7 @@ import pytest
 
 from rig_analysis.cli.main import main
 from rig_analysis.studies.report import FIGURES
-from rig_analysis.studies.sweep import ALIASES, SweepError, apply_settings, parse_range, parse_values
+from rig_analysis.studies.sweep import SweepError, parse_range, parse_values
 from rig_sim.presets import PRESETS
 from rig_sim.study import summarize
 
@@ -29,29 +29,10 @@ def test_values_and_ranges():
     (lambda: parse_range("1:2:x"), "must be START:STOP:COUNT"),
     (lambda: parse_range("1:2:0"), "gives no values"),
     (lambda: parse_range("0:1:3", log=True), "needs START and STOP > 0"),
-    (lambda: apply_settings(PRESETS["nominal"], {"tank.fill_ratio": "full"}), "must be a number"),
-    (lambda: apply_settings(PRESETS["nominal"], {"tank.offset_m": -0.155}), "must be > 0"),
-    (lambda: apply_settings(PRESETS["nominal"], {"tank.offset_m": 0.0}), "must be > 0"),
 ])
 def test_bad_sweep_input(call, message):
     with pytest.raises(SweepError, match=message):
         call()
-
-
-def test_aliases_reproduce_the_paper_presets():
-    nominal = PRESETS["nominal"]
-    for alias, value, preset in (("tank.offset_m", 0.110, "tanks_inside"), ("tank.radius_m", 0.0725, "small_tanks")):
-        moved = apply_settings(nominal, {alias: value}).tanks
-        for mine, paper in zip(moved, PRESETS[preset].tanks, strict=True):
-            assert mine.center_m == pytest.approx(paper.center_m)
-            assert (mine.radius_m, mine.fill_height_m) == pytest.approx((paper.radius_m, paper.fill_height_m))
-    water_3 = apply_settings(PRESETS["water"], {"run.spin_rps_eq25": 3.0})
-    assert water_3.friction == PRESETS["water_3rps"].friction and water_3.run.spin_rps == 3.0
-    half = apply_settings(nominal, {"tank.fill_ratio": 0.8, "friction.cstar": 2e-3, "friction.n": 0.5})
-    assert [t.fill_height_m for t in half.tanks] == pytest.approx([0.078, 0.078])
-    f = half.friction
-    assert (f.cstar_a, f.cstar_s, f.n_a, f.n_s) == (2e-3, 2e-3, 0.5, 0.5)
-    assert set(ALIASES) >= {"friction.cstar", "tank.fill_height_m"}
 
 
 @pytest.mark.parametrize("argv, message", [

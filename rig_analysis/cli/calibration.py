@@ -8,7 +8,9 @@ import os
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from rig_sim.aliases import with_cstar
 from rig_sim.config import RigConfig
+from rig_sim.presets import load_config
 
 from rig_analysis.cli.common import positive_int, print_json
 from rig_analysis.progress import ProgressLine, note
@@ -90,9 +92,7 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
     from rig_analysis.studies.calibration import (
         CalibrationError, calibrate, measurement_from_recording, parse_cstar_range, parse_measurement, parse_tnut,
     )
-    from rig_analysis.studies.sweep import load_case
-
-    config = load_case(args.config, args.set, args.duration)
+    config = load_config(args.config, args.set, args.duration)
     if args.tnut_sigma is not None and args.tnut is None:
         raise CalibrationError("--tnut-sigma goes with --tnut (--measurement takes SPIN_RPS:TNUT:SIGMA)")
     if args.recording:
@@ -158,9 +158,8 @@ def format_calibration(calibration: Calibration, out: str | None) -> str:
 
 def cmd_extrapolate(args: argparse.Namespace) -> int:
     from rig_analysis.studies.calibration import (
-        CalibrationError, extrapolate, load_calibration, require_same_system, with_cstar,
+        CalibrationError, extrapolate, load_calibration, require_same_system,
     )
-    from rig_analysis.studies.sweep import load_case
 
     if args.from_calibration:
         if args.set or args.duration is not None:
@@ -168,12 +167,12 @@ def cmd_extrapolate(args: argparse.Namespace) -> int:
                                    "them, or extrapolate a configuration with --cstar")
         source: Calibration | RigConfig = load_calibration(args.from_calibration)
         if args.config:
-            require_same_system(load_case(args.config, (), None), source)
+            require_same_system(load_config(args.config), source)
         label = f"calibration {args.from_calibration}"
     else:
         if not args.config:
             raise CalibrationError("--cstar needs the ground case GROUND_PRESET_OR_TOML")
-        source = with_cstar(load_case(args.config, args.set, args.duration), args.cstar)
+        source = with_cstar(load_config(args.config, args.set, args.duration), args.cstar)
         label = f"C* = {args.cstar:.4e} given"
     result = extrapolate(source, args.to, args.spin_rps, args.jobs, lambda run: note(f"run: {format_run(run)}"))
     if args.json:
@@ -204,11 +203,11 @@ def format_extrapolation(result: Extrapolation, label: str) -> str:
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:
-    from rig_analysis.studies.sweep import SweepError, load_case, parse_range, parse_values, run_sweep, write_outputs
+    from rig_analysis.studies.sweep import SweepError, parse_range, parse_values, run_sweep, write_outputs
 
     if args.log and args.values is not None:
         raise SweepError("--log goes with --range (geometric spacing); --values are used as listed")
-    config = load_case(args.config, args.set, args.duration)
+    config = load_config(args.config, args.set, args.duration)
     values = parse_values(args.values) if args.values is not None else parse_range(args.range, args.log)
     note(f"sweep {config.name}: {args.key} over {len(values)} values on {args.jobs} processes")
 

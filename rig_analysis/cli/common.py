@@ -1,21 +1,11 @@
-"""Helpers shared by the ``spinrig`` subcommands: loading configurations and printing JSON."""
+"""Helpers shared by the ``spinrig`` subcommands: printing JSON, argument types. (Every command
+loads its configuration with rig_sim.presets.load_config.)"""
 
 from __future__ import annotations
 
 import argparse
 import json
-from typing import Any, Sequence
-
-from rig_sim.config import RigConfig, parse_assignment
-from rig_sim.presets import load_config
-
-
-def load_with_overrides(source: str, assignments: Sequence[str] = (), duration_s: float | None = None) -> RigConfig:
-    """Preset or TOML file, then ``--set key=value`` overrides, then ``--duration``."""
-    overrides = dict(parse_assignment(a) for a in assignments)
-    if duration_s is not None:
-        overrides["run.duration_s"] = duration_s
-    return load_config(source).replace(overrides)
+from typing import Any
 
 
 def print_json(obj: Any) -> None:

@@ -11,7 +11,7 @@ from rig_sim.errors import SpinrigError
 from rig_sim.presets import PRESET_DESCRIPTIONS, load_config
 
 from rig_analysis.cli import calibration as calibration_cli, recordings as recording_cli
-from rig_analysis.cli.common import load_with_overrides, positive_int, print_json
+from rig_analysis.cli.common import positive_int, print_json
 from rig_analysis.progress import ProgressLine, note
 
 EXIT_USAGE = 2
@@ -24,7 +24,7 @@ EXIT_INTERRUPTED = 130
 def cmd_simulate(args: argparse.Namespace) -> int:
     from rig_sim.study import summarize
 
-    config = load_with_overrides(args.config, args.set, args.duration)
+    config = load_config(args.config, args.set, args.duration)
     progress = ProgressLine(f"simulate {config.name}")
     summary = summarize(config, progress)
     progress.close()
@@ -101,13 +101,74 @@ def cmd_presets(args: argparse.Namespace) -> int:
 # ---- params --------------------------------------------------------------------------------
 
 
-def cmd_params(args: argparse.Namespace) -> int:
-    from rig_sim.config import parameter_rows, plain_value
+PARAMETERS_DOC = "docs/parameters.md"
+REGENERATE = f"spinrig params > {PARAMETERS_DOC}"
 
-    config = load_config(args.config)
-    print("| key | value | unit | range | description |\n|---|---|---|---|---|")
-    for key, value, spec in parameter_rows(config):
-        print(f"| `{key}` | {plain_value(value)} | {spec.unit} | {spec.range_text()} | {spec.doc} |")
+
+def parameters_markdown(config_source: str = "nominal") -> str:
+    """docs/parameters.md: every parameter of the configuration model (configuration keys, aliases,
+    both nodes' ROS parameters), generated from its declarations; defaults from ``config_source``."""
+    from rig_analysis.settings import AnalysisSettings
+    from rig_sim.aliases import alias_table
+    from rig_sim.config import markdown_table
+    from rig_sim.emulator.settings import NodeSettings
+
+    config = load_config(config_source)
+    return f"""<!-- Generated from the configuration model by `{REGENERATE}`; do not edit. -->
+# Parameters
+
+Every parameter is declared once, in the configuration model (`rig_sim/config.py`,
+`rig_sim/emulator/settings.py`, `rig_analysis/settings.py`): its type, default, unit, admissible
+range and description. TOML files, `--set`, the ROS parameters of both nodes (descriptors with
+description, unit and range; `--help` of each node) and these tables come from those
+declarations. Types are those of the ROS parameters; an integer is accepted for a double
+(`-p time_scale:=20`, `ros2 param set /rig_node spin_up_s 2`, `--set run.spin_rps=3`) and stored as
+a double; any other type is refused, and the parameter keeps its type.
+
+## Configuration keys
+
+The rig: TOML tables (`[friction]`, `[tank2]`, ...), `--set section.key=value` on every `spinrig`
+command, and parameters of the same name on `rig_node`. Tanks are `tank2`, `tank3`, ... (the
+paper's bodies 2 and 3), as many as the configuration has; the defaults shown are the
+`{config.name}` preset's. "runtime": `rig_node` accepts a change while running, taking effect at
+its next `~/reset`; read-only keys are set at launch (`-p`, `--params-file`, `config_file`).
+
+{markdown_table(config.entries())}
+
+Cross-field rules: 0 < H < 2R; each tank off the spin axis; the main body inertia positive
+definite and obeying the triangle rule; θ_nut(0) < stop angle; `sensor.rate_hz` > 2 `run.spin_rps`;
+with `shape_functions = "paper"` a fill for which the printed s(H) is non-negative (H < 0.318 R)
+is rejected with a hint to use `integrated`. Unknown keys are rejected with the closest known key.
+
+## Aliases
+
+Keys that set several configuration keys from one number, in `--set` of every `spinrig` command
+and as `spinrig sweep --key`. Plain keys are applied first, then the aliases in the order given.
+
+{alias_table()}
+
+## `rig_node`
+
+Its own parameters; every configuration key above is a parameter too. "runtime": accepted while
+running, taking effect at the next `~/reset`.
+
+{markdown_table(NodeSettings().entries())}
+
+## `analysis_node`
+
+All read-only. rclpy's `use_sim_time` (follow `/clock`, which the rig publishes whenever its
+`time_scale` ≠ 1) applies as on every node.
+
+{markdown_table(AnalysisSettings().entries())}
+
+Invalid values at start-up: one error log line naming parameter, value and rule, exit code 2.
+ROS ranges are inclusive: an exclusive bound (`> 0`) is advertised as its end and the model
+refuses the end itself; a number without bounds has the range ±1.8e308 (any finite value).
+"""
+
+
+def cmd_params(args: argparse.Namespace) -> int:
+    print(parameters_markdown(args.config), end="")
     return 0
 
 
@@ -141,8 +202,10 @@ def build_parser() -> argparse.ArgumentParser:
     recording_cli.register(add)
     calibration_cli.register(add)
 
-    p = add("params", cmd_params, "print every configuration key with unit, range and description (Markdown)")
-    p.add_argument("config", metavar="PRESET_OR_TOML", nargs="?", default="nominal")
+    p = add("params", cmd_params, f"print every parameter with type, default, unit, range and description: the "
+                                  f"Markdown of {PARAMETERS_DOC} (regenerate it with `{REGENERATE}`)")
+    p.add_argument("config", metavar="PRESET_OR_TOML", nargs="?", default="nominal",
+                   help="show this configuration's values as the defaults (default: nominal)")
 
     p = add("presets", cmd_presets, "list the named presets, or print one as TOML")
     p.add_argument("--show", metavar="PRESET", help="print this preset as a complete TOML file")

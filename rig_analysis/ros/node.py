@@ -12,18 +12,15 @@ from __future__ import annotations
 
 import faulthandler
 import json
-import math
 import signal
 import sys
 import time
 from contextlib import ExitStack
-from pathlib import Path
 from typing import Any, Callable
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped, Vector3Stamped
-from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
@@ -35,8 +32,8 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
-from rig_analysis.recording.mcap import COMPRESSION, SPINRIG_METADATA, Ros2McapWriter, qos_profile
-from rig_analysis.nutation import DEFAULT_WINDOW_S, NutationSample
+from rig_analysis.recording.mcap import SPINRIG_METADATA, Ros2McapWriter, qos_profile
+from rig_analysis.nutation import NutationSample
 from rig_analysis.replay import Batcher
 from rig_analysis.rerun_log import RerunLog
 from rig_analysis.session import (
@@ -52,16 +49,21 @@ from rig_analysis.session import (
     TRUTH_STATE_TOPIC,
     AnalysisSession,
 )
-from rig_analysis.tnut import DEFAULT_TARGET_REL
+from rig_analysis.settings import AnalysisSettings
 from rig_sim.errors import SpinrigError
 from rig_sim.ros.dds import ensure_localhost_dds
+from rig_sim.ros.parameters import NodeParameters, help_text, wants_help
 
 try:
     from rclpy._rclpy_pybind11 import RCLError
 except ImportError:  # pragma: no cover - layout of other rclpy builds
     RCLError = RuntimeError
 
+NODE_NAME = "analysis_node"
 EXIT_USAGE = 2
+HELP_SUMMARY = ("The rig's instrument on ROS 2: records the rig's topics (MCAP, Rerun), estimates theta_nut from "
+                "/rig/attitude and fits T_nut live.\nAlso rclpy's use_sim_time (follow /clock). Parameters: "
+                "docs/parameters.md.")
 PROCESS_PERIOD_S = 0.1
 """Wall-clock period of the batch that moves received messages into the session."""
 FLUSH_PERIOD_S = 0.5
@@ -69,9 +71,6 @@ QUEUE_DEPTH = 1000
 """Subscription depth: 10 s of a 100 Hz sensor."""
 LEVELS = {"converged": DiagnosticStatus.OK, "not_yet": DiagnosticStatus.WARN,
           "not_exponential": DiagnosticStatus.ERROR}
-WINDOW_RANGE_S = (2.0, 60.0)
-"""window_s: at least ~2 nutation periods of the slowest rig, at most a minute."""
-TARGET_RANGE = (1e-4, 0.5)
 
 SUBSCRIBED: dict[str, type] = {
     ATTITUDE_TOPIC: PoseWithCovarianceStamped,
@@ -96,22 +95,22 @@ class AnalysisNode(Node):
     """Subscribes to the rig, records, estimates theta_nut and T_nut."""
 
     def __init__(self, files: ExitStack) -> None:
-        super().__init__("analysis_node")
-        p = self._declare_parameters()
-        self.session = AnalysisSession(window_s=p["window_s"], target_rel=p["target_rel"])
+        super().__init__(NODE_NAME)
+        p = NodeParameters(self).section(AnalysisSettings)
+        self.session = AnalysisSession(window_s=p.window_s, target_rel=p.target_rel)
         self.batcher = Batcher(self.session)
-        self.exit_on_converged: bool = p["exit_on_converged"]
-        self.summary_path = Path(p["summary_path"]) if p["summary_path"] else None
+        self.exit_on_converged = p.exit_on_converged
+        self.summary_path = p.summary_path
         self.mcap: Ros2McapWriter | None = None
-        if p["mcap_path"]:
-            self.mcap = Ros2McapWriter(p["mcap_path"], compression=p["mcap_compression"], metadata={SPINRIG_METADATA: {
-                "window_s": repr(p["window_s"]), "target_rel": repr(p["target_rel"])}})
+        if p.mcap_path is not None:
+            self.mcap = Ros2McapWriter(p.mcap_path, compression=p.mcap_compression, metadata={SPINRIG_METADATA: {
+                "window_s": repr(p.window_s), "target_rel": repr(p.target_rel)}})
             files.callback(self.mcap.close)
-            self.get_logger().info(f"recording to {p['mcap_path']}")
-        if p["rrd_path"]:
-            self.session.rerun = RerunLog(p["rrd_path"], recording_id=f"live:{Path(p['rrd_path']).stem}:{time.time_ns()}")
+            self.get_logger().info(f"recording to {p.mcap_path}")
+        if p.rrd_path is not None:
+            self.session.rerun = RerunLog(p.rrd_path, recording_id=f"live:{p.rrd_path.stem}:{time.time_ns()}")
             files.callback(self.session.rerun.close)
-            self.get_logger().info(f"logging to {p['rrd_path']}")
+            self.get_logger().info(f"logging to {p.rrd_path}")
         self.done = False
         self._before_clock: list[tuple[str, bytes]] = []
         self.nutation_pub = self.create_publisher(Vector3Stamped, NUTATION_TOPIC, 100)
@@ -126,33 +125,6 @@ class AnalysisNode(Node):
         if self.mcap is not None:
             self.create_timer(FLUSH_PERIOD_S, self.mcap.maybe_flush, clock=steady)
         self.get_logger().info(f"{READY_MARK}: subscribed to {', '.join(SUBSCRIBED)}")
-
-    def _declare_parameters(self) -> dict[str, Any]:
-        def declare(name: str, default: Any, text: str, limits: tuple[float, float] | None = None) -> Any:
-            descriptor = ParameterDescriptor(description=text, read_only=True, dynamic_typing=limits is not None)
-            value = self.declare_parameter(name, default, descriptor).value
-            if limits is None:
-                return value
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-                raise SpinrigError(f"parameter {name} = {value!r} must be a number")
-            if not limits[0] <= value <= limits[1]:
-                raise SpinrigError(f"parameter {name} = {value:g} must lie in [{limits[0]:g}, {limits[1]:g}]")
-            return float(value)
-
-        p = {
-            "mcap_path": declare("mcap_path", "", "MCAP file to record to ('' = no recording)"),
-            "mcap_compression": declare("mcap_compression", "zstd", "MCAP chunk compression: zstd or none"),
-            "rrd_path": declare("rrd_path", "", "Rerun .rrd file to log to ('' = none)"),
-            "summary_path": declare("summary_path", "", "JSON summary written at exit ('' = none)"),
-            "window_s": declare("window_s", DEFAULT_WINDOW_S, "nutation cone-fit window [s]", WINDOW_RANGE_S),
-            "target_rel": declare("target_rel", DEFAULT_TARGET_REL,
-                                  "converged when the T_nut interval half-width is below this fraction", TARGET_RANGE),
-            "exit_on_converged": declare("exit_on_converged", False, "shut down once the fit has converged"),
-        }
-        if p["mcap_compression"] not in COMPRESSION:
-            raise SpinrigError(f"parameter mcap_compression = {p['mcap_compression']!r} must be one of "
-                               f"{', '.join(COMPRESSION)}")
-        return p
 
     def _subscribe(self, topic: str, cls: type) -> None:
         latched = topic == CONFIG_TOPIC
@@ -259,16 +231,23 @@ class AnalysisNode(Node):
 
 
 def main(args: list[str] | None = None) -> int:
+    """Console script ``analysis_node``: run until SIGINT/SIGTERM or convergence (exit 0); invalid
+    parameters or unwritable files: an error log line, exit 2; ``-h``/``--help``: print the
+    parameters and exit 0."""
+    argv = sys.argv if args is None else args
+    if wants_help(argv):
+        print(help_text(NODE_NAME, HELP_SUMMARY, AnalysisSettings().entries()), end="")
+        return 0
     faulthandler.enable()  # a crash in native code prints the Python stack
     ensure_localhost_dds()
-    rclpy.init(args=sys.argv if args is None else args)
+    rclpy.init(args=argv)
     node = executor = None
     with ExitStack() as files:  # closes the MCAP and .rrd files whatever happens
         try:
             try:
                 node = AnalysisNode(files)
             except (ParameterException, SpinrigError, OSError) as exc:
-                print(f"analysis_node: error: {exc}", file=sys.stderr)
+                rclpy.logging.get_logger(NODE_NAME).error(f"cannot start: {exc}")
                 return EXIT_USAGE
             executor = EventsExecutor()
             executor.add_node(node)

@@ -16,7 +16,6 @@ from typing import Any, Sequence
 from rig_analysis.progress import note
 from rig_analysis.session import READY_MARK
 from rig_analysis.tnut import DEFAULT_TARGET_REL
-from rig_sim.config import parse_assignment
 from rig_sim.errors import SpinrigError
 from rig_sim.presets import PRESETS, load_config
 from rig_sim.ros.dds import ensure_localhost_dds
@@ -85,9 +84,8 @@ class _Child:
 def run_pipeline(source: str, out_dir: Path, time_scale: float, timeout_s: float,
                  assignments: Sequence[str] = (), target_rel: float = DEFAULT_TARGET_REL) -> dict[str, Any]:
     """Run the whole rig session; returns the analysis summary with the file paths."""
-    config = load_config(source)
-    overrides = dict(parse_assignment(a) for a in assignments)
-    config = config.replace(overrides)  # validated here, before any process starts
+    base = load_config(source)
+    config = load_config(source, assignments)  # validated here, before any process starts
     if config.is_space:
         raise PipelineError(f"{config.name} is a free-space case; the rig emulates the gas-bearing ground test")
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -97,9 +95,10 @@ def run_pipeline(source: str, out_dir: Path, time_scale: float, timeout_s: float
     env = ensure_localhost_dds(dict(os.environ))
     env.setdefault("ROS_LOG_DIR", str(out_dir / "ros-log"))
     rig_args = ["-p", f"preset:={source}"] if source in PRESETS else ["-p", f"config_file:={Path(source).resolve()}"]
-    flat = config.flat()
-    for key in overrides:
-        rig_args += ["-p", f"{key}:={_ros_value(flat[key])}"]
+    base_flat = base.flat()
+    for key, value in config.flat().items():  # what --set changed (an alias changes several keys)
+        if value != base_flat[key]:
+            rig_args += ["-p", f"{key}:={_ros_value(value)}"]
     rig_args += ["-p", f"time_scale:={_ros_value(float(time_scale))}"]
     analysis = _Child("analysis", [sys.executable, "-m", "rig_analysis.ros.node", "--ros-args",
                                    "-p", "use_sim_time:=true", "-p", f"mcap_path:={mcap}", "-p", f"rrd_path:={rrd}",

@@ -25,6 +25,7 @@ from typing import Any, Callable, NoReturn, Sequence
 
 from scipy.optimize import brentq
 
+from rig_sim.aliases import with_cstar
 from rig_sim.config import RigConfig
 from rig_sim.errors import SpinrigError
 from rig_sim.liquid import EQ25_EXPONENT, scale_cstar_to_spin
@@ -190,15 +191,6 @@ class RunRecord:
     """The two half-window fits agree (rig_sim.fit.HALF_AGREEMENT_TOL)."""
     simulated_s: float
     wall_s: float
-
-
-def with_cstar(config: RigConfig, cstar: float) -> RigConfig:
-    """``config`` with C*_s = cstar and C*_a = cstar * C*_a/C*_s (its own ratio kept)."""
-    friction = config.friction
-    if friction.cstar_s <= 0.0:
-        raise CalibrationError(
-            "friction.cstar_s = 0: C* cannot keep the ratio C*_a/C*_s; set friction.cstar_s > 0")
-    return config.replace({"friction.cstar_s": cstar, "friction.cstar_a": cstar * friction.cstar_a / friction.cstar_s})
 
 
 def simulate_run(config: RigConfig, role: str, progress: Progress | None = None) -> RunRecord:

@@ -17,13 +17,14 @@ from typing import Any, Callable
 import numpy as np
 from matplotlib.figure import Figure
 
+from rig_sim.aliases import with_cstar
 from rig_sim.config import RigConfig
 from rig_sim.presets import PAPER_TABLE2, PAPER_TNUT_S, PRESETS
 from rig_sim.simulation import SimulationResult, simulate
 from rig_sim.study import summarize
 
 from rig_analysis.studies.calibration import (
-    Calibration, Extrapolation, Measurement, calibrate, extrapolate, format_interval, with_cstar,
+    Calibration, Extrapolation, Measurement, calibrate, extrapolate, format_interval,
 )
 from rig_analysis.studies.sweep import DPI
 

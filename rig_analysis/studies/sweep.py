@@ -1,8 +1,5 @@
-"""Parameter sweeps: one configuration key or alias over a list or a range of values, simulated in
-parallel processes (rig_sim.study.run_cases), written as CSV and a PNG plot.
-
-Aliases set several keys at once (``ALIASES``); they also work in ``--set`` of ``calibrate``,
-``extrapolate`` and ``sweep`` (``load_case``).
+"""Parameter sweeps: one configuration key or alias (rig_sim.aliases) over a list or a range of
+values, simulated in parallel processes (rig_sim.study.run_cases), written as CSV and a PNG plot.
 """
 
 from __future__ import annotations
@@ -19,13 +16,10 @@ from typing import Any, Callable, Sequence
 import numpy as np
 from matplotlib.figure import Figure
 
-from rig_sim.config import RigConfig, Tank, parse_assignment
+from rig_sim.aliases import ALIASES, apply_overrides
+from rig_sim.config import RigConfig, parse_assignment
 from rig_sim.errors import SpinrigError
-from rig_sim.liquid import scale_cstar_to_spin
-from rig_sim.presets import load_config
 from rig_sim.study import run_cases
-
-from rig_analysis.studies.calibration import with_cstar
 
 DPI = 110
 """Resolution of the PNG figures [dots per inch]."""
@@ -34,95 +28,7 @@ RANGE_DIGITS = 12
 
 
 class SweepError(SpinrigError):
-    """A sweep request that cannot be run (no values, bad range syntax, alias misuse)."""
-
-
-@dataclass(frozen=True)
-class Alias:
-    """A key that sets several configuration keys from one number."""
-
-    doc: str
-    apply: Callable[[RigConfig, float], RigConfig]
-
-
-def _every_tank(config: RigConfig, value_of: Callable[[Tank], dict[str, Any]]) -> RigConfig:
-    """config with value_of(tank) -> {field: value} applied to every tank."""
-    return config.replace({f"tank{n}.{k}": v for n, t in config.numbered_tanks() for k, v in value_of(t).items()})
-
-
-def _exponents(config: RigConfig, n: float) -> RigConfig:
-    return config.replace({"friction.n_a": n, "friction.n_s": n})
-
-
-def _fill_height(config: RigConfig, height_m: float) -> RigConfig:
-    return _every_tank(config, lambda t: {"fill_height_m": height_m})
-
-
-def _fill_ratio(config: RigConfig, ratio: float) -> RigConfig:
-    return _every_tank(config, lambda t: {"fill_height_m": ratio * t.radius_m})
-
-
-def _radius(config: RigConfig, radius_m: float) -> RigConfig:
-    """Every tank's radius, its fill ratio H/R kept."""
-    return _every_tank(config, lambda t: {"radius_m": radius_m,
-                                          "fill_height_m": radius_m * t.fill_height_m / t.radius_m})
-
-
-def _offset(config: RigConfig, distance_m: float) -> RigConfig:
-    """Every tank centre at distance_m > 0 from the spin axis, its direction and height kept."""
-    if not distance_m > 0.0:
-        raise SweepError(f"tank.offset_m = {distance_m:g} m must be > 0 (a distance from the spin axis; "
-                         "to move the tanks across the axis, set tankN.center_m)")
-
-    def moved(tank: Tank) -> dict[str, Any]:
-        x, y, z = tank.center_m
-        now = math.hypot(x, y)
-        if now == 0.0:
-            raise SweepError("tank.offset_m: a tank centred on the spin axis has no direction to move in; "
-                             "set tankN.center_m")
-        return {"center_m": (x * distance_m / now, y * distance_m / now, z)}
-
-    return _every_tank(config, moved)
-
-
-def _spin_eq25(config: RigConfig, spin_rps: float) -> RigConfig:
-    if not spin_rps > 0.0:
-        raise SweepError(f"run.spin_rps_eq25 = {spin_rps:g} rev/s must be > 0")
-    cstar = scale_cstar_to_spin(config.friction.cstar_s, config.run.spin_rps, spin_rps)
-    return with_cstar(config, cstar).replace({"run.spin_rps": spin_rps})
-
-
-ALIASES: dict[str, Alias] = {
-    "friction.cstar": Alias("C*_s = V and C*_a = V * C*_a/C*_s (C*_a = C*_s = V in every preset)", with_cstar),
-    "friction.n": Alias("N_a = N_s = V", _exponents),
-    "tank.fill_height_m": Alias("H of every tank [m]", _fill_height),
-    "tank.fill_ratio": Alias("H/R of every tank (1 = half full)", _fill_ratio),
-    "tank.radius_m": Alias("R of every tank [m], H/R kept (smaller tanks: 0.0725)", _radius),
-    "tank.offset_m": Alias("distance of every tank centre from the spin axis [m], direction and height kept "
-                           "(45 mm inside: 0.110)", _offset),
-    "run.spin_rps_eq25": Alias("spin rate [rev/s], C* scaled from the configuration's spin by Eq. (25)", _spin_eq25),
-}
-
-
-def apply_settings(config: RigConfig, settings: dict[str, Any]) -> RigConfig:
-    """``config`` with {key: value} applied: plain keys first (together), then aliases in order."""
-    plain = {k: v for k, v in settings.items() if k not in ALIASES}
-    config = config.replace(plain) if plain else config
-    for key, value in settings.items():
-        if key in ALIASES:
-            if isinstance(value, bool) or not isinstance(value, (int, float)):
-                raise SweepError(f"{key} = {value!r} must be a number")
-            config = ALIASES[key].apply(config, float(value))
-    return config
-
-
-def load_case(source: str, assignments: Sequence[str] = (), duration_s: float | None = None) -> RigConfig:
-    """Preset or TOML, ``--set key=value`` (configuration keys and the ALIASES, which
-    ``spinrig simulate`` does not take), and ``--duration``, which wins over a --set of it."""
-    settings = dict(parse_assignment(a) for a in assignments)
-    if duration_s is not None:
-        settings["run.duration_s"] = duration_s
-    return apply_settings(load_config(source), settings)
+    """A sweep request that cannot be run (no values, bad range syntax, unknown key)."""
 
 
 def parse_values(text: str) -> list[Any]:
@@ -185,7 +91,7 @@ def sweep_configs(base: RigConfig, key: str, values: Sequence[Any]) -> list[RigC
             f"unknown key {key!r}{hint} (configuration keys: spinrig params; aliases: {', '.join(ALIASES)})")
     if not values:
         raise SweepError("the sweep has no values")
-    return [apply_settings(base, {key: v}) for v in values]
+    return [apply_overrides(base, {key: v}) for v in values]
 
 
 def run_sweep(base: RigConfig, key: str, values: Sequence[Any], jobs: int, log: bool = False,

@@ -46,12 +46,13 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Header, String
 from std_srvs.srv import Trigger
 
-from rig_sim.config import RigConfig, parameter_rows
+from rig_sim.config import RigConfig
 from rig_sim.errors import ConfigError, SpinrigError
 from rig_sim.presets import load_config
 from rig_sim.emulator.phases import NORMAL_STOPS, FrameBatch, PhaseError, RigRun, RigSetup, Timing, phase_at, release_time
+from rig_sim.emulator.settings import NodeSettings
 from rig_sim.ros.dds import ensure_localhost_dds
-from rig_sim.ros.parameters import SETTING_KEYS, NodeSettings, declare_config, declare_settings
+from rig_sim.ros.parameters import NodeParameters, help_text, wants_help
 
 try:
     from rclpy._rclpy_pybind11 import RCLError, UnknownROSArgsError
@@ -63,6 +64,9 @@ WORLD_FRAME = "rig_world"
 DIAGNOSTIC_NAME = "rig_sim: rig"
 EXIT_CONFIG = 2
 """Exit code of an invalid configuration (as the spinrig CLI)."""
+HELP_SUMMARY = ("The gas-bearing spin rig on ROS 2 (spin-up, release, nutation), seen through its visual attitude "
+                "sensor.\nIts own parameters come first, then every configuration key (tankN: one set per tank of "
+                "the configuration; the nominal preset's values shown). Parameters: docs/parameters.md.")
 
 SENSOR_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
 """Attitude and truth topics: reliable, keep last 1000 (a subscriber that stalls for a moment, or a
@@ -153,11 +157,14 @@ class RigNode(Node):
 
     def __init__(self) -> None:
         super().__init__(NODE_NAME)
-        settings, self._publish_truth = declare_settings(self)
-        config = declare_config(self, load_config(settings.config_file or settings.preset))
+        parameters = NodeParameters(self)
+        settings = parameters.section(NodeSettings)
+        config = parameters.config(load_config(settings.source))
+        self._publish_truth = settings.publish_truth
         self._config = self._pending_config = config
         self._pending_settings = settings
-        self._config_keys = frozenset(key for key, _, _ in parameter_rows(config))
+        self._config_keys = frozenset(entry.key for entry in config.entries())
+        self._setting_keys = frozenset(entry.key for entry in settings.entries())
         self._run = RigRun(RigSetup.build(config), _timing(settings))
         self._sim_clock = SimClock(settings.time_scale)
         self._sim_mode = settings.time_scale != 1.0
@@ -249,7 +256,7 @@ class RigNode(Node):
     def _on_set_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
         """Validate changes with the config model; they take effect at the next ~/reset."""
         config_changes = {p.name: p.value for p in parameters if p.name in self._config_keys}
-        setting_changes = {p.name: p.value for p in parameters if p.name in SETTING_KEYS}
+        setting_changes = {p.name: p.value for p in parameters if p.name in self._setting_keys}
         if not config_changes and not setting_changes:
             return SetParametersResult(successful=True)
         try:
@@ -427,12 +434,18 @@ def _seconds(stamp: Time) -> str:
 
 
 def main(args: list[str] | None = None) -> int:
-    """Console script ``rig_node``: run until SIGINT/SIGTERM (exit 0); invalid configuration: exit 2."""
+    """Console script ``rig_node``: run until SIGINT/SIGTERM (exit 0); invalid configuration: exit 2;
+    ``-h``/``--help``: print the parameters and exit 0."""
+    argv = sys.argv if args is None else args
+    if wants_help(argv):
+        settings = NodeSettings()
+        print(help_text(NODE_NAME, HELP_SUMMARY, settings.entries() + load_config(settings.preset).entries()), end="")
+        return 0
     sys.setswitchinterval(SWITCH_INTERVAL_S)
     ensure_localhost_dds()
     logger = rclpy.logging.get_logger(NODE_NAME)
     try:
-        rclpy.init(args=sys.argv if args is None else args)
+        rclpy.init(args=argv)
     except (RCLError, UnknownROSArgsError) as exc:
         print(f"[ERROR] [{NODE_NAME}]: invalid ROS arguments: {exc}", file=sys.stderr)
         return EXIT_CONFIG

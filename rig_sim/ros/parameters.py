@@ -1,111 +1,118 @@
-"""ROS parameters of the rig node, declared once from the configuration model.
+"""ROS parameters of both nodes, declared from the configuration model (rig_sim.config).
 
-Every key of ``rig_sim.config.parameter_rows`` becomes a parameter of the same dotted name
-(``friction.cstar_a``, ``tank2.radius_m``, ``sensor.noise_deg``), next to the node's own settings
-(:class:`NodeSettings`, ``publish_truth``). Descriptors carry the description with its unit, the
-admissible range and ``read_only`` for what must not change mid-run. Floating-point parameters
-use dynamic typing so that ``-p time_scale:=20`` (an INTEGER on the command line) is accepted;
-the model then checks type and range, and its ConfigError names key, value and rule.
+Each :class:`rig_sim.config.Entry` becomes a statically typed parameter of the same name
+(``time_scale``, ``friction.cstar_a``, ``tank2.radius_m``, ``window_s``): its descriptor carries
+the description with its unit, the admissible values as ``additional_constraints``, a
+Floating/IntegerRange for every number (the model's bounds; ROS ranges are inclusive, so an
+exclusive bound such as ``> 0`` is advertised as 0 and the model refuses the edge; no bound:
+±DBL_MAX or int64) and ``read_only`` unless ``Spec.runtime``.
 
-``python -m rig_sim.ros.parameters [PRESET_OR_TOML]`` prints the parameter table of the README.
+Integers for doubles. rclpy (Jazzy) types a static parameter from its default and refuses any
+other type: an override at declaration raises InvalidParameterTypeException, a set returns
+"Wrong parameter type"; yet ``-p time_scale:=20`` and ``ros2 param set /rig_node spin_up_s 2``
+send INTEGERs. The rule here, as in TOML and ``--set``: an integer given for a double (an integer
+list for a double list) is converted to the double, both ways in:
+
+- at start-up, the ``-p`` / ``--params-file`` value is validated and converted by the model first
+  (ConfigError naming key, value and rule), then declared with ``ignore_override``;
+- at run time, a pre-set-parameters callback converts it before rclpy checks type and range.
+
+Every other type is refused (at run time by rclpy's type check), and a refused value never changes
+the parameter's type: ``ros2 param describe`` still reports a double.
 """
 
 from __future__ import annotations
 
 import sys
-from dataclasses import dataclass, fields
-from typing import Any
+from typing import Any, Iterable, Sequence, TypeVar
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 
-from rig_sim.config import RigConfig, Section, Spec, Vector3, param, parameter_rows, plain_value
-from rig_sim.presets import PRESETS, load_config
+from rig_sim.config import Entry, RigConfig, Section, Vector3, markdown_table, plain_value, validate
 
 FLOAT_LIMIT = sys.float_info.max
 """Open end of a ROS FloatingPointRange (ROS ranges need both ends)."""
 INT_LIMIT = 2**63 - 1
 """Open end of a ROS IntegerRange (int64)."""
+HELP_FLAGS = ("-h", "--help")
+ROS_ARGS = "--ros-args"
+
+S = TypeVar("S", bound=Section)
+
+_WIDENED = {Parameter.Type.INTEGER: (Parameter.Type.DOUBLE, float),
+            Parameter.Type.INTEGER_ARRAY: (Parameter.Type.DOUBLE_ARRAY, lambda values: [float(v) for v in values])}
+"""Given type -> (declared type it converts to, conversion)."""
 
 
-@dataclass(frozen=True)
-class NodeSettings(Section):
-    """The rig node's own parameters (validated like a config section)."""
-
-    preset: str = param("nominal", "", "preset to start from (ignored when config_file is set)", choices=tuple(PRESETS))
-    config_file: str = param("", "", "TOML configuration file (it names its own base preset); empty: use preset")
-    time_scale: float = param(1.0, "1", "sim seconds per wall second; other than 1: the node publishes /clock",
-                              ge=0.01, le=1000.0)
-    release_delay_s: float = param(10.0, "s", "release this long after spin-up starts (not before the ramp ends); "
-                                   "negative: wait for ~/release", runtime=True)
-    spin_up_s: float = param(5.0, "s", "duration of the spin ramp from rest to run.spin_rps", ge=0.0, le=3600.0,
-                             runtime=True)
-
-
-PUBLISH_TRUTH = "publish_truth"
-PUBLISH_TRUTH_DOC = "publish /rig/truth/attitude, /rig/truth/state and /rig/truth/angular_momentum"
-SETTING_KEYS = frozenset(f.name for f in fields(NodeSettings))
-
-
-def descriptor(spec: Spec, kind: type) -> ParameterDescriptor:
-    """ROS descriptor of a field of type ``kind`` (a new object each call: rclpy mutates it). A
-    vector's range applies to each component; rclpy checks scalars only, the model checks all."""
+def descriptor(entry: Entry) -> ParameterDescriptor:
+    """ROS descriptor of one entry (a new object each call: rclpy keeps and mutates it). A vector's
+    range applies to each component; rclpy checks scalars only, the model checks all."""
+    spec, kind = entry.spec, entry.kind
     unit = f" [{spec.unit}]" if spec.unit and spec.unit != "1" else ""
-    desc = ParameterDescriptor(description=spec.doc + unit, additional_constraints=spec.range_text(),
-                               read_only=not spec.runtime, dynamic_typing=kind in (float, Vector3))
-    low = spec.gt if spec.gt is not None else spec.ge
-    high = spec.lt if spec.lt is not None else spec.le
-    if low is None and high is None:
-        return desc
+    desc = ParameterDescriptor(description=spec.doc + unit, additional_constraints=spec.range_text(kind),
+                               read_only=not spec.runtime)
     if kind is int:
-        desc.integer_range = [IntegerRange(from_value=int(low if low is not None else -INT_LIMIT),
-                                           to_value=int(high if high is not None else INT_LIMIT), step=0)]
+        desc.integer_range = [IntegerRange(from_value=int(spec.low if spec.low is not None else -INT_LIMIT - 1),
+                                           to_value=int(spec.high if spec.high is not None else INT_LIMIT), step=0)]
     elif kind in (float, Vector3):
-        desc.floating_point_range = [FloatingPointRange(from_value=float(low if low is not None else -FLOAT_LIMIT),
-                                                        to_value=float(high if high is not None else FLOAT_LIMIT),
-                                                        step=0.0)]
+        desc.floating_point_range = [FloatingPointRange(
+            from_value=float(spec.low if spec.low is not None else -FLOAT_LIMIT),
+            to_value=float(spec.high if spec.high is not None else FLOAT_LIMIT), step=0.0)]
     return desc
 
 
-def declare_settings(node: Node) -> tuple[NodeSettings, bool]:
-    """Declare the node's own parameters; (settings, publish_truth). Raises ConfigError."""
-    values = {}
-    for f in fields(NodeSettings):
-        desc = descriptor(f.metadata["spec"], _kind(f.default))
-        values[f.name] = node.declare_parameter(f.name, f.default, desc).value
-    truth = node.declare_parameter(PUBLISH_TRUTH, True, ParameterDescriptor(description=PUBLISH_TRUTH_DOC,
-                                                                            read_only=True)).value
-    return NodeSettings(**values), truth
+class NodeParameters:
+    """The parameters of one node, declared from the configuration model (make one per node: it
+    registers the node's run-time integer conversion)."""
+
+    def __init__(self, node: Node) -> None:
+        self._node = node
+        node.add_pre_set_parameters_callback(self._integers_as_doubles)
+
+    def declare(self, entries: Iterable[Entry]) -> dict[str, Any]:
+        """Declare each entry, its value the default; {key: validated value}. Raises ConfigError."""
+        # the -p and --params-file values, which rclpy (Jazzy) keeps on the node with no public accessor
+        overrides: dict[str, Parameter] = self._node._parameter_overrides
+        values = {}
+        for entry in entries:
+            given = overrides[entry.key].value if entry.key in overrides else entry.value
+            values[entry.key] = validate(entry.key, given, entry.kind, entry.spec)
+            self._node.declare_parameter(entry.key, plain_value(values[entry.key]), descriptor(entry),
+                                         ignore_override=True)
+        return values
+
+    def section(self, cls: type[S]) -> S:
+        """Declare every field of a Section (top-level names); the validated section."""
+        return cls(**self.declare(cls().entries()))
+
+    def config(self, base: RigConfig) -> RigConfig:
+        """Declare every configuration key with ``base``'s value as default; the validated config."""
+        return base.replace(self.declare(base.entries()))
+
+    def _integers_as_doubles(self, parameters: list[Parameter]) -> list[Parameter]:
+        """Pre-set callback: an INTEGER (list) for a parameter declared DOUBLE (list) becomes one."""
+        converted = []
+        for p in parameters:
+            declared = self._node.describe_parameter(p.name).type if self._node.has_parameter(p.name) else None
+            widened = _WIDENED.get(p.type_)
+            if widened is not None and declared == widened[0].value:
+                p = Parameter(p.name, widened[0], widened[1](p.value))
+            converted.append(p)
+        return converted
 
 
-def declare_config(node: Node, base: RigConfig) -> RigConfig:
-    """Declare every configuration key with ``base``'s value as default; the validated config."""
-    overrides = {}
-    for key, value, spec in parameter_rows(base):
-        overrides[key] = node.declare_parameter(key, plain_value(value), descriptor(spec, _kind(value))).value
-    return base.replace(overrides)
+def wants_help(argv: Sequence[str]) -> bool:
+    """``-h`` or ``--help`` among the program's own arguments (those before ``--ros-args``)."""
+    own = list(argv[1:])
+    if ROS_ARGS in own:
+        own = own[:own.index(ROS_ARGS)]
+    return any(flag in own for flag in HELP_FLAGS)
 
 
-def parameter_table(config: RigConfig) -> str:
-    """Markdown table of every rig node parameter: name, default, unit, range, writable, description."""
-    rows = ["| parameter | default | unit | range | at runtime | description |", "|---|---|---|---|---|---|"]
-
-    def row(key: str, value: Any, spec: Spec) -> str:
-        shown = f"`{plain_value(value)}`" if value != "" else '`""`'
-        runtime = "yes (at ~/reset)" if spec.runtime else "read-only"
-        return f"| `{key}` | {shown} | {spec.unit} | {spec.range_text()} | {runtime} | {spec.doc} |"
-
-    settings = NodeSettings()
-    for f in fields(NodeSettings):
-        rows.append(row(f.name, getattr(settings, f.name), f.metadata["spec"]))
-    rows.append(f"| `{PUBLISH_TRUTH}` | `True` |  | true / false | read-only | {PUBLISH_TRUTH_DOC} |")
-    rows += [row(key, value, spec) for key, value, spec in parameter_rows(config)]
-    return "\n".join(rows)
-
-
-def _kind(value: Any) -> type:
-    return Vector3 if isinstance(value, tuple) else type(value)
-
-
-if __name__ == "__main__":
-    print(parameter_table(load_config(sys.argv[1] if len(sys.argv) > 1 else "nominal")))
+def help_text(program: str, summary: str, entries: list[Entry]) -> str:
+    """``--help`` of a node executable: usage, what it is, and its parameter table."""
+    return (f"usage: {program} [-h] [--ros-args [-p NAME:=VALUE ...] [--params-file FILE] [-r FROM:=TO ...]]\n\n"
+            f"{summary}\n\nParameters (-p NAME:=VALUE or --params-file; \"runtime\": may be set while running, "
+            f"with ros2 param set):\n\n{markdown_table(entries)}\n")

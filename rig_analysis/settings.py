@@ -1,0 +1,35 @@
+"""The analysis node's settings, declared in the configuration model (rig_sim.config) like the
+rig's sections; ``rig_sim.ros.parameters`` makes them the node's ROS parameters (all read-only)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from rig_analysis.nutation import DEFAULT_WINDOW_S
+from rig_analysis.recording.mcap import COMPRESSION
+from rig_analysis.tnut import DEFAULT_TARGET_REL
+from rig_sim.config import OptionalPath, Section, param
+
+WINDOW_MIN_S = 2.0
+"""Shortest cone-fit window: about two nutation periods of the slowest rig [s]."""
+WINDOW_MAX_S = 60.0
+"""Longest cone-fit window: a minute [s]."""
+TARGET_REL_MIN = 1e-4
+TARGET_REL_MAX = 0.5
+"""Admissible targets for the interval half-width, as fractions of T_nut."""
+
+
+@dataclass(frozen=True)
+class AnalysisSettings(Section):
+    """What the analysis node records and how it fits (rig_analysis.session.AnalysisSession)."""
+
+    mcap_path: OptionalPath = param(None, "", "MCAP file to record to (empty: no recording)")
+    mcap_compression: str = param("zstd", "", "MCAP chunk compression (none is rosbag2's default; zstd its "
+                                  "zstd_fast preset)", choices=tuple(COMPRESSION))
+    rrd_path: OptionalPath = param(None, "", "Rerun .rrd file to log to (empty: none)")
+    summary_path: OptionalPath = param(None, "", "JSON summary written at exit (empty: none)")
+    window_s: float = param(DEFAULT_WINDOW_S, "s", "nutation cone-fit window (five nutation periods of the "
+                            "nominal rig)", ge=WINDOW_MIN_S, le=WINDOW_MAX_S)
+    target_rel: float = param(DEFAULT_TARGET_REL, "1", "converged once the T_nut interval half-width is below "
+                              "this fraction of T_nut", ge=TARGET_REL_MIN, le=TARGET_REL_MAX)
+    exit_on_converged: bool = param(False, "", "shut down once the fit has converged (spinrig pipeline)")
