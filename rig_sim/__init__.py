@@ -73,7 +73,8 @@ def load_config(source: str | os.PathLike[str] = "nominal", overrides: Mapping[s
     overrides : mapping of str to value, optional
         ``{dotted.key: value}`` applied on top, the keys of ``spinrig params`` in their own units
         (SI; degrees where the key ends in ``_deg``), e.g. ``{"run.duration_s": 900.0,
-        "tank2.fill_height_m": 0.08}``. Vectors are sequences of three numbers.
+        "tank2.fill_height_m": 0.08}``, or an alias that sets several keys (``friction.cstar``,
+        ``tank.fill_ratio``, ...: docs/parameters.md). Vectors are sequences of three numbers.
 
     Returns
     -------
@@ -94,10 +95,11 @@ def load_config(source: str | os.PathLike[str] = "nominal", overrides: Mapping[s
     >>> config.run.spin_rps, config.liquid.name
     (3.0, 'glycerin')
     """
+    from rig_sim.aliases import apply_overrides
     from rig_sim.presets import load_config as load_preset_or_toml
 
     config = load_preset_or_toml(os.fspath(source))
-    return config.replace(dict(overrides)) if overrides else config
+    return apply_overrides(config, dict(overrides)) if overrides else config
 
 
 def simulate(config: RigConfig | str | os.PathLike[str] = "nominal", overrides: Mapping[str, Any] | None = None,

@@ -13,9 +13,6 @@ ROOT = Path(__file__).resolve().parents[1]
 DOCS = sorted([ROOT / "README.md", *(ROOT / "docs").glob("*.md")])
 README_MAX_LINES = 250
 """The README is a short entry point; the parts live in docs/."""
-GENERATED_ON_OTHER_BRANCHES = {"docs/parameters.md"}
-"""Generated from the configuration model by a branch not merged yet; checked like any file once
-it exists (drop the entry then)."""
 
 FENCE = re.compile(r"^\s*(```|~~~)")
 HEADING = re.compile(r"^(#{1,6})\s+(.*?)\s*#*\s*$")
@@ -68,8 +65,7 @@ def broken_links(doc: Path, text: str, root: Path = ROOT) -> list[str]:
         file = (doc.parent / path_part).resolve() if path_part else doc
         relative = file.relative_to(root).as_posix() if file.is_relative_to(root) else str(file)
         if not file.exists():
-            if relative not in GENERATED_ON_OTHER_BRANCHES:
-                broken.append(f"{target}: no file {relative}")
+            broken.append(f"{target}: no file {relative}")
             continue
         headings = anchors(text) if not path_part else anchors(file.read_text()) if file.suffix == ".md" else set()
         if anchor and anchor not in headings:

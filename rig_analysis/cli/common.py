@@ -1,4 +1,5 @@
-"""Helpers shared by the ``spinrig`` subcommands: loading configurations and printing results.
+"""Helpers shared by the ``spinrig`` subcommands: printing results, argument types. (Every
+command loads its configuration with rig_sim.presets.load_config.)
 
 Output rule of every command: stdout carries the result and nothing else, as text or, with
 ``--json``, as one JSON document; progress, notes, node logs and (with ``--json``) the human
@@ -9,23 +10,12 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from typing import TYPE_CHECKING, Any, Sequence
-
-from rig_sim.config import RigConfig, parse_assignment
-from rig_sim.presets import load_config
+from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
     from rig_sim.study import CaseSummary
 
 JSON_HELP = "print the result as one JSON document on stdout (its text goes to stderr)"
-
-
-def load_with_overrides(source: str, assignments: Sequence[str] = (), duration_s: float | None = None) -> RigConfig:
-    """Preset or TOML file, then ``--set key=value`` overrides, then ``--duration``."""
-    overrides = dict(parse_assignment(a) for a in assignments)
-    if duration_s is not None:
-        overrides["run.duration_s"] = duration_s
-    return load_config(source).replace(overrides)
 
 
 def emit(record: Any, text: str, as_json: bool) -> None:

@@ -27,6 +27,7 @@ from typing import Any, Callable, NoReturn, Sequence
 
 from scipy.optimize import brentq
 
+from rig_sim.aliases import with_cstar
 from rig_sim.config import RigConfig
 from rig_sim.errors import SpinrigError
 from rig_sim.liquid import EQ25_EXPONENT, scale_cstar_to_spin
@@ -178,13 +179,6 @@ def parse_cstar_range(text: str | None) -> tuple[float, float]:
         raise CalibrationError(f"--cstar-range {text!r} must be LO:HI, e.g. 1e-4:0.1") from None
 
 
-def with_cstar(config: RigConfig, cstar: float) -> RigConfig:
-    """``config`` with C*_s = cstar and C*_a = cstar * C*_a/C*_s (its own ratio kept)."""
-    friction = config.friction
-    if friction.cstar_s <= 0.0:
-        raise CalibrationError(
-            "friction.cstar_s = 0: C* cannot keep the ratio C*_a/C*_s; set friction.cstar_s > 0")
-    return config.replace({"friction.cstar_s": cstar, "friction.cstar_a": cstar * friction.cstar_a / friction.cstar_s})
 
 
 def require_ground(config: RigConfig) -> None:
