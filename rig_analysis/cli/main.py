@@ -125,7 +125,9 @@ range and description. TOML files, `--set`, the ROS parameters of both nodes (de
 description, unit and range; `--help` of each node) and these tables come from those
 declarations. Types are those of the ROS parameters; an integer is accepted for a double
 (`-p time_scale:=20`, `ros2 param set /rig_node spin_up_s 2`, `--set run.spin_rps=3`) and stored as
-a double; any other type is refused, and the parameter keeps its type.
+a double; any other type is refused, and the parameter keeps its type. How files and `--set`
+combine: [configuration](configuration.md); what the nodes do with theirs: [nodes and
+topics](nodes-and-topics.md).
 
 ## Configuration keys
 
