@@ -28,7 +28,7 @@ from rig_analysis.recording.mcap import read_recording  # noqa: E402
 from rig_analysis.replay import analyze_recording  # noqa: E402
 from rig_analysis.session import READY_MARK  # noqa: E402
 from rig_sim.presets import PRESETS  # noqa: E402
-from rig_sim.ros.dds import ensure_localhost_dds  # noqa: E402
+from rig_sim.ros.dds import configure_dds  # noqa: E402
 
 REPLAY_S = 900.0
 NODE_SOURCE_S = 60.0
@@ -66,7 +66,7 @@ def node_rate(folder: Path, source: Path, sent: int, rate: float, env: dict[str,
 
 
 def bench_node(folder: Path) -> None:
-    env = ensure_localhost_dds(dict(os.environ))
+    env = configure_dds(dict(os.environ))
     source = folder / "node-source.mcap"
     sent = write_rig_recording(source, simulate_for_sensor(PRESETS["nominal"], NODE_SOURCE_S), truth=False)
     best = 0.0

@@ -54,7 +54,7 @@ from rig_analysis.session import (
 )
 from rig_analysis.tnut import DEFAULT_TARGET_REL
 from rig_sim.errors import SpinrigError
-from rig_sim.ros.dds import ensure_localhost_dds
+from rig_sim.ros.dds import configure_dds
 
 try:
     from rclpy._rclpy_pybind11 import RCLError
@@ -260,7 +260,7 @@ class AnalysisNode(Node):
 
 def main(args: list[str] | None = None) -> int:
     faulthandler.enable()  # a crash in native code prints the Python stack
-    ensure_localhost_dds()
+    configure_dds(log=rclpy.logging.get_logger("analysis_node").info)
     rclpy.init(args=sys.argv if args is None else args)
     node = executor = None
     with ExitStack() as files:  # closes the MCAP and .rrd files whatever happens

@@ -19,7 +19,7 @@ from rig_analysis.tnut import DEFAULT_TARGET_REL
 from rig_sim.config import parse_assignment
 from rig_sim.errors import SpinrigError
 from rig_sim.presets import PRESETS, load_config
-from rig_sim.ros.dds import ensure_localhost_dds
+from rig_sim.ros.dds import configure_dds
 
 READY_TIMEOUT_S = 60.0
 STOP_TIMEOUT_S = 10.0
@@ -94,7 +94,7 @@ def run_pipeline(source: str, out_dir: Path, time_scale: float, timeout_s: float
     mcap, rrd, summary_path = (out_dir / f"{config.name}{suffix}" for suffix in (".mcap", ".rrd", "-summary.json"))
     for path in (mcap, rrd, summary_path):
         path.unlink(missing_ok=True)
-    env = ensure_localhost_dds(dict(os.environ))
+    env = configure_dds(dict(os.environ), log=lambda line: note(f"pipeline: {line}"))
     env.setdefault("ROS_LOG_DIR", str(out_dir / "ros-log"))
     rig_args = ["-p", f"preset:={source}"] if source in PRESETS else ["-p", f"config_file:={Path(source).resolve()}"]
     flat = config.flat()
@@ -112,8 +112,7 @@ def run_pipeline(source: str, out_dir: Path, time_scale: float, timeout_s: float
         if not analysis.wait_ready(READY_TIMEOUT_S):
             raise PipelineError("the analysis node did not come up (see its log above)")
         rig = _Child("rig", [sys.executable, "-m", "rig_sim.ros.node", "--ros-args", *rig_args], env)
-        note(f"pipeline: {config.name} at time_scale {time_scale:g}, ROS_DOMAIN_ID {env['ROS_DOMAIN_ID']}, "
-             "localhost DDS; waiting for the T_nut fit to converge")
+        note(f"pipeline: {config.name} at time_scale {time_scale:g}; waiting for the T_nut fit to converge")
         while analysis.proc.poll() is None:
             if rig.proc.poll() is not None:
                 note("pipeline: the rig node exited before the fit converged")

@@ -16,7 +16,7 @@ from typing import Callable
 
 from rig_analysis.recording.mcap import read_recording
 from rig_analysis.replay import ReplayError, message_class
-from rig_sim.ros.dds import ensure_localhost_dds
+from rig_sim.ros.dds import configure_dds
 
 CLOCK_PERIOD_S = 0.01
 """Wall-clock period of /clock messages."""
@@ -59,7 +59,7 @@ def play(path: str | Path, rate: float = 1.0, topics: list[str] | None = None,
     stamps = [m.log_time_ns for t in chosen for m in recording.messages[t] if m.log_time_ns > 0]
     first_ns = min(stamps, default=0)  # log time 0: a message recorded before any /clock
     last_ns = max(recording.messages[t][-1].log_time_ns for t in chosen)
-    ensure_localhost_dds()
+    configure_dds()
     rclpy.init()
     node = rclpy.create_node("spinrig_play")
     sent = 0

@@ -50,7 +50,7 @@ from rig_sim.config import RigConfig, parameter_rows
 from rig_sim.errors import ConfigError, SpinrigError
 from rig_sim.presets import load_config
 from rig_sim.emulator.phases import NORMAL_STOPS, FrameBatch, PhaseError, RigRun, RigSetup, Timing, phase_at, release_time
-from rig_sim.ros.dds import ensure_localhost_dds
+from rig_sim.ros.dds import configure_dds
 from rig_sim.ros.parameters import SETTING_KEYS, NodeSettings, declare_config, declare_settings
 
 try:
@@ -429,7 +429,7 @@ def _seconds(stamp: Time) -> str:
 def main(args: list[str] | None = None) -> int:
     """Console script ``rig_node``: run until SIGINT/SIGTERM (exit 0); invalid configuration: exit 2."""
     sys.setswitchinterval(SWITCH_INTERVAL_S)
-    ensure_localhost_dds()
+    configure_dds(log=rclpy.logging.get_logger(NODE_NAME).info)
     logger = rclpy.logging.get_logger(NODE_NAME)
     try:
         rclpy.init(args=sys.argv if args is None else args)

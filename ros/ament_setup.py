@@ -1,0 +1,56 @@
+"""``setup()`` of this repository's ament_python packages (ros/rig_sim, ros/rig_analysis), which
+``colcon build`` runs.
+
+The ROS package <pkg> is the repository's Python package ``<pkg>/`` (``ros/<pkg>/<pkg>`` is a
+symlink to it), so ``colcon build`` (two distributions, rig_sim and rig_analysis) and ``pip
+install .`` (one, spinrig) install the same source. Name, version, description, maintainer and
+license come from ros/<pkg>/package.xml; console scripts from the repository's pyproject.toml
+([project.scripts] whose module lies in <pkg>), which ros/<pkg>/setup.cfg installs into lib/<pkg>/
+where ``ros2 run`` looks. Dependencies are package.xml's (rosdep keys): colcon installs none.
+
+Only classic ``setup()`` keywords, no pyproject.toml metadata: this builds with the setuptools of a
+python3.11 venv (65.5), of Ubuntu 24.04 / Jazzy (68.1) and current ones. Paths are relative to the
+working directory, which colcon sets to the package (or, for ``--symlink-install``, to its build
+directory, where it links the same files).
+"""
+
+from __future__ import annotations
+
+import tomllib
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+from setuptools import find_packages, setup
+
+REPOSITORY = Path(__file__).resolve().parent.parent
+LAUNCH_PATTERN = "*.launch.*"
+"""Launch files (Python and XML) in ros/<pkg>/launch/, installed to share/<pkg>/launch/."""
+
+
+def console_scripts(package: str, pyproject: Path = REPOSITORY / "pyproject.toml") -> list[str]:
+    """``name = module:function`` of pyproject.toml's scripts whose module is in ``package``."""
+    scripts = tomllib.loads(pyproject.read_text(encoding="utf-8"))["project"]["scripts"]
+    return [f"{name} = {target}" for name, target in sorted(scripts.items())
+            if target.split(":")[0].split(".")[0] == package]
+
+
+def setup_package() -> None:
+    """``setup()`` of the package in the working directory, described by its package.xml."""
+    manifest = ET.parse("package.xml").getroot()
+    name = manifest.findtext("name")
+    maintainer = manifest.find("maintainer")
+    setup(
+        name=name,
+        version=manifest.findtext("version"),
+        description=manifest.findtext("description"),
+        maintainer=maintainer.text,
+        maintainer_email=maintainer.get("email"),
+        license=manifest.findtext("license"),
+        packages=find_packages(include=[name, f"{name}.*"]),
+        data_files=[
+            ("share/ament_index/resource_index/packages", [f"resource/{name}"]),
+            (f"share/{name}", ["package.xml"]),
+            (f"share/{name}/launch", sorted(str(p) for p in Path("launch").glob(LAUNCH_PATTERN))),
+        ],
+        entry_points={"console_scripts": console_scripts(name)},
+    )

@@ -1,0 +1,24 @@
+<!-- The analysis alone: ros2 launch rig_analysis analysis.launch.xml [ns:=/lab/rig_a] [out_dir:=out]
+     [run_name:=live] [use_sim_time:=false] [exit_on_converged:=false] [attitude_topic:=rig/attitude]
+     (docs/ros2-workspace.md; analysis.launch.py is the same).
+     Records <out_dir>/<run_name>.mcap and .rrd and writes <out_dir>/<run_name>-summary.json at exit.
+     Its names are relative to ns; attitude_topic remaps the measured attitude (relative to ns, or
+     absolute), e.g. to a camera that publishes elsewhere. The launch ends when the node does
+     (exit_on_converged, or an error). -->
+<launch>
+  <arg name="ns" default="" description="namespace of the analysis node: that of the rig it follows, e.g. /lab/rig_a"/>
+  <arg name="out_dir" default="out" description="directory of the recording (.mcap, .rrd) and the summary (-summary.json)"/>
+  <arg name="run_name" default="live" description="file name stem of the recording and the summary"/>
+  <arg name="use_sim_time" default="false" description="follow /clock: true when the rig runs at time_scale other than 1"/>
+  <arg name="exit_on_converged" default="false" description="shut down (and end the launch) once the T_nut fit has converged"/>
+  <arg name="attitude_topic" default="rig/attitude" description="measured attitude (PoseWithCovarianceStamped) to analyse, relative to ns or absolute"/>
+
+  <node pkg="rig_analysis" exec="analysis_node" namespace="$(var ns)" output="screen" on_exit="shutdown">
+    <param name="mcap_path" value="$(var out_dir)/$(var run_name).mcap" type="str"/>
+    <param name="rrd_path" value="$(var out_dir)/$(var run_name).rrd" type="str"/>
+    <param name="summary_path" value="$(var out_dir)/$(var run_name)-summary.json" type="str"/>
+    <param name="use_sim_time" value="$(var use_sim_time)" type="bool"/>
+    <param name="exit_on_converged" value="$(var exit_on_converged)" type="bool"/>
+    <remap from="rig/attitude" to="$(var attitude_topic)"/>
+  </node>
+</launch>
