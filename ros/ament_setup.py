@@ -8,10 +8,11 @@ license come from ros/<pkg>/package.xml; console scripts from the repository's p
 ([project.scripts] whose module lies in <pkg>), which ros/<pkg>/setup.cfg installs into lib/<pkg>/
 where ``ros2 run`` looks. Dependencies are package.xml's (rosdep keys): colcon installs none.
 
-Only classic ``setup()`` keywords, no pyproject.toml metadata: this builds with the setuptools of a
-python3.11 venv (65.5), of Ubuntu 24.04 / Jazzy (68.1) and current ones. Paths are relative to the
-working directory, which colcon sets to the package (or, for ``--symlink-install``, to its build
-directory, where it links the same files).
+Only classic ``setup()`` keywords, no pyproject.toml metadata (its ``license`` string needs
+setuptools >= 77): this builds with the setuptools colcon runs with, that of a python3.11 venv
+(65.5), of Ubuntu 24.04 / Jazzy (68.1) up to 79 (colcon-core 0.21 requires < 80). Paths are
+relative to the working directory, which colcon sets to the package (or, for
+``--symlink-install``, to its build directory, where it links the same files).
 """
 
 from __future__ import annotations

@@ -132,6 +132,19 @@ def ros2_run_executables(package: str) -> dict[str, Path]:
     return found
 
 
+def expected_executables(package: str) -> set[str]:
+    """pyproject.toml's console scripts whose module is in ``package``."""
+    return {name for name, target in PYPROJECT["scripts"].items() if target.startswith(f"{package}.")}
+
+
+def test_pip_install_offers_ros2_run_the_same_executables():
+    from ament_index_python.packages import get_package_prefix
+
+    for package in PACKAGES:  # AMENT_PREFIX_PATH is the test venv (scripts/env.sh)
+        assert Path(get_package_prefix(package)) == Path(sys.prefix)
+        assert set(ros2_run_executables(package)) == expected_executables(package)
+
+
 @pytest.fixture(scope="module")
 def workspace(tmp_path_factory, ros_env) -> tuple[Path, dict[str, str]]:
     """A colcon workspace built from a clean copy of the repository; (root, sourced environment)."""
@@ -149,19 +162,18 @@ def workspace(tmp_path_factory, ros_env) -> tuple[Path, dict[str, str]]:
 def test_ros2_run_finds_both_executables_in_the_built_workspace(workspace, monkeypatch):
     root, env = workspace
     monkeypatch.setenv("AMENT_PREFIX_PATH", env["AMENT_PREFIX_PATH"])
-    scripts = PYPROJECT["scripts"]
-    for package in PACKAGES:
-        from ament_index_python.packages import get_package_prefix
+    from ament_index_python.packages import get_package_prefix
 
+    for package in PACKAGES:
         assert Path(get_package_prefix(package)) == root / "install" / package  # ahead of .venv's pip install
-        expected = {name for name, target in scripts.items() if target.startswith(f"{package}.")}
-        assert set(ros2_run_executables(package)) == expected
+        assert set(ros2_run_executables(package)) == expected_executables(package)
         share = root / "install" / package / "share" / package
         assert (share / "package.xml").read_text() == (REPOSITORY / "ros" / package / "package.xml").read_text()
         assert sorted(p.name for p in (share / "launch").iterdir()) == sorted(
             p.name for p in (REPOSITORY / "ros" / package / "launch").iterdir())
-    located = subprocess.run([sys.executable, "-c", "import rig_sim, rig_analysis; print(rig_sim.__file__); "
-                              "print(rig_analysis.__file__)"], cwd=root, env=env, capture_output=True, text=True, check=True)
+    where = "import rig_sim, rig_analysis; print(rig_sim.__file__); print(rig_analysis.__file__)"
+    located = subprocess.run([sys.executable, "-c", where], cwd=root, env=env, capture_output=True, text=True,
+                             check=True)
     for line, package in zip(located.stdout.split(), PACKAGES, strict=True):
         assert Path(line).is_relative_to(root / "install" / package), line
 

@@ -37,7 +37,8 @@ def test_a_range_the_user_set_is_honoured(chosen):
 def test_an_unknown_range_is_passed_on_and_the_line_says_what_rcl_does_with_it():
     choice = discovery_choice({"ROS_AUTOMATIC_DISCOVERY_RANGE": "LAN", "ROS_DOMAIN_ID": "7"})
     assert (choice.discovery_range, choice.range_from_user) == ("LAN", True)
-    assert "'LAN' is not one of OFF, LOCALHOST, SUBNET, SYSTEM_DEFAULT; rcl warns and uses LOCALHOST" in choice.describe()
+    assert ("'LAN' is not one of OFF, LOCALHOST, SUBNET, SYSTEM_DEFAULT; rcl warns and uses LOCALHOST"
+            in choice.describe())
 
 
 def test_static_peers_are_kept_and_named():
@@ -52,7 +53,8 @@ def test_the_domain_falls_back_only_when_unset():
     assert discovery_choice({"ROS_DOMAIN_ID": "0"}).domain_id == "0"
     fallback = discovery_choice({})
     assert (fallback.domain_id, fallback.domain_from_user) == (FALLBACK_DOMAIN_ID, False)
-    assert fallback.describe().endswith(f"ROS_DOMAIN_ID {FALLBACK_DOMAIN_ID} (ROS_DOMAIN_ID not set: spinrig's fallback)")
+    assert fallback.describe().endswith(
+        f"ROS_DOMAIN_ID {FALLBACK_DOMAIN_ID} (ROS_DOMAIN_ID not set: spinrig's fallback)")
 
 
 def test_configure_writes_the_defaults_logs_one_line_and_leaves_the_users_choice_alone():

@@ -254,7 +254,8 @@ def test_analysis_launch_records_to_out_dir_and_remaps_the_attitude():
     [analysis] = described.nodes
     assert (analysis.package, analysis.executable, analysis.namespace) == ("rig_analysis", "analysis_node", "$(var ns)")
     arguments = launch_arguments(described, {"out_dir": "/data/run7", "run_name": "glycerin"})
-    paths = {name: evaluate(analysis.parameters[name][0], arguments) for name in ("mcap_path", "rrd_path", "summary_path")}
+    paths = {name: evaluate(analysis.parameters[name][0], arguments)
+             for name in ("mcap_path", "rrd_path", "summary_path")}
     assert paths == {"mcap_path": "/data/run7/glycerin.mcap", "rrd_path": "/data/run7/glycerin.rrd",
                      "summary_path": "/data/run7/glycerin-summary.json"}
     assert analysis.remappings == [("rig/attitude", "$(var attitude_topic)")]

@@ -20,7 +20,8 @@ ARGUMENTS = {
     "run_name": ("live", "file name stem of the recording and the summary"),
     "use_sim_time": ("false", "follow /clock: true when the rig runs at time_scale other than 1"),
     "exit_on_converged": ("false", "shut down (and end the launch) once the T_nut fit has converged"),
-    "attitude_topic": ("rig/attitude", "measured attitude (PoseWithCovarianceStamped) to analyse, relative to ns or absolute"),
+    "attitude_topic": ("rig/attitude",
+                       "measured attitude (PoseWithCovarianceStamped) to analyse, relative to ns or absolute"),
 }
 """Launch argument: (default, description)."""
 

@@ -19,7 +19,8 @@ ARGUMENTS = {
     "config_file": ("", "TOML configuration file (it names its own base preset); empty: use preset"),
     "time_scale": ("10.0", "sim seconds per wall second, 0.01..1000; other than 1: the rig publishes /clock"),
     "out_dir": ("out", "directory of the recording (.mcap, .rrd) and the summary (-summary.json)"),
-    "run_name": (LaunchConfiguration("preset"), "file name stem of the recording and the summary (default: the preset)"),
+    "run_name": (LaunchConfiguration("preset"),
+                 "file name stem of the recording and the summary (default: the preset)"),
     "exit_on_converged": ("true", "end the launch once the T_nut fit has converged"),
 }
 """Launch argument: (default, description)."""
