@@ -51,7 +51,7 @@ from rig_analysis.session import (
 )
 from rig_analysis.settings import AnalysisSettings
 from rig_sim.errors import SpinrigError
-from rig_sim.ros.dds import ensure_localhost_dds
+from rig_sim.ros.dds import configure_dds
 from rig_sim.ros.parameters import NodeParameters, help_text, wants_help
 
 try:
@@ -239,7 +239,7 @@ def main(args: list[str] | None = None) -> int:
         print(help_text(NODE_NAME, HELP_SUMMARY, AnalysisSettings().entries()), end="")
         return 0
     faulthandler.enable()  # a crash in native code prints the Python stack
-    ensure_localhost_dds()
+    configure_dds(log=rclpy.logging.get_logger(NODE_NAME).info)
     rclpy.init(args=argv)
     node = executor = None
     with ExitStack() as files:  # closes the MCAP and .rrd files whatever happens

@@ -51,7 +51,7 @@ from rig_sim.errors import ConfigError, SpinrigError
 from rig_sim.presets import load_config
 from rig_sim.emulator.phases import NORMAL_STOPS, FrameBatch, PhaseError, RigRun, RigSetup, Timing, phase_at, release_time
 from rig_sim.emulator.settings import NodeSettings
-from rig_sim.ros.dds import ensure_localhost_dds
+from rig_sim.ros.dds import configure_dds
 from rig_sim.ros.parameters import NodeParameters, help_text, wants_help
 
 try:
@@ -442,7 +442,7 @@ def main(args: list[str] | None = None) -> int:
         print(help_text(NODE_NAME, HELP_SUMMARY, settings.entries() + load_config(settings.preset).entries()), end="")
         return 0
     sys.setswitchinterval(SWITCH_INTERVAL_S)
-    ensure_localhost_dds()
+    configure_dds(log=rclpy.logging.get_logger(NODE_NAME).info)
     logger = rclpy.logging.get_logger(NODE_NAME)
     try:
         rclpy.init(args=argv)
