@@ -26,7 +26,7 @@ import pytest
 from rcl_interfaces.msg import ParameterType
 from rclpy.parameter import parameter_value_to_python
 
-from rig_sim.ros.parameters import SETTING_KEYS
+from rig_sim.emulator.settings import NodeSettings
 from ros_helpers import NodeProcess, RosProbe, ament_executable, wait_until
 
 REPOSITORY = Path(__file__).resolve().parent.parent
@@ -244,7 +244,7 @@ def test_rig_launch_starts_rig_node_with_its_own_parameters():
     assert (rig.package, rig.executable, rig.namespace) == ("rig_sim", "rig_node", "$(var ns)")
     assert rig.parameters == {"preset": ("$(var preset)", "str"), "config_file": ("$(var config_file)", "str"),
                               "time_scale": ("$(var time_scale)", "float")}
-    assert set(rig.parameters) <= SETTING_KEYS
+    assert set(rig.parameters) <= {entry.key for entry in NodeSettings().entries()}
     assert {name: default for name, (default, _) in described.arguments.items()} == {
         "ns": "", "preset": "nominal", "config_file": "", "time_scale": "1.0"}
 
