@@ -22,7 +22,7 @@ from rig_analysis.nutation import NutationSample, spin_axis
 from rig_analysis.tnut import TnutEstimate
 from rig_sim.config import RigConfig
 from rig_sim.liquid import liquid_body
-from rig_sim.model import reference_frame, solve_equilibrium, tank_centers
+from rig_sim.equilibrium import reference_frame, solve_equilibrium, tank_centers
 from rig_sim.rotations import euler_xyz_series
 
 APPLICATION_ID = "spinrig"

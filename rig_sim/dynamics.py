@@ -1,226 +1,160 @@
 """Equations of motion of the rigid tree (Sec. III.B), compiled with Numba.
 
-Bodies: the main body (body 1) on a spherical joint at the bearing O (ground, gravity along -Z of
-the inertial frame) or on a free joint (space, no gravity), and one liquid body per tank on a
-spherical joint at the tank centre. Kane's method with generalized speeds
+Bodies: the main body (body 1, frame B) on a spherical joint at the bearing O (ground, gravity
+along -Z_N) or on a free joint (space, no gravity), and one liquid body (frame L_k) per tank on a
+spherical joint at the tank centre. Kane's method with the generalized speeds of
+:mod:`rig_sim.layout`,
 
-    u = [omega_1 (body-1 frame), v_O (inertial, space only), omega_rel_k (L_k frame), ...]
+    u = [omega_1_B, v_O_B (space only), omega_rel_k in L_k for each liquid k],
 
-gives M(y) du/dt = f(y, u), the same system as Eq. (15). All vectors are resolved in the body-1
-frame while assembling. Attitudes are quaternions (singularity-free); the state vector is
-
-    y = [q_1 (4), omega_1 (3), v_O (3, space only), (q_k (4), omega_rel_k (3)) for each liquid]
-
-where q_1 maps body 1 to inertial and q_k maps L_k to its reference frame L0_k (fixed in body 1).
-Liquid friction (Eq. 9b) enters as the generalized force on omega_rel_k; the friction force
-(Eq. 9a) acts at the joint and is absorbed by the constraint.
+gives M(y) du/dt = f(y, u), the same system as Eq. (15). Each liquid's terms are formed in its
+L frame and rotated into B while assembling; attitudes are quaternions (singularity-free). The
+kernels read the state y and the packed parameters p at the offsets of :mod:`rig_sim.layout`.
+Liquid friction (Eq. 9b, :mod:`rig_sim.friction`) enters as the generalized force on
+omega_rel_k; the friction force (Eq. 9a) acts at the joint and is absorbed by the constraint.
+SI units throughout: kg, m, s, rad.
 """
 
 from __future__ import annotations
-
-from dataclasses import dataclass, field
 
 import numpy as np
 from numba import njit
 
 from rig_sim import vec3 as v3
+from rig_sim.friction import friction_torque
+from rig_sim.layout import (OMEGA_1_B, OMEGA_REL_L, P_COM_1_B, P_GRAVITY, P_INERTIA_1_B, P_MASS_1, Q_1, Q_L,
+                            QUATERNION, ROW_CENTER_B, ROW_COM_OFFSET, ROW_INERTIA_A, ROW_INERTIA_B, ROW_K_A,
+                            ROW_K_S, ROW_MASS, ROW_N_A, ROW_N_S, ROW_R_L0_TO_B, V_O_N, VECTOR, X_OMEGA_1_B,
+                            X_V_O_B, is_space, liquid_start, n_liquids, row_start, u_liquid_start, x_size)
 from rig_sim.rotations import quat_rate
-
-
-@dataclass(frozen=True)
-class RigModel:
-    """Numeric model of the rig (SI units); :attr:`packed` is what the compiled kernels read."""
-
-    space: bool
-    gravity: float
-    """g [m/s^2] along -Z of the inertial frame (0 in space)."""
-    mass1: float
-    inertia1: np.ndarray
-    """(3, 3) main body inertia about its c.m., body frame [kg m^2]."""
-    com1: np.ndarray
-    """(3,) main body c.m. relative to O, body frame [m]."""
-    mass: np.ndarray
-    """(n,) liquid masses [kg]."""
-    inertia: np.ndarray
-    """(n, 2) liquid inertia about its c.m. in L: transverse I_a and axial I_b [kg m^2]."""
-    com_offset: np.ndarray
-    """(n,) l_z: liquid c.m. distance from the tank centre along Z_L [m]."""
-    center: np.ndarray
-    """(n, 3) tank centres relative to O, body frame [m]."""
-    frame0: np.ndarray
-    """(n, 3, 3) rotation L0_k -> body 1 (columns: X_L0, Y_L0, Z_L0)."""
-    fric_s: np.ndarray
-    """(n,) sloshing coefficient k_s: tau_s = k_s w_s^(N_s-1) (w_x, w_y, 0) [N m (s/rad)^N_s]."""
-    fric_a: np.ndarray
-    """(n,) agitation coefficient k_a: tau_a = k_a |w_z|^(N_a-1) w_z e_z [N m (s/rad)^N_a]."""
-    exp_s: np.ndarray
-    exp_a: np.ndarray
-    packed: np.ndarray = field(init=False, repr=False, compare=False)
-
-    def __post_init__(self) -> None:
-        head = [float(self.space), self.gravity, self.mass1, *self.inertia1.ravel(), *self.com1, self.n_liquids]
-        rows = [
-            [self.mass[k], *self.inertia[k], self.com_offset[k], *self.center[k], *self.frame0[k].ravel(),
-             self.fric_s[k], self.fric_a[k], self.exp_s[k], self.exp_a[k]]
-            for k in range(self.n_liquids)
-        ]
-        packed = np.array(head + [x for row in rows for x in row], dtype=float)
-        packed.setflags(write=False)
-        object.__setattr__(self, "packed", packed)
-
-    @property
-    def n_liquids(self) -> int:
-        return len(self.mass)
-
-    @property
-    def liquid_offset(self) -> int:
-        """Index of the first liquid block in the state vector."""
-        return 10 if self.space else 7
-
-    @property
-    def n_states(self) -> int:
-        return self.liquid_offset + 7 * self.n_liquids
-
-
-# Layout of RigModel.packed: header, then one row per liquid.
-_HEAD = 16
-_ROW = 20
 
 
 @njit(cache=True, inline="always")
 def _liquid_params(p, k):
-    """(m, I_a, I_b, l_z, tank centre, frame0 rows, k_s, k_a, N_s, N_a) of liquid k."""
-    o = _HEAD + _ROW * k
-    frame0 = ((p[o + 7], p[o + 8], p[o + 9]), (p[o + 10], p[o + 11], p[o + 12]), (p[o + 13], p[o + 14], p[o + 15]))
-    return (p[o], p[o + 1], p[o + 2], p[o + 3], (p[o + 4], p[o + 5], p[o + 6]), frame0,
-            p[o + 16], p[o + 17], p[o + 18], p[o + 19])
-
-
-@njit(cache=True, inline="always")
-def _state_offsets(p):
-    """(space, number of liquids, index of the first liquid block in y, size of the main block x)."""
-    space = p[0] > 0.5
-    return space, int(p[15]), 10 if space else 7, 6 if space else 3
-
-
-@njit(cache=True)
-def friction_torque(omega_rel, k_s, k_a, n_s, n_a):
-    """Eq. (9b) in the L frame [N m]; continuous at w_s = 0 and w_z = 0 (it vanishes there for N > 0)."""
-    wx, wy, wz = omega_rel[0], omega_rel[1], omega_rel[2]
-    ws = (wx * wx + wy * wy) ** 0.5
-    gain_s = k_s * ws ** (n_s - 1.0) if ws > 0.0 else 0.0
-    wa = abs(wz)
-    gain_a = k_a * wa ** (n_a - 1.0) if wa > 0.0 else 0.0
-    return (gain_s * wx, gain_s * wy, gain_a * wz)
+    """Liquid k's row of p: (m [kg], I_a, I_b [kg m^2], l_z [m], c_B [m], R_L0_to_B, k_s, k_a,
+    N_s, N_a); see :mod:`rig_sim.layout`."""
+    row = row_start(k)
+    return (p[row + ROW_MASS], p[row + ROW_INERTIA_A], p[row + ROW_INERTIA_B], p[row + ROW_COM_OFFSET],
+            v3.load(p, row + ROW_CENTER_B), v3.load_matrix(p, row + ROW_R_L0_TO_B),
+            p[row + ROW_K_S], p[row + ROW_K_A], p[row + ROW_N_S], p[row + ROW_N_A])
 
 
 @njit(cache=True)
 def _blocks(y, p):
     """Block form of Kane's equations M du/dt = f.
 
-    The speeds split into the main block x = [omega_1, v_O in body-1 components (space only)] and
-    one block u_k = omega_rel_k per liquid (L_k frame). Returns (M_xx, f_x, C, D, f_u, R_1): C[k]
-    is the (3, nx) coupling of u_k with x, D[k] the constant diagonal of the u_k u_k block, f_u[k]
-    the liquid's generalized force, R_1 the body-1 -> inertial rotation.
+    The speeds split into the main block x = [omega_1_B, v_O_B (space only)] and one block
+    u_k = omega_rel_k (L_k frame) per liquid. Returns (M_xx, f_x, C, D, f_u, R_B_to_N): C[k] is
+    the (3, nx) coupling of u_k with x, D[k] the constant diagonal of the u_k u_k block, f_u[k]
+    the liquid's generalized force [N m], R_B_to_N the main body's attitude.
     """
-    space, n, base, nx = _state_offsets(p)
-    rot1 = v3.quat_matrix(y[0], y[1], y[2], y[3])
-    omega = (y[4], y[5], y[6])
-    g1 = v3.tmul(rot1, (0.0, 0.0, -p[1]))
-    mxx = np.zeros((nx, nx))
-    fx = np.zeros(nx)
-    coupling = np.zeros((n, 3, nx))
-    diag = np.empty((n, 3))
-    fu = np.empty((n, 3))
+    space, n = is_space(p), n_liquids(p)
+    nx = x_size(space)
+    R_B_to_N = v3.quat_matrix(y, Q_1)
+    omega_1_B = v3.load(y, OMEGA_1_B)
+    g_B = v3.tmul(R_B_to_N, (0.0, 0.0, -p[P_GRAVITY]))
+    M_xx = np.zeros((nx, nx))
+    f_x = np.zeros(nx)
+    C = np.zeros((n, 3, nx))
+    D = np.empty((n, 3))
+    f_u = np.empty((n, 3))
 
-    # Main body: c.m. at com1, no relative rotation.
-    m1 = p[2]
-    inertia1 = ((p[3], p[4], p[5]), (p[6], p[7], p[8]), (p[9], p[10], p[11]))
-    r = (p[12], p[13], p[14])
-    force = v3.scale(v3.sub(g1, v3.cross(omega, v3.cross(omega, r))), m1)
-    moment = v3.sub(v3.cross(r, force), v3.cross(omega, v3.mul(inertia1, omega)))
-    _add_point_mass(mxx, m1, r, space)
+    # Main body: c.m. at r_1_B, no relative rotation. F: force on its c.m. less the inertia force
+    # of the velocity terms [N]; T: the moment about O [N m].
+    m_1 = p[P_MASS_1]
+    I_1_B = v3.load_matrix(p, P_INERTIA_1_B)
+    r_1_B = v3.load(p, P_COM_1_B)
+    F_1_B = v3.scale(v3.sub(g_B, v3.cross(omega_1_B, v3.cross(omega_1_B, r_1_B))), m_1)
+    T_1_B = v3.sub(v3.cross(r_1_B, F_1_B), v3.cross(omega_1_B, v3.mul(I_1_B, omega_1_B)))
+    _add_point_mass(M_xx, m_1, r_1_B, space)
     for i in range(3):
-        fx[i] += moment[i]
+        f_x[X_OMEGA_1_B + i] += T_1_B[i]
         for j in range(3):
-            mxx[i, j] += inertia1[i][j]
+            M_xx[X_OMEGA_1_B + i, X_OMEGA_1_B + j] += I_1_B[i][j]
         if space:
-            fx[3 + i] += force[i]
+            f_x[X_V_O_B + i] += F_1_B[i]
 
     for k in range(n):
-        m, ia, ib, l, center, frame0, k_s, k_a, n_s, n_a = _liquid_params(p, k)
-        o = base + 7 * k
-        rot = v3.matmul(frame0, v3.quat_matrix(y[o], y[o + 1], y[o + 2], y[o + 3]))
-        u = (y[o + 4], y[o + 5], y[o + 6])
-        d_l = (0.0, 0.0, l)
-        rho = v3.add(v3.tmul(rot, center), d_l)  # liquid c.m. relative to O, L frame
-        omega_l = v3.tmul(rot, omega)
-        big_omega = v3.add(omega_l, u)
-        ud = v3.cross(u, d_l)
-        acc = v3.add(v3.add(v3.cross(u, ud), v3.scale(v3.cross(omega_l, ud), 2.0)),
-                     v3.cross(omega_l, v3.cross(omega_l, rho)))
-        alpha = v3.cross(omega_l, u)
-        j_omega = (ia * big_omega[0], ia * big_omega[1], ib * big_omega[2])
-        force = v3.scale(v3.sub(v3.tmul(rot, g1), acc), m)
-        torque = v3.sub((-ia * alpha[0], -ia * alpha[1], -ib * alpha[2]), v3.cross(big_omega, j_omega))
-        fric = friction_torque(u, k_s, k_a, n_s, n_a)
-        gen_u = v3.add(v3.add(v3.cross(d_l, force), torque), fric)
-        gen_x = v3.mul(rot, v3.add(v3.cross(rho, force), torque))
-        force_1 = v3.mul(rot, force)
-        # M_xx: point mass at r plus the liquid's own inertia R J_L R^T.
-        _add_point_mass(mxx, m, v3.mul(rot, rho), space)
-        # Coupling rows in L: [B^T R^T, m [d_L x] R^T] with B^T = J_L - m [d_L x][rho x].
-        bt = ((ia + m * l * rho[2], 0.0, -m * l * rho[0]), (0.0, ia + m * l * rho[2], -m * l * rho[1]), (0.0, 0.0, ib))
+        m, I_a, I_b, l_z, c_B, R_L0_to_B, k_s, k_a, n_s, n_a = _liquid_params(p, k)
+        o = liquid_start(space, k)
+        R_L_to_B = v3.matmul(R_L0_to_B, v3.quat_matrix(y, o + Q_L))
+        omega_rel_L = v3.load(y, o + OMEGA_REL_L)
+        d_L = (0.0, 0.0, l_z)  # liquid c.m. relative to the tank centre
+        rho_L = v3.add(v3.tmul(R_L_to_B, c_B), d_L)  # liquid c.m. relative to O
+        omega_1_L = v3.tmul(R_L_to_B, omega_1_B)
+        omega_L = v3.add(omega_1_L, omega_rel_L)  # the liquid's inertial angular velocity
+        v_rel_L = v3.cross(omega_rel_L, d_L)  # c.m. velocity relative to B
+        a_L = v3.add(v3.add(v3.cross(omega_rel_L, v_rel_L), v3.scale(v3.cross(omega_1_L, v_rel_L), 2.0)),
+                     v3.cross(omega_1_L, v3.cross(omega_1_L, rho_L)))  # c.m. acceleration, velocity terms
+        alpha_L = v3.cross(omega_1_L, omega_rel_L)  # angular acceleration, velocity terms
+        H_L = (I_a * omega_L[0], I_a * omega_L[1], I_b * omega_L[2])  # about the liquid c.m.
+        F_L = v3.scale(v3.sub(v3.tmul(R_L_to_B, g_B), a_L), m)
+        T_L = v3.sub((-I_a * alpha_L[0], -I_a * alpha_L[1], -I_b * alpha_L[2]), v3.cross(omega_L, H_L))
+        tau_L = friction_torque(omega_rel_L, k_s, k_a, n_s, n_a)
+        f_u_L = v3.add(v3.add(v3.cross(d_L, F_L), T_L), tau_L)
+        f_x_B = v3.mul(R_L_to_B, v3.add(v3.cross(rho_L, F_L), T_L))
+        F_B = v3.mul(R_L_to_B, F_L)
+        # M_xx: point mass at rho plus the liquid's own inertia R J_L R^T.
+        _add_point_mass(M_xx, m, v3.mul(R_L_to_B, rho_L), space)
+        # Coupling rows in L: [B^T R^T, m [d_L x] R^T] with B^T = J_L - m [d_L x][rho_L x].
+        B_T = ((I_a + m * l_z * rho_L[2], 0.0, -m * l_z * rho_L[0]),
+               (0.0, I_a + m * l_z * rho_L[2], -m * l_z * rho_L[1]),
+               (0.0, 0.0, I_b))
         for i in range(3):
-            fu[k, i] = gen_u[i]
-            fx[i] += gen_x[i]
+            f_u[k, i] = f_u_L[i]
+            f_x[X_OMEGA_1_B + i] += f_x_B[i]
             if space:
-                fx[3 + i] += force_1[i]
+                f_x[X_V_O_B + i] += F_B[i]
             for j in range(3):
-                mxx[i, j] += ia * (rot[i][0] * rot[j][0] + rot[i][1] * rot[j][1]) + ib * rot[i][2] * rot[j][2]
-                coupling[k, i, j] = v3.dot(bt[i], rot[j])
+                M_xx[X_OMEGA_1_B + i, X_OMEGA_1_B + j] += (I_a * (R_L_to_B[i][0] * R_L_to_B[j][0]
+                                                                  + R_L_to_B[i][1] * R_L_to_B[j][1])
+                                                           + I_b * R_L_to_B[i][2] * R_L_to_B[j][2])
+                C[k, i, X_OMEGA_1_B + j] = v3.dot(B_T[i], R_L_to_B[j])
             if space:
-                coupling[k, 0, 3 + i] = -m * l * rot[i][1]
-                coupling[k, 1, 3 + i] = m * l * rot[i][0]
-        diag[k, 0] = ia + m * l * l
-        diag[k, 1] = ia + m * l * l
-        diag[k, 2] = ib
-    return mxx, fx, coupling, diag, fu, rot1
+                C[k, 0, X_V_O_B + i] = -m * l_z * R_L_to_B[i][1]
+                C[k, 1, X_V_O_B + i] = m * l_z * R_L_to_B[i][0]
+        D[k, 0] = I_a + m * l_z * l_z
+        D[k, 1] = I_a + m * l_z * l_z
+        D[k, 2] = I_b
+    return M_xx, f_x, C, D, f_u, R_B_to_N
 
 
 @njit(cache=True)
-def _add_point_mass(mxx, m, r, space):
-    """Add a point mass m at r (body-1 frame) to the main block: m (|r|^2 I - r r^T), m [r x], m I."""
-    rr = v3.dot(r, r)
-    skew = ((0.0, -r[2], r[1]), (r[2], 0.0, -r[0]), (-r[1], r[0], 0.0))
+def _add_point_mass(M_xx, m, r_B, space):
+    """Add a point mass m [kg] at r_B (relative to O) to the main block: m (|r|^2 I - r r^T) on
+    omega_1_B, m [r x] coupling omega_1_B with v_O_B and m I on v_O_B (space)."""
+    rr = v3.dot(r_B, r_B)
+    skew = ((0.0, -r_B[2], r_B[1]), (r_B[2], 0.0, -r_B[0]), (-r_B[1], r_B[0], 0.0))
     for i in range(3):
         for j in range(3):
-            mxx[i, j] += m * ((rr if i == j else 0.0) - r[i] * r[j])
+            M_xx[X_OMEGA_1_B + i, X_OMEGA_1_B + j] += m * ((rr if i == j else 0.0) - r_B[i] * r_B[j])
             if space:
-                mxx[i, 3 + j] += m * skew[i][j]
-                mxx[3 + j, i] += m * skew[i][j]
+                M_xx[X_OMEGA_1_B + i, X_V_O_B + j] += m * skew[i][j]
+                M_xx[X_V_O_B + j, X_OMEGA_1_B + i] += m * skew[i][j]
         if space:
-            mxx[3 + i, 3 + i] += m
+            M_xx[X_V_O_B + i, X_V_O_B + i] += m
 
 
 @njit(cache=True)
 def mass_matrix_and_forces(y, p):
-    """Full (M, f) of M du/dt = f with u = [omega_1, v_O (body-1 components, space), omega_rel_k...]."""
-    mxx, fx, coupling, diag, fu, _ = _blocks(y, p)
-    nx = len(fx)
-    n = len(fu)
-    mat = np.zeros((nx + 3 * n, nx + 3 * n))
-    f = np.zeros(nx + 3 * n)
-    mat[:nx, :nx] = mxx
-    f[:nx] = fx
+    """Full (M, f) of M du/dt = f, u as in :mod:`rig_sim.layout` (M [kg m^2, kg m, kg], f [N m, N])."""
+    space = is_space(p)
+    M_xx, f_x, C, D, f_u, _ = _blocks(y, p)
+    nx = len(f_x)
+    n = len(f_u)
+    size = u_liquid_start(space, n)
+    M = np.zeros((size, size))
+    f = np.zeros(size)
+    M[:nx, :nx] = M_xx
+    f[:nx] = f_x
     for k in range(n):
-        c0 = nx + 3 * k
-        mat[c0:c0 + 3, :nx] = coupling[k]
-        mat[:nx, c0:c0 + 3] = coupling[k].T
+        c0 = u_liquid_start(space, k)
+        M[c0:c0 + 3, :nx] = C[k]
+        M[:nx, c0:c0 + 3] = C[k].T
         for i in range(3):
-            mat[c0 + i, c0 + i] = diag[k, i]
-        f[c0:c0 + 3] = fu[k]
-    return mat, f
+            M[c0 + i, c0 + i] = D[k, i]
+        f[c0:c0 + 3] = f_u[k]
+    return M, f
 
 
 @njit(cache=True)
@@ -251,86 +185,90 @@ def _cholesky_solve(a, b):
 
 @njit(cache=True)
 def derivatives(y, p):
-    """dy/dt at state y. The liquid blocks are eliminated first (Schur complement on the constant
-    diagonal D_k), leaving a 3x3 (ground) or 6x6 (space) system for the main block."""
-    space, n, base, nx = _state_offsets(p)
-    schur, rhs, coupling, diag, fu, rot1 = _blocks(y, p)
+    """dy/dt at state y (layout of :mod:`rig_sim.layout`). The liquid blocks are eliminated first
+    (Schur complement on the constant diagonal D_k), leaving a 3x3 (ground) or 6x6 (space) system
+    for the main block."""
+    space, n = is_space(p), n_liquids(p)
+    nx = x_size(space)
+    schur, rhs, C, D, f_u, R_B_to_N = _blocks(y, p)
     for k in range(n):
         for i in range(3):
-            inv = 1.0 / diag[k, i]
+            inv = 1.0 / D[k, i]
             for a in range(nx):
-                rhs[a] -= coupling[k, i, a] * inv * fu[k, i]
+                rhs[a] -= C[k, i, a] * inv * f_u[k, i]
                 for b in range(nx):
-                    schur[a, b] -= coupling[k, i, a] * inv * coupling[k, i, b]
+                    schur[a, b] -= C[k, i, a] * inv * C[k, i, b]
     xdot = _cholesky_solve(schur, rhs)
     ydot = np.empty_like(y)
-    quat_rate(y[0:4], y[4:7], ydot[0:4])
-    ydot[4:7] = xdot[0:3]
-    if space:
-        vdot = v3.mul(rot1, (xdot[3], xdot[4], xdot[5]))  # v_O is stored in the inertial frame
-        ydot[7], ydot[8], ydot[9] = vdot
+    quat_rate(y[Q_1:Q_1 + QUATERNION], y[OMEGA_1_B:OMEGA_1_B + VECTOR], ydot[Q_1:Q_1 + QUATERNION])
+    ydot[OMEGA_1_B:OMEGA_1_B + VECTOR] = xdot[X_OMEGA_1_B:X_OMEGA_1_B + VECTOR]
+    if space:  # v_O is stored in the N frame
+        v3.store(ydot, V_O_N, v3.mul(R_B_to_N, v3.load(xdot, X_V_O_B)))
     for k in range(n):
-        o = base + 7 * k
-        quat_rate(y[o:o + 4], y[o + 4:o + 7], ydot[o:o + 4])
+        o = liquid_start(space, k)
+        quat_rate(y[o + Q_L:o + Q_L + QUATERNION], y[o + OMEGA_REL_L:o + OMEGA_REL_L + VECTOR],
+                  ydot[o + Q_L:o + Q_L + QUATERNION])
         for i in range(3):
-            s = fu[k, i]
+            s = f_u[k, i]
             for a in range(nx):
-                s -= coupling[k, i, a] * xdot[a]
-            ydot[o + 4 + i] = s / diag[k, i]
+                s -= C[k, i, a] * xdot[a]
+            ydot[o + OMEGA_REL_L + i] = s / D[k, i]
     return ydot
 
 
 @njit(cache=True)
 def invariants(ys, p):
-    """For states ys (N, n_states): energy [J], angular momentum [N m s] in the inertial and in the
-    body-1 frame, and the linear momentum [kg m/s] (inertial), from the bodies' velocities.
+    """For states ys (N, n_states): energy [J], angular momentum [N m s] in the N and in the B
+    frame, and the linear momentum [kg m/s] (N frame), from the bodies' velocities.
 
     Angular momentum is about O on the ground and about the system c.m. in space (Sec. IV.C).
     """
-    space, n, base, _ = _state_offsets(p)
+    space, n = is_space(p), n_liquids(p)
     count = ys.shape[0]
     energy = np.empty(count)
     h_inertial = np.empty((count, 3))
     h_body = np.empty((count, 3))
     p_inertial = np.empty((count, 3))
-    m1 = p[2]
-    inertia1 = ((p[3], p[4], p[5]), (p[6], p[7], p[8]), (p[9], p[10], p[11]))
-    com1 = (p[12], p[13], p[14])
+    m_1 = p[P_MASS_1]
+    I_1_B = v3.load_matrix(p, P_INERTIA_1_B)
+    r_1_B = v3.load(p, P_COM_1_B)
     for s in range(count):
         y = ys[s]
-        rot1 = v3.quat_matrix(y[0], y[1], y[2], y[3])
-        omega = (y[4], y[5], y[6])
-        v_o = v3.tmul(rot1, (y[7], y[8], y[9])) if space else (0.0, 0.0, 0.0)
-        g1 = v3.tmul(rot1, (0.0, 0.0, -p[1]))
-        vel = v3.add(v_o, v3.cross(omega, com1))
-        total = m1
-        first = v3.scale(com1, m1)  # first mass moment about O
-        lin = v3.scale(vel, m1)
-        ang = v3.add(v3.scale(v3.cross(com1, vel), m1), v3.mul(inertia1, omega))
-        e = 0.5 * m1 * v3.dot(vel, vel) + 0.5 * v3.dot(omega, v3.mul(inertia1, omega)) - m1 * v3.dot(g1, com1)
+        R_B_to_N = v3.quat_matrix(y, Q_1)
+        omega_1_B = v3.load(y, OMEGA_1_B)
+        v_O_B = v3.tmul(R_B_to_N, v3.load(y, V_O_N)) if space else (0.0, 0.0, 0.0)
+        g_B = v3.tmul(R_B_to_N, (0.0, 0.0, -p[P_GRAVITY]))
+        v_B = v3.add(v_O_B, v3.cross(omega_1_B, r_1_B))  # main body c.m. velocity
+        total = m_1
+        first_B = v3.scale(r_1_B, m_1)  # first mass moment about O
+        P_B = v3.scale(v_B, m_1)
+        H_B = v3.add(v3.scale(v3.cross(r_1_B, v_B), m_1), v3.mul(I_1_B, omega_1_B))
+        e = (0.5 * m_1 * v3.dot(v_B, v_B) + 0.5 * v3.dot(omega_1_B, v3.mul(I_1_B, omega_1_B))
+             - m_1 * v3.dot(g_B, r_1_B))
         for k in range(n):
-            m, ia, ib, l, center, frame0, _, _, _, _ = _liquid_params(p, k)
-            o = base + 7 * k
-            rot = v3.matmul(frame0, v3.quat_matrix(y[o], y[o + 1], y[o + 2], y[o + 3]))
-            d = v3.scale(v3.column(rot, 2), l)
-            r = v3.add(center, d)
-            w = v3.mul(rot, (y[o + 4], y[o + 5], y[o + 6]))
-            vel = v3.add(v3.add(v_o, v3.cross(omega, r)), v3.cross(w, d))
-            big_omega_l = v3.tmul(rot, v3.add(omega, w))
-            j_omega = v3.mul(rot, (ia * big_omega_l[0], ia * big_omega_l[1], ib * big_omega_l[2]))
-            e += 0.5 * m * v3.dot(vel, vel) + 0.5 * v3.dot(v3.add(omega, w), j_omega) - m * v3.dot(g1, r)
+            m, I_a, I_b, l_z, c_B, R_L0_to_B, _, _, _, _ = _liquid_params(p, k)
+            o = liquid_start(space, k)
+            R_L_to_B = v3.matmul(R_L0_to_B, v3.quat_matrix(y, o + Q_L))
+            d_B = v3.scale(v3.column(R_L_to_B, 2), l_z)  # liquid c.m. relative to the tank centre
+            r_B = v3.add(c_B, d_B)  # liquid c.m. relative to O
+            omega_rel_B = v3.mul(R_L_to_B, v3.load(y, o + OMEGA_REL_L))
+            v_B = v3.add(v3.add(v_O_B, v3.cross(omega_1_B, r_B)), v3.cross(omega_rel_B, d_B))
+            omega_L = v3.tmul(R_L_to_B, v3.add(omega_1_B, omega_rel_B))
+            H_c_B = v3.mul(R_L_to_B, (I_a * omega_L[0], I_a * omega_L[1], I_b * omega_L[2]))  # about its c.m.
+            e += (0.5 * m * v3.dot(v_B, v_B) + 0.5 * v3.dot(v3.add(omega_1_B, omega_rel_B), H_c_B)
+                  - m * v3.dot(g_B, r_B))
             total += m
-            first = v3.add(first, v3.scale(r, m))
-            lin = v3.add(lin, v3.scale(vel, m))
-            ang = v3.add(ang, v3.add(v3.scale(v3.cross(r, vel), m), j_omega))
+            first_B = v3.add(first_B, v3.scale(r_B, m))
+            P_B = v3.add(P_B, v3.scale(v_B, m))
+            H_B = v3.add(H_B, v3.add(v3.scale(v3.cross(r_B, v_B), m), H_c_B))
         if space:  # move the reference point from O to the system c.m.
-            ang = v3.sub(ang, v3.cross(v3.scale(first, 1.0 / total), lin))
+            H_B = v3.sub(H_B, v3.cross(v3.scale(first_B, 1.0 / total), P_B))
         energy[s] = e
         for i in range(3):
-            h_body[s, i] = ang[i]
-        h_in = v3.mul(rot1, ang)
-        p_in = v3.mul(rot1, lin)
+            h_body[s, i] = H_B[i]
+        H_N = v3.mul(R_B_to_N, H_B)
+        P_N = v3.mul(R_B_to_N, P_B)
         for i in range(3):
-            h_inertial[s, i] = h_in[i]
-            p_inertial[s, i] = p_in[i]
+            h_inertial[s, i] = H_N[i]
+            p_inertial[s, i] = P_N[i]
     return energy, h_inertial, h_body, p_inertial

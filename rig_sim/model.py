@@ -1,137 +1,107 @@
-"""From a :class:`RigConfig` to the numeric :class:`RigModel`, the liquids' relative equilibrium at
-steady spin and the release state (paper-notes.md, "Release and the nutation angle")."""
+"""The numeric model of the rig (:class:`RigModel`) from a :class:`RigConfig`, and the states that
+start a run: rigid spin with the liquids at equilibrium, and the release state (paper-notes.md,
+"Release and the nutation angle"). Frames and the state layout: :mod:`rig_sim.layout`."""
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.optimize import brentq
 
+from rig_sim import layout as lay
 from rig_sim.config import RigConfig
-from rig_sim.dynamics import RigModel, invariants
-from rig_sim.errors import ConfigError, SimulationError
-from rig_sim.liquid import RPS_TO_RAD_S, LiquidBody, liquid_body, shape_functions
+from rig_sim.dynamics import invariants
+from rig_sim.equilibrium import Equilibrium, liquid_bodies, reference_frame, solve_equilibrium, tank_centers
+from rig_sim.errors import SimulationError
+from rig_sim.friction import friction_coefficients
+from rig_sim.liquid import RPS_TO_RAD_S
 from rig_sim.rotations import matrix_to_quat, rot_x
 
-UNIT_LEVER_M = 1.0
-"""Lever arm of the ``paper_results`` friction convention: Eq. (9b) without R, times 1 m."""
-AXIS_ITERATIONS = 50
-"""Fixed-point iterations for the spin axis through the system c.m. (space)."""
-AXIS_TOLERANCE_M = 1e-15
+IDENTITY_QUAT = (1.0, 0.0, 0.0, 0.0)
+"""q_1 of a run's start: the B frame coincides with N."""
 
 
 @dataclass(frozen=True)
-class Equilibrium:
-    """Relative equilibrium of each liquid at steady spin (paper-notes.md, Sec. IV.A)."""
+class RigModel:
+    """Numeric model of the rig (SI units); :attr:`packed` is what the compiled kernels read."""
 
-    tilt_rad: tuple[float, ...]
-    """alpha_k: liquid c.m. below the radially outward horizontal [rad]."""
-    axis_point_m: tuple[float, float]
-    """(x, y) of the spin axis in the body frame: the bearing (ground) or the system c.m. (space)."""
+    space: bool
+    gravity: float
+    """g [m/s^2] along -Z_N (0 in space)."""
+    mass1: float
+    """m_1: main body mass [kg]."""
+    inertia1: np.ndarray
+    """(3, 3) main body inertia about its c.m., B frame [kg m^2]."""
+    com1: np.ndarray
+    """(3,) main body c.m. relative to O, B frame [m]."""
+    mass: np.ndarray
+    """(n,) liquid masses [kg]."""
+    inertia: np.ndarray
+    """(n, 2) liquid inertia about its c.m. in L: transverse I_a and axial I_b [kg m^2]."""
+    com_offset: np.ndarray
+    """(n,) l_z: liquid c.m. distance from the tank centre along Z_L [m]."""
+    center: np.ndarray
+    """(n, 3) tank centres relative to O, B frame [m]."""
+    frame0: np.ndarray
+    """(n, 3, 3) R_L0_to_B of each liquid (columns: X_L0, Y_L0, Z_L0 in B)."""
+    fric_s: np.ndarray
+    """(n,) sloshing coefficient k_s: tau_s = k_s w_s^(N_s-1) (w_x, w_y, 0) [N m (s/rad)^N_s]."""
+    fric_a: np.ndarray
+    """(n,) agitation coefficient k_a: tau_a = k_a |w_z|^(N_a-1) w_z e_z [N m (s/rad)^N_a]."""
+    exp_s: np.ndarray
+    """(n,) N_s."""
+    exp_a: np.ndarray
+    """(n,) N_a."""
+    packed: np.ndarray = field(init=False, repr=False, compare=False)
+    """The parameters in the order of :mod:`rig_sim.layout` (read-only)."""
+
+    def __post_init__(self) -> None:
+        n = self.n_liquids
+        p = np.full(lay.packed_size(n), np.nan)  # an entry left unset shows as NaN
+        p[lay.P_SPACE] = float(self.space)
+        p[lay.P_GRAVITY] = self.gravity
+        p[lay.P_MASS_1] = self.mass1
+        p[lay.P_INERTIA_1_B:lay.P_INERTIA_1_B + lay.MATRIX] = self.inertia1.ravel()
+        p[lay.P_COM_1_B:lay.P_COM_1_B + lay.VECTOR] = self.com1
+        p[lay.P_N_LIQUIDS] = n
+        for k in range(n):
+            row = lay.row_start(k)
+            p[row + lay.ROW_MASS] = self.mass[k]
+            p[row + lay.ROW_INERTIA_A], p[row + lay.ROW_INERTIA_B] = self.inertia[k]
+            p[row + lay.ROW_COM_OFFSET] = self.com_offset[k]
+            p[row + lay.ROW_CENTER_B:row + lay.ROW_CENTER_B + lay.VECTOR] = self.center[k]
+            p[row + lay.ROW_R_L0_TO_B:row + lay.ROW_R_L0_TO_B + lay.MATRIX] = self.frame0[k].ravel()
+            p[row + lay.ROW_K_S] = self.fric_s[k]
+            p[row + lay.ROW_K_A] = self.fric_a[k]
+            p[row + lay.ROW_N_S] = self.exp_s[k]
+            p[row + lay.ROW_N_A] = self.exp_a[k]
+        p.setflags(write=False)
+        object.__setattr__(self, "packed", p)
 
     @property
-    def q_x_deg(self) -> tuple[float, ...]:
-        """The paper's q_kx = -alpha_k [deg] (e.g. -18.11 deg, nominal)."""
-        return tuple(-math.degrees(a) for a in self.tilt_rad)
+    def n_liquids(self) -> int:
+        return len(self.mass)
 
-
-def liquid_bodies(config: RigConfig) -> list[LiquidBody]:
-    return [liquid_body(t.radius_m, t.fill_height_m, config.liquid.density_kgm3) for t in config.tanks]
-
-
-def tank_centers(config: RigConfig) -> np.ndarray:
-    """(n, 3) tank centres relative to the bearing point O, body frame [m]."""
-    offset = np.array(config.main_body.com_m) if config.model.tank_reference == "main_body_cm" else np.zeros(3)
-    return np.array([np.array(t.center_m) + offset for t in config.tanks])
+    @property
+    def state(self) -> lay.StateLayout:
+        """Where each quantity sits in this rig's state vector."""
+        return lay.StateLayout(self.space, self.n_liquids)
 
 
 def main_body_inertia(config: RigConfig) -> np.ndarray:
+    """(3, 3) main body inertia about its c.m., B frame [kg m^2], from moments and products."""
     ixx, iyy, izz = config.main_body.inertia_kgm2
     ixy, iyz, izx = config.main_body.products_kgm2
     return np.array([[ixx, -ixy, -izx], [-ixy, iyy, -iyz], [-izx, -iyz, izz]])
 
 
-def reference_frame(center: np.ndarray, axis_point: np.ndarray) -> np.ndarray:
-    """L0 -> body-1 rotation: Z_L0 radially outward from the spin axis, X_L0 = Z_L0 x Z_1
-    (horizontal, tangential), Y_L0 = -Z_1. The paper's q_x then tilts the liquid vertically."""
-    radial = np.array([center[0] - axis_point[0], center[1] - axis_point[1], 0.0])
-    if np.linalg.norm(radial) < AXIS_TOLERANCE_M ** 0.5:
-        raise ConfigError(f"a tank centre {tuple(center)} m lies on the spin axis: its liquid has no outward direction")
-    z_l = radial / np.linalg.norm(radial)
-    x_l = np.cross(z_l, [0.0, 0.0, 1.0])
-    y_l = np.cross(z_l, x_l)
-    return np.column_stack([x_l, y_l, z_l])
-
-
-def _tilt(body: LiquidBody, inertia: tuple[float, float], radius_from_axis: float, spin: float,
-          gravity: float) -> float:
-    """alpha solving m l (W^2 (r0 + l cos a) sin a - g cos a) = (I_b - I_a) W^2 sin a cos a."""
-    if gravity == 0.0:
-        return 0.0
-    m, l = body.mass_kg, body.com_offset_m
-    i_a, i_b = inertia
-
-    def residual(a: float) -> float:
-        return (m * l * (spin**2 * (radius_from_axis + l * math.cos(a)) * math.sin(a) - gravity * math.cos(a))
-                - (i_b - i_a) * spin**2 * math.sin(a) * math.cos(a))
-
-    return brentq(residual, 0.0, math.pi / 2.0, xtol=1e-15)
-
-
-def solve_equilibrium(config: RigConfig) -> Equilibrium:
-    """Tilt of every liquid at steady spin omega_sp about Z_1 (through the bearing on the ground,
-    through the system c.m. in space, found by fixed-point iteration)."""
-    spin = config.run.spin_rps * RPS_TO_RAD_S
-    gravity = 0.0 if config.is_space else config.run.gravity_mps2
-    bodies = liquid_bodies(config)
-    centers = tank_centers(config)
-
-    def tilts_about(axis: np.ndarray) -> list[float]:
-        return [_tilt(body, body.inertia_about_com(config.model.inertia_reference),
-                      float(np.hypot(center[0] - axis[0], center[1] - axis[1])), spin, gravity)
-                for body, center in zip(bodies, centers, strict=True)]
-
-    axis = np.zeros(2)
-    tilts = tilts_about(axis)
-    for _ in range(AXIS_ITERATIONS if config.is_space else 0):
-        new_axis = _system_com(config, bodies, centers, tilts, axis)[:2]
-        converged = np.max(np.abs(new_axis - axis)) < AXIS_TOLERANCE_M
-        axis = new_axis
-        tilts = tilts_about(axis)
-        if converged:
-            break
-    return Equilibrium(tuple(tilts), (float(axis[0]), float(axis[1])))
-
-
-def _system_com(config, bodies, centers, tilts, axis) -> np.ndarray:
-    total = config.main_body.mass_kg
-    moment = config.main_body.mass_kg * np.array(config.main_body.com_m)
-    for body, center, tilt in zip(bodies, centers, tilts):
-        frame = reference_frame(center, axis)
-        moment += body.mass_kg * (center + body.com_offset_m * (frame @ rot_x(-tilt))[:, 2])
-        total += body.mass_kg
-    return moment / total
-
-
 def build_model(config: RigConfig, equilibrium: Equilibrium | None = None) -> RigModel:
     """Numeric model; liquid reference frames follow the spin axis of ``equilibrium``."""
     equilibrium = equilibrium or solve_equilibrium(config)
-    spin = config.run.spin_rps * RPS_TO_RAD_S
     bodies = liquid_bodies(config)
     centers = tank_centers(config)
-    lever = {"paper_results": UNIT_LEVER_M}
-    fric = config.friction
-    fric_s, fric_a, inertia = [], [], []
-    for body, tank in zip(bodies, config.tanks):
-        s, a = shape_functions(tank.radius_m, tank.fill_height_m, config.model.shape_functions)
-        arm = lever.get(config.model.friction_torque, tank.radius_m)
-        force0 = body.mass_kg * tank.radius_m * spin**2  # Eq. (11)
-        fric_s.append(force0 * fric.cstar_s * s * arm / spin**fric.n_s)
-        fric_a.append(force0 * fric.cstar_a * a * arm / spin**fric.n_a)
-        i_t, i_ax = body.inertia_about_com(config.model.inertia_reference)
-        inertia.append((i_t, i_ax))
+    fric_s, fric_a = friction_coefficients(config, bodies)
     n = len(bodies)
     return RigModel(
         space=config.is_space,
@@ -140,36 +110,36 @@ def build_model(config: RigConfig, equilibrium: Equilibrium | None = None) -> Ri
         inertia1=main_body_inertia(config),
         com1=np.array(config.main_body.com_m, dtype=float),
         mass=np.array([b.mass_kg for b in bodies]),
-        inertia=np.array(inertia),
+        inertia=np.array([b.inertia_about_com(config.model.inertia_reference) for b in bodies]),
         com_offset=np.array([b.com_offset_m for b in bodies]),
         center=centers,
         frame0=np.array([reference_frame(c, equilibrium.axis_point_m) for c in centers]),
         fric_s=np.array(fric_s),
         fric_a=np.array(fric_a),
-        exp_s=np.full(n, fric.n_s),
-        exp_a=np.full(n, fric.n_a),
+        exp_s=np.full(n, config.friction.n_s),
+        exp_a=np.full(n, config.friction.n_a),
     )
 
 
-def rigid_state(model: RigModel, equilibrium: Equilibrium, omega1: np.ndarray) -> np.ndarray:
-    """State of the whole system turning rigidly at omega1 (body frame) with the liquids at their
-    equilibrium tilt; in space the system c.m. is at rest. Attitude: body frame = inertial frame."""
-    y = np.zeros(model.n_states)
-    y[0] = 1.0
-    y[4:7] = omega1
+def rigid_state(model: RigModel, equilibrium: Equilibrium, omega_1_B: np.ndarray) -> np.ndarray:
+    """State of the whole system turning rigidly at omega_1_B [rad/s] with the liquids at their
+    equilibrium tilt; in space the system c.m. is at rest. Attitude: B = N."""
+    state = model.state
+    y = np.zeros(state.size)
+    y[state.q_1] = IDENTITY_QUAT
+    y[state.omega_1_B] = omega_1_B
     for k, tilt in enumerate(equilibrium.tilt_rad):
-        o = model.liquid_offset + 7 * k
-        y[o:o + 4] = matrix_to_quat(rot_x(-tilt))
+        y[state.q_L(k)] = matrix_to_quat(rot_x(-tilt))
     if model.space:
-        _, _, _, p = invariants(y[None, :], model.packed)
+        _, _, _, p_N = invariants(y[None, :], model.packed)
         total = model.mass1 + model.mass.sum()
-        y[7:10] = -p[0] / total  # rigid body: shifting v_O shifts every velocity equally
+        y[state.v_O_N] = -p_N[0] / total  # rigid body: shifting v_O shifts every velocity equally
     return y
 
 
 def rigid_inertia(model: RigModel, equilibrium: Equilibrium) -> np.ndarray:
     """(3, 3) inertia of the whole system frozen at equilibrium, about O (ground) or the system
-    c.m. (space), body frame [kg m^2]: its columns are H for unit rates about X_1, Y_1, Z_1."""
+    c.m. (space), B frame [kg m^2]: its columns are H_B for unit rates about X_1, Y_1, Z_1."""
     columns = [invariants(rigid_state(model, equilibrium, axis)[None, :], model.packed)[2][0] for axis in np.eye(3)]
     return np.column_stack(columns)
 

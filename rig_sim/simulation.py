@@ -8,13 +8,13 @@ from dataclasses import dataclass
 from typing import Callable
 
 import numpy as np
-from scipy.integrate import odeint, solve_ivp
 
 from rig_sim.config import RigConfig
-from rig_sim.dynamics import RigModel, derivatives, invariants
+from rig_sim.dynamics import derivatives, invariants
+from rig_sim.equilibrium import Equilibrium, solve_equilibrium
 from rig_sim.errors import SimulationError
 from rig_sim.fit import FitResult, fit_exponential
-from rig_sim.model import Equilibrium, build_model, release_state, solve_equilibrium
+from rig_sim.model import RigModel, build_model, release_state
 from rig_sim.rotations import euler_xyz_series
 
 CHUNK_S = 50.0
@@ -47,13 +47,19 @@ class Integrator:
         packed = self.model.packed
         solver = self.config.solver
         grid = np.concatenate([[self.t], times]) if times[0] > self.t else times
+        # scipy.integrate is imported here, not with this module: it takes ~0.5 s, which processes
+        # that only build models or read results should not pay.
         if solver.method == "lsoda":
+            from scipy.integrate import odeint
+
             states, info = odeint(lambda y, _t: derivatives(y, packed), self.y, grid, rtol=solver.rtol,
                                   atol=solver.atol, full_output=True, mxstep=MAX_STEPS_PER_OUTPUT)
             if info["message"] != "Integration successful.":
                 raise SimulationError(f"LSODA failed at t = {self.t:g} s: {info['message']}")
             self.n_rhs += int(info["nfe"][-1])
         else:
+            from scipy.integrate import solve_ivp
+
             sol = solve_ivp(lambda _t, y: derivatives(y, packed), (grid[0], grid[-1]), self.y, method="DOP853",
                             t_eval=grid, rtol=solver.rtol, atol=solver.atol)
             if not sol.success:
@@ -82,7 +88,7 @@ class SimulationResult:
     model: RigModel
     t_s: np.ndarray
     states: np.ndarray
-    """(N, n_states) raw state, layout in :mod:`rig_sim.dynamics`."""
+    """(N, n_states) raw state, layout in :mod:`rig_sim.layout` (``model.state``)."""
     theta_nut_rad: np.ndarray
     energy_j: np.ndarray
     h_inertial: np.ndarray
@@ -98,8 +104,8 @@ class SimulationResult:
 
     @property
     def main_quaternion(self) -> np.ndarray:
-        """(N, 4) main body attitude (w, x, y, z), body -> inertial, normalised."""
-        q = self.states[:, 0:4]
+        """(N, 4) main body attitude q_1 (w, x, y, z), B -> N, normalised."""
+        q = self.states[:, self.model.state.q_1]
         return q / np.linalg.norm(q, axis=1, keepdims=True)
 
     @property
@@ -136,11 +142,10 @@ def dominant_frequency_hz(x: np.ndarray, period_s: float) -> float:
 def series_from_states(model: RigModel, states: np.ndarray) -> dict[str, np.ndarray]:
     """theta_nut, energy, inertial H and Euler angles of states (N, n_states)."""
     energy, h_inertial, h_body, _ = invariants(states, model.packed)
-    main = euler_xyz_series(states[:, 0:4])
+    state = model.state
+    main = euler_xyz_series(states[:, state.q_1])
     main[:, 2] = np.unwrap(main[:, 2])
-    liquids = np.stack(
-        [euler_xyz_series(states[:, o:o + 4]) for o in range(model.liquid_offset, model.n_states, 7)], axis=1
-    )
+    liquids = np.stack([euler_xyz_series(states[:, state.q_L(k)]) for k in range(model.n_liquids)], axis=1)
     return {"theta_nut_rad": nutation_angle(h_body), "energy_j": energy, "h_inertial": h_inertial,
             "main_euler_rad": main, "liquid_euler_rad": liquids}
 

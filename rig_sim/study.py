@@ -11,7 +11,7 @@ from rig_sim.config import RigConfig
 from rig_sim.liquid import RPS_TO_RAD_S, plate_flow_cstar, scale_cstar_to_spin
 from rig_sim.presets import (GLYCERIN, HYDRAZINE, PAPER_TABLE2, PAPER_TNUT_S, PRESETS, WATER, WATER_CSTAR,
                              paper_t_nut_s)
-from rig_sim.model import solve_equilibrium
+from rig_sim.equilibrium import solve_equilibrium
 from rig_sim.simulation import simulate
 
 PAPER_SLOSH_HZ = 0.75

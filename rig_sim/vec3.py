@@ -1,7 +1,8 @@
 """Allocation-free 3-vector and 3x3-matrix algebra on tuples, for the compiled right-hand side.
 
 Vectors are 3-tuples, matrices are 3-tuples of rows. Numba keeps tuples in registers, so the
-equations of motion run without heap allocation in their inner loops.
+equations of motion run without heap allocation in their inner loops. ``load``, ``load_matrix``,
+``store`` and ``quat_matrix`` move them in and out of flat arrays (the state and the parameters).
 """
 
 from __future__ import annotations
@@ -67,8 +68,27 @@ def matmul(a, b):
 
 
 @njit(cache=True, inline="always")
-def quat_matrix(w, x, y, z):
-    """Rotation matrix of quaternion (w, x, y, z), normalised first."""
+def load(a, i):
+    """The vector a[i:i + 3]."""
+    return (a[i], a[i + 1], a[i + 2])
+
+
+@njit(cache=True, inline="always")
+def load_matrix(a, i):
+    """The 3x3 matrix stored row by row in a[i:i + 9]."""
+    return (load(a, i), load(a, i + 3), load(a, i + 6))
+
+
+@njit(cache=True, inline="always")
+def store(a, i, v):
+    """a[i:i + 3] = v."""
+    a[i], a[i + 1], a[i + 2] = v[0], v[1], v[2]
+
+
+@njit(cache=True, inline="always")
+def quat_matrix(a, i):
+    """Rotation matrix of the quaternion a[i:i + 4] (w, x, y, z), normalised first."""
+    w, x, y, z = a[i], a[i + 1], a[i + 2], a[i + 3]
     n = (w * w + x * x + y * y + z * z) ** 0.5
     w, x, y, z = w / n, x / n, y / n, z / n
     return (

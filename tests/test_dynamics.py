@@ -6,8 +6,11 @@ import numpy as np
 import pytest
 
 from rig_sim.dynamics import derivatives, invariants, mass_matrix_and_forces
-from rig_sim.presets import PRESETS
+from rig_sim import layout
+from rig_sim.layout import StateLayout
 from rig_sim.model import rigid_state
+from rig_sim.presets import PRESETS
+from rig_sim.rotations import quat_to_matrix
 from rig_sim.simulation import Integrator, prepare, simulate
 
 TIGHT = {"solver.rtol": 1e-12, "solver.atol": 1e-14}
@@ -60,19 +63,18 @@ def test_mass_matrix_is_the_kinetic_energy(preset):
     """1/2 u^T M u equals the kinetic energy summed from the bodies' velocities (computed apart)."""
     config = PRESETS[preset].replace(NO_FRICTION | {"run.gravity_mps2": 0.0})
     _, model, y0 = prepare(config)
+    state = model.state
     rng = np.random.default_rng(1)
     y = y0.copy()
-    y[model.liquid_offset:] += rng.normal(scale=0.3, size=len(y) - model.liquid_offset)
-    y[4:7] += rng.normal(scale=0.5, size=3)
+    y[state.liquids] += rng.normal(scale=0.3, size=y[state.liquids].size)
+    y[state.omega_1_B] += rng.normal(scale=0.5, size=3)
     mat, _ = mass_matrix_and_forces(y, model.packed)
     assert np.allclose(mat, mat.T)
     assert np.all(np.linalg.eigvalsh(mat) > 0)
-    speeds = [y[4:7]]
+    speeds = [y[state.omega_1_B]]
     if model.space:
-        from rig_sim.rotations import quat_to_matrix
-
-        speeds.append(quat_to_matrix(y[0:4]).T @ y[7:10])
-    speeds += [y[o + 4:o + 7] for o in range(model.liquid_offset, model.n_states, 7)]
+        speeds.append(quat_to_matrix(y[state.q_1]).T @ y[state.v_O_N])  # v_O in B
+    speeds += [y[state.omega_rel_L(k)] for k in range(model.n_liquids)]
     u = np.concatenate(speeds)
     energy = invariants(y[None, :], model.packed)[0][0]
     assert 0.5 * u @ mat @ u == pytest.approx(energy, rel=1e-12)
@@ -85,7 +87,7 @@ def test_torque_free_axisymmetric_body_nutates_at_closed_form_rate(preset):
     turns at lambda = (I_z - I_t) / I_t * omega_z, and theta_nut stays constant."""
     config = PRESETS[preset].replace(TIGHT | DISTURBED | {"liquid.density_kgm3": 1e-9, "run.duration_s": 20.0})
     r = simulate(config)
-    omega = r.states[:, 4:7]
+    omega = r.states[:, r.model.state.omega_1_B]
     i_t, _, i_z = config.main_body.inertia_kgm2
     expected = (i_z - i_t) / i_t * omega[0, 2]
     phase = np.unwrap(np.arctan2(omega[:, 1], omega[:, 0]))
@@ -103,9 +105,9 @@ def test_steady_spin_is_a_relative_equilibrium():
         spin = config.run.spin_rps * 2 * math.pi
         y0 = rigid_state(model, equilibrium, np.array([0.0, 0.0, spin]))
         states = Integrator(config, model, y0).advance(np.linspace(0.0, 10.0, 101))
-        relative_rates = np.concatenate([states[:, o + 4:o + 7] for o in range(model.liquid_offset, model.n_states, 7)])
+        relative_rates = np.concatenate([states[:, model.state.omega_rel_L(k)] for k in range(model.n_liquids)])
         assert np.max(np.abs(relative_rates)) < 1e-9, preset
-        assert np.max(np.abs(derivatives(y0, model.packed)[4:7])) < 1e-12
+        assert np.max(np.abs(derivatives(y0, model.packed)[model.state.omega_1_B])) < 1e-12
 
 
 def test_integrators_agree():
@@ -113,3 +115,40 @@ def test_integrators_agree():
     lsoda = simulate(base).fit().t_nut_s
     dop853 = simulate(base.replace({"solver.method": "dop853"})).fit().t_nut_s
     assert lsoda == pytest.approx(dop853, rel=1e-4)
+
+
+@pytest.mark.parametrize("space", [False, True])
+def test_state_layout_tiles_the_state_vector(space):
+    """Every entry of y belongs to exactly one named quantity of rig_sim.layout."""
+    state = StateLayout(space, 2)
+    blocks = [state.q_1, state.omega_1_B] + ([state.v_O_N] if space else [])
+    blocks += [block for k in range(2) for block in (state.q_L(k), state.omega_rel_L(k))]
+    owners = np.zeros(state.size, dtype=int)
+    for block in blocks:
+        owners[block] += 1
+    assert np.all(owners == 1)
+    assert [len(range(state.size)[b]) for b in blocks] == [4, 3] + ([3] if space else []) + [4, 3, 4, 3]
+    assert state.size == (10 if space else 7) + 2 * 7  # as the layout docstring states
+
+
+def test_parameter_layout_tiles_the_packed_array():
+    """The header fields and the per-liquid row fields of rig_sim.layout cover their blocks once,
+    and a model sets every entry (RigModel starts from NaN)."""
+    head = [(layout.P_SPACE, 1), (layout.P_GRAVITY, 1), (layout.P_MASS_1, 1), (layout.P_INERTIA_1_B, 9),
+            (layout.P_COM_1_B, 3), (layout.P_N_LIQUIDS, 1)]
+    row = [(layout.ROW_MASS, 1), (layout.ROW_INERTIA_A, 1), (layout.ROW_INERTIA_B, 1), (layout.ROW_COM_OFFSET, 1),
+           (layout.ROW_CENTER_B, 3), (layout.ROW_R_L0_TO_B, 9), (layout.ROW_K_S, 1), (layout.ROW_K_A, 1),
+           (layout.ROW_N_S, 1), (layout.ROW_N_A, 1)]
+    for fields, size in ((head, layout.HEAD_SIZE), (row, layout.ROW_SIZE)):
+        owners = np.zeros(size, dtype=int)
+        for start, length in fields:
+            owners[start:start + length] += 1
+        assert np.all(owners == 1)
+    _, model, _ = prepare(PRESETS["space"])
+    p = model.packed
+    assert len(p) == layout.HEAD_SIZE + model.n_liquids * layout.ROW_SIZE
+    assert np.all(np.isfinite(p))
+    assert p[layout.P_N_LIQUIDS] == model.n_liquids and layout.is_space(p)
+    second = layout.row_start(1)
+    assert p[second + layout.ROW_MASS] == model.mass[1]
+    assert np.array_equal(p[second + layout.ROW_R_L0_TO_B:second + layout.ROW_R_L0_TO_B + 9], model.frame0[1].ravel())

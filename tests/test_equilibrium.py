@@ -4,9 +4,10 @@ import math
 
 import pytest
 
-from rig_sim.presets import PRESETS
-from rig_sim.model import release_state, solve_equilibrium
 from rig_sim.dynamics import invariants
+from rig_sim.equilibrium import solve_equilibrium
+from rig_sim.model import release_state
+from rig_sim.presets import PRESETS
 from rig_sim.simulation import nutation_angle, prepare, simulate
 
 

@@ -27,10 +27,11 @@ from enum import StrEnum
 import numpy as np
 
 from rig_sim.config import RigConfig
-from rig_sim.dynamics import RigModel, derivatives, invariants
+from rig_sim.dynamics import invariants
+from rig_sim.equilibrium import Equilibrium
 from rig_sim.errors import SimulationError, SpinrigError
 from rig_sim.liquid import RPS_TO_RAD_S
-from rig_sim.model import Equilibrium, rigid_state
+from rig_sim.model import RigModel, rigid_state
 from rig_sim.emulator.sensor import Measurements, VisualSensor, quat_multiply
 from rig_sim.simulation import Integrator, nutation_angle, prepare, series_from_states
 
@@ -90,7 +91,8 @@ class RigSetup:
     def build(cls, config: RigConfig) -> RigSetup:
         equilibrium, model, release_y = prepare(config)
         unit = rigid_state(model, equilibrium, np.array([0.0, 0.0, 1.0]))
-        derivatives(release_y, model.packed)  # load the compiled kernels now, not when frames fall due
+        # Load the compiled kernels and the solver now, not when frames fall due: one sample's step.
+        Integrator(config, model, release_y).advance(np.array([config.run.sample_period_s]))
         series_from_states(model, release_y[None, :])
         return cls(config, equilibrium, model, release_y, unit)
 
@@ -263,19 +265,21 @@ class RigRun:
     def _spin_up(self, frames: np.ndarray, tau: np.ndarray) -> _Truth:
         rate, angle = self._spin_up_angle(tau)
         unit = self.setup.unit_spin_y
+        state = self.setup.model.state
         states = np.tile(unit, (len(frames), 1))
-        states[:, 0:4] = _z_quat(angle)
-        states[:, 4:7] = unit[4:7] * rate[:, None]
-        if self.setup.model.space:
-            states[:, 7:10] = _rotate_z(unit[7:10][None, :], angle) * rate[:, None]
+        states[:, state.q_1] = _z_quat(angle)
+        states[:, state.omega_1_B] = unit[state.omega_1_B] * rate[:, None]
+        if state.space:
+            states[:, state.v_O_N] = _rotate_z(unit[None, state.v_O_N], angle) * rate[:, None]
         return _Truth(frames, states, rate / RPS_TO_RAD_S)
 
     def _begin_release(self, t_s: float, spin_up: Segment) -> None:
         _, angle = self._spin_up_angle(np.array([t_s - spin_up.start_s]))
         y = self.setup.release_y.copy()
-        y[0:4] = quat_multiply(_z_quat(angle)[0], y[0:4])
-        if self.setup.model.space:
-            y[7:10] = _rotate_z(y[None, 7:10], angle)[0]
+        state = self.setup.model.state
+        y[state.q_1] = quat_multiply(_z_quat(angle)[0], y[state.q_1])
+        if state.space:
+            y[state.v_O_N] = _rotate_z(y[None, state.v_O_N], angle)[0]
         self._integrator = Integrator(self.setup.config, self.setup.model, y, t0=t_s)
         self.schedule = self.schedule + (Segment(Phase.RELEASED, t_s),)
 
@@ -297,7 +301,8 @@ class RigRun:
         if over.size:
             n = int(over[0]) + 1
             self.schedule = self.schedule + (Segment(Phase.STOPPED, float(t[n - 1]), "nutation_limit"),)
-        parts.append(_Truth(frames[:n], states[:n], states[:n, 6] / RPS_TO_RAD_S))
+        spin_rad_s = states[:n, self.setup.model.state.omega_1_B][:, 2]  # omega_1 about Z_1
+        parts.append(_Truth(frames[:n], states[:n], spin_rad_s / RPS_TO_RAD_S))
         return n
 
     def _truncate(self, t_s: float) -> None:
@@ -321,7 +326,8 @@ class RigRun:
         if self._last_lambda is not None:
             euler[:, 2] += 2.0 * np.pi * np.round((self._last_lambda - euler[0, 2]) / (2.0 * np.pi))
         self._last_lambda = float(euler[-1, 2])
-        quat = states[:, 0:4] / np.linalg.norm(states[:, 0:4], axis=1, keepdims=True)
+        q_1 = states[:, self.setup.model.state.q_1]
+        quat = q_1 / np.linalg.norm(q_1, axis=1, keepdims=True)
         return FrameBatch(self.sensor.exposure_s(frames), quat, euler, series["theta_nut_rad"],
                           series["liquid_euler_rad"], series["h_inertial"],
                           np.concatenate([p.spin_rps for p in parts]), self.sensor.measure(frames, quat))
