@@ -22,6 +22,9 @@ from rig_sim.simulation import prepare, simulate
 DURATION_S = 900.0
 TIGHT = {"solver.rtol": 1e-12, "solver.atol": 1e-14}
 RHS_CALLS = 20_000
+"""Right-hand side calls per timed batch."""
+RHS_BATCHES = 7
+"""Timed batches; the fastest one is reported (the slower ones carry other processes' load)."""
 
 
 def timed_run(config):
@@ -49,11 +52,14 @@ def main() -> None:
 
     _, model, y0 = prepare(base)
     derivatives(y0, model.packed)
-    start = time.perf_counter()
-    for _ in range(RHS_CALLS):
-        derivatives(y0, model.packed)
-    per_call = (time.perf_counter() - start) / RHS_CALLS
-    print(f"right-hand side: {per_call * 1e6:.2f} us per call from Python (Numba, 9 speeds, 2 liquids)")
+    per_call = []
+    for _ in range(RHS_BATCHES):
+        start = time.perf_counter()
+        for _ in range(RHS_CALLS):
+            derivatives(y0, model.packed)
+        per_call.append((time.perf_counter() - start) / RHS_CALLS)
+    print(f"right-hand side: {min(per_call) * 1e6:.2f} us per call from Python, best of {RHS_BATCHES} batches "
+          f"(median {sorted(per_call)[RHS_BATCHES // 2] * 1e6:.2f} us; Numba, 9 speeds, 2 liquids)")
 
     if not args.skip_study:
         start = time.perf_counter()

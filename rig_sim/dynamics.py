@@ -59,8 +59,8 @@ def _blocks(y, p):
     D = np.empty((n, 3))
     f_u = np.empty((n, 3))
 
-    # Main body: c.m. at r_1_B, no relative rotation. F: force on its c.m. less the inertia force
-    # of the velocity terms [N]; T: the moment about O [N m].
+    # Main body: c.m. at r_1_B, no relative rotation. F_1_B: gravity less m_1 times the velocity
+    # terms of the c.m. acceleration [N]; T_1_B: its moment about O less the gyroscopic term [N m].
     m_1 = p[P_MASS_1]
     I_1_B = v3.load_matrix(p, P_INERTIA_1_B)
     r_1_B = v3.load(p, P_COM_1_B)
@@ -88,7 +88,7 @@ def _blocks(y, p):
                      v3.cross(omega_1_L, v3.cross(omega_1_L, rho_L)))  # c.m. acceleration, velocity terms
         alpha_L = v3.cross(omega_1_L, omega_rel_L)  # angular acceleration, velocity terms
         H_L = (I_a * omega_L[0], I_a * omega_L[1], I_b * omega_L[2])  # about the liquid c.m.
-        F_L = v3.scale(v3.sub(v3.tmul(R_L_to_B, g_B), a_L), m)
+        F_L = v3.scale(v3.sub(v3.tmul(R_L_to_B, g_B), a_L), m)  # as F_1_B, for the liquid [N]
         T_L = v3.sub((-I_a * alpha_L[0], -I_a * alpha_L[1], -I_b * alpha_L[2]), v3.cross(omega_L, H_L))
         tau_L = friction_torque(omega_rel_L, k_s, k_a, n_s, n_a)
         f_u_L = v3.add(v3.add(v3.cross(d_L, F_L), T_L), tau_L)
