@@ -26,6 +26,21 @@ Progress = Callable[[float, float], None]
 """Called as progress(t_done_s, t_total_s) after each chunk."""
 
 
+def load_solver(method: str) -> Callable:
+    """SciPy's integrator for ``solver.method``: odeint (``lsoda``) or solve_ivp (``dop853``).
+
+    Imported on first use, not with this module: scipy.integrate takes ~0.5 s to import, which
+    processes that only build models or read results should not pay.
+    """
+    if method == "lsoda":
+        from scipy.integrate import odeint
+
+        return odeint
+    from scipy.integrate import solve_ivp
+
+    return solve_ivp
+
+
 class Integrator:
     """Streams the rig's state forward in time; the offline run and the rig node both use it."""
 
@@ -47,21 +62,16 @@ class Integrator:
         packed = self.model.packed
         solver = self.config.solver
         grid = np.concatenate([[self.t], times]) if times[0] > self.t else times
-        # scipy.integrate is imported here, not with this module: it takes ~0.5 s, which processes
-        # that only build models or read results should not pay.
+        solve = load_solver(solver.method)
         if solver.method == "lsoda":
-            from scipy.integrate import odeint
-
-            states, info = odeint(lambda y, _t: derivatives(y, packed), self.y, grid, rtol=solver.rtol,
-                                  atol=solver.atol, full_output=True, mxstep=MAX_STEPS_PER_OUTPUT)
+            states, info = solve(lambda y, _t: derivatives(y, packed), self.y, grid, rtol=solver.rtol,
+                                 atol=solver.atol, full_output=True, mxstep=MAX_STEPS_PER_OUTPUT)
             if info["message"] != "Integration successful.":
                 raise SimulationError(f"LSODA failed at t = {self.t:g} s: {info['message']}")
             self.n_rhs += int(info["nfe"][-1])
         else:
-            from scipy.integrate import solve_ivp
-
-            sol = solve_ivp(lambda _t, y: derivatives(y, packed), (grid[0], grid[-1]), self.y, method="DOP853",
-                            t_eval=grid, rtol=solver.rtol, atol=solver.atol)
+            sol = solve(lambda _t, y: derivatives(y, packed), (grid[0], grid[-1]), self.y, method="DOP853",
+                        t_eval=grid, rtol=solver.rtol, atol=solver.atol)
             if not sol.success:
                 raise SimulationError(f"DOP853 failed at t = {self.t:g} s: {sol.message}")
             states = sol.y.T

@@ -27,13 +27,13 @@ from enum import StrEnum
 import numpy as np
 
 from rig_sim.config import RigConfig
-from rig_sim.dynamics import invariants
+from rig_sim.dynamics import derivatives, invariants
 from rig_sim.equilibrium import Equilibrium
 from rig_sim.errors import SimulationError, SpinrigError
 from rig_sim.liquid import RPS_TO_RAD_S
 from rig_sim.model import RigModel, rigid_state
 from rig_sim.emulator.sensor import Measurements, VisualSensor, quat_multiply
-from rig_sim.simulation import Integrator, nutation_angle, prepare, series_from_states
+from rig_sim.simulation import Integrator, load_solver, nutation_angle, prepare, series_from_states
 
 CHUNK_S = 1.0
 """Sim time covered by one ``produce()`` call [s] (frames on a grid of this size)."""
@@ -91,9 +91,10 @@ class RigSetup:
     def build(cls, config: RigConfig) -> RigSetup:
         equilibrium, model, release_y = prepare(config)
         unit = rigid_state(model, equilibrium, np.array([0.0, 0.0, 1.0]))
-        # Load the compiled kernels and the solver now, not when frames fall due: one sample's step.
-        Integrator(config, model, release_y).advance(np.array([config.run.sample_period_s]))
+        # Load the compiled kernels and the solver now, not when frames fall due.
+        derivatives(release_y, model.packed)
         series_from_states(model, release_y[None, :])
+        load_solver(config.solver.method)
         return cls(config, equilibrium, model, release_y, unit)
 
     def with_config(self, config: RigConfig) -> RigSetup:
