@@ -54,7 +54,8 @@ def reference_frame(center_B: np.ndarray, axis_point_B: np.ndarray) -> np.ndarra
     Y_L0 = -Z_1. The paper's q_x then tilts the liquid vertically."""
     radial = np.array([center_B[0] - axis_point_B[0], center_B[1] - axis_point_B[1], 0.0])
     if np.linalg.norm(radial) < AXIS_TOLERANCE_M ** 0.5:
-        raise ConfigError(f"a tank centre {tuple(center_B)} m lies on the spin axis: its liquid has no outward direction")
+        raise ConfigError(f"a tank centre {tuple(center_B)} m lies on the spin axis: its liquid has no outward "
+                          "direction")
     z_l = radial / np.linalg.norm(radial)
     x_l = np.cross(z_l, [0.0, 0.0, 1.0])
     y_l = np.cross(z_l, x_l)
@@ -69,11 +70,11 @@ def _tilt(body: LiquidBody, inertia: tuple[float, float], radius_from_axis: floa
         return 0.0
     from scipy.optimize import brentq  # here, not at import: scipy.optimize takes ~0.4 s to import
 
-    m, l = body.mass_kg, body.com_offset_m
+    m, l_z = body.mass_kg, body.com_offset_m
     i_a, i_b = inertia
 
     def residual(a: float) -> float:
-        return (m * l * (spin**2 * (radius_from_axis + l * math.cos(a)) * math.sin(a) - gravity * math.cos(a))
+        return (m * l_z * (spin**2 * (radius_from_axis + l_z * math.cos(a)) * math.sin(a) - gravity * math.cos(a))
                 - (i_b - i_a) * spin**2 * math.sin(a) * math.cos(a))
 
     return brentq(residual, 0.0, math.pi / 2.0, xtol=TILT_XTOL_RAD)

@@ -18,9 +18,11 @@ Generalized speeds of Kane's equations::
 Packed parameters (SI units): a header, then one row per liquid (see :class:`rig_sim.model.RigModel`).
 
 The offsets are module-level ints, which Numba freezes into the kernels as compile-time
-constants; the helpers are plain Python functions that Numba also compiles inline
-(``register_jitable``). Numba's cache does not notice a changed constant here: after editing an
-offset, delete the ``__pycache__`` of ``rig_sim`` (the tests reinstall the package, which does).
+constants (indexing by name costs nothing at run time); the helpers are plain Python
+functions that Numba also compiles into the kernels (``register_jitable``). Numba's cache checks
+only the time stamp of the file that defines a kernel, so it does not notice an edited offset
+here: touch rig_sim/dynamics.py too (scripts/env.sh reinstalls the package when any file
+changed, which renews every time stamp).
 """
 
 from __future__ import annotations

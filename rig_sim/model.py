@@ -157,7 +157,8 @@ def release_state(config: RigConfig, model: RigModel, equilibrium: Equilibrium) 
     try:
         omega_xy = np.linalg.solve(lhs, rhs)
     except np.linalg.LinAlgError:
-        raise SimulationError("no transverse rate gives the initial nutation: the system's inertia is singular") from None
+        raise SimulationError("no transverse rate gives the initial nutation: the system's inertia is "
+                              "singular") from None
     if np.hypot(*omega_xy) > spin:
         raise SimulationError(
             f"run.initial_nutation_deg = {config.run.initial_nutation_deg:g} deg needs a transverse rate "

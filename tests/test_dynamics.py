@@ -5,8 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from rig_sim.dynamics import derivatives, invariants, mass_matrix_and_forces
 from rig_sim import layout
+from rig_sim.dynamics import derivatives, invariants, mass_matrix_and_forces
 from rig_sim.layout import StateLayout
 from rig_sim.model import rigid_state
 from rig_sim.presets import PRESETS
