@@ -21,6 +21,7 @@ from pathlib import Path
 from typing import Any, Callable
 
 import rclpy
+import scipy.optimize  # noqa: F401 - solve_equilibrium needs it on /rig/config: import it before the callbacks run
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped, Vector3Stamped
 from rcl_interfaces.msg import ParameterDescriptor
