@@ -29,8 +29,9 @@ Progress = Callable[[float, float], None]
 def load_solver(method: str) -> Callable:
     """SciPy's integrator for ``solver.method``: odeint (``lsoda``) or solve_ivp (``dop853``).
 
-    Imported on first use, not with this module: scipy.integrate takes ~0.5 s to import, which
-    processes that only build models or read results should not pay.
+    Imported on first use, not with this module: scipy.integrate takes ~0.4 s to import (it brings
+    scipy.optimize, scipy.linalg and scipy.special along), which processes that only build models
+    or read results should not pay. A real-time caller loads it before its loop (RigSetup.build).
     """
     if method == "lsoda":
         from scipy.integrate import odeint
