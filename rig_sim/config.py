@@ -209,7 +209,7 @@ class Friction(Section):
 
 @dataclass(frozen=True)
 class Model(Section):
-    """Modelling conventions of paper-notes.md; the defaults reproduce the paper's numbers."""
+    """Modelling conventions (docs/model.md); the defaults reproduce the paper's numbers."""
 
     inertia_reference: str = param(
         "paper", "", "Eqs. (1d)-(1e) used as the c.m. inertia, or shifted to the c.m.",

@@ -1,4 +1,4 @@
-"""Relative equilibrium of the liquids at steady spin (paper-notes.md, "Liquid body"; Sec. IV.A)
+"""Relative equilibrium of the liquids at steady spin (docs/model.md, "Steady spin, release and the fit"; Sec. IV.A)
 and the geometry it fixes: tank centres and each liquid's reference frame L0."""
 
 from __future__ import annotations
@@ -24,7 +24,7 @@ TILT_XTOL_RAD = 1e-15
 
 @dataclass(frozen=True)
 class Equilibrium:
-    """Relative equilibrium of each liquid at steady spin (paper-notes.md, Sec. IV.A)."""
+    """Relative equilibrium of each liquid at steady spin (docs/model.md; Sec. IV.A)."""
 
     tilt_rad: tuple[float, ...]
     """alpha_k: liquid c.m. below the radially outward horizontal [rad]."""

@@ -1,5 +1,5 @@
 """Liquid friction torque, Eqs. (9b)-(12): its coefficients from the configuration, and the torque
-the compiled kernel applies to each liquid (paper-notes.md, "Liquid friction").
+the compiled kernel applies to each liquid (docs/model.md, "Liquid friction").
 
 With F_m = F_0 C*_m (omega_m / omega_sp)^N_m and F_0 = m R omega_sp^2 (Eq. 11), the torque on a
 liquid, in its L frame, is

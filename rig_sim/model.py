@@ -1,6 +1,6 @@
 """The numeric model of the rig (:class:`RigModel`) from a :class:`RigConfig`, and the states that
-start a run: rigid spin with the liquids at equilibrium, and the release state (paper-notes.md,
-"Release and the nutation angle"). Frames and the state layout: :mod:`rig_sim.layout`."""
+start a run: rigid spin with the liquids at equilibrium, and the release state (docs/model.md,
+"Steady spin, release and the fit"). Frames and the state layout: :mod:`rig_sim.layout`."""
 
 from __future__ import annotations
 

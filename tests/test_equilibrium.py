@@ -21,7 +21,7 @@ def test_equilibrium_at_3_rps():
 
 
 def test_parallel_axis_inertia_option_changes_the_equilibrium():
-    """paper-notes.md: the physically consistent inertia gives 21.8 deg instead of 18.1 deg."""
+    """docs/model.md (inertia_reference): the physically consistent inertia gives 21.8 deg instead of 18.1 deg."""
     config = PRESETS["nominal"].replace({"model.inertia_reference": "center_of_mass"})
     assert solve_equilibrium(config).q_x_deg[0] == pytest.approx(-21.8, abs=0.1)
 
