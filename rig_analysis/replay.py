@@ -167,7 +167,7 @@ def analyze_recording(path: str | Path, rrd_path: str | Path | None = None) -> R
     try:
         recorded = replay_into(recording, session)
         if rerun is not None and session.fit is not None:
-            rerun.log_final(session.fit, session.fit_origin_s - session.origin_s, session.summary_markdown())
+            rerun.log_final(session.fit, session.fit_origin_s, session.summary_markdown())
     finally:
         if rerun is not None:
             rerun.close()

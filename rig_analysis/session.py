@@ -73,8 +73,6 @@ class AnalysisSession:
     config: RigConfig | None = None
     release_s: float | None = None
     """Release time of the current segment (stamp seconds), from the rig's diagnostics."""
-    origin_s: float | None = None
-    """First attitude (or release) stamp [s]: the time origin of the Rerun timeline."""
     samples: list[NutationSample] = field(default_factory=list)
     counts: InputCounts = field(default_factory=InputCounts)
     fit: TnutEstimate | None = None
@@ -125,10 +123,9 @@ class AnalysisSession:
         self._estimator = NutationEstimator(self.window_s, release)
         after = self._recent_t >= release
         self._take(self._estimator.add(self._recent_t[after], self._recent_q[after]))
-        if self.origin_s is None:
-            self.origin_s = release
         if self.rerun is not None:
-            self.rerun.log_event(release - self.origin_s, f"motor released (segment {self.segments})")
+            self.rerun.mark_release(release)
+            self.rerun.log_event(release, f"motor released (segment {self.segments})")
 
     def on_attitude(self, blobs: Sequence[bytes]) -> list[NutationSample]:
         """PoseWithCovarianceStamped CDR messages, in arrival order; returns completed windows."""
@@ -162,15 +159,13 @@ class AnalysisSession:
         self.counts.attitude += len(t)
         if not len(t):
             return []
-        if self.origin_s is None:
-            self.origin_s = float(t[0])
         if self._estimator is None:
             self._estimator = NutationEstimator(self.window_s, float(t[0]))
         recent = self._recent_t >= t[-1] - HISTORY_S
         self._recent_t = np.concatenate([self._recent_t[recent], t])
         self._recent_q = np.concatenate([self._recent_q[recent], q])
         if self.rerun is not None:
-            self.rerun.log_attitude(t - self.origin_s, q)
+            self.rerun.log_attitude(t, q)
         return self._take(self._estimator.add(t, q))
 
     def _on_attitude_each(self, blobs: Sequence[bytes]) -> list[NutationSample]:
@@ -201,12 +196,12 @@ class AnalysisSession:
         if "theta_nut" in batch.names:
             self.truth_t.append(batch.stamp_ns * NS)
             self.truth_theta.append(batch.position[:, batch.names.index("theta_nut")])
-        if self.rerun is not None and self.origin_s is not None:
-            self.rerun.log_truth_state(batch.stamp_ns * NS - self.origin_s, batch.names, batch.position)
+        if self.rerun is not None:
+            self.rerun.log_truth_state(batch.stamp_ns * NS, batch.names, batch.position)
 
     def on_truth_momentum(self, t_s: np.ndarray, h: np.ndarray) -> None:
-        if self.rerun is not None and self.origin_s is not None and len(t_s):
-            self.rerun.log_momentum(np.asarray(t_s) - self.origin_s, np.asarray(h))
+        if self.rerun is not None and len(t_s):
+            self.rerun.log_momentum(np.asarray(t_s), np.asarray(h))
 
     def finish(self) -> TnutEstimate | None:
         """End of data: close the last partial window and fit once more."""
@@ -221,11 +216,11 @@ class AnalysisSession:
             return new
         self.samples.extend(new)
         if self.rerun is not None:
-            self.rerun.log_nutation(new, self.origin_s)
+            self.rerun.log_nutation(new)
         previous = self.fit.verdict if self.fit else None
         self.fit = estimate_tnut(self.samples, self.fit_origin_s, target_rel=self.target_rel)
         if self.rerun is not None and self.fit is not None:
-            now = new[-1].t_s - self.origin_s
+            now = new[-1].t_s
             truth = self.truth_fit()
             self.rerun.log_fit(now, self.fit, truth.t_nut_s if truth else None)
             if self.fit.verdict != previous:

@@ -5,9 +5,6 @@ The heavy modules (rerun, rclpy) are imported inside the commands, so ``spinrig 
 from __future__ import annotations
 
 import argparse
-import shutil
-import subprocess
-import sys
 from pathlib import Path
 
 from rig_analysis.cli.common import print_json
@@ -60,18 +57,12 @@ def cmd_play(args: argparse.Namespace) -> int:
 
 
 def cmd_view(args: argparse.Namespace) -> int:
-    rerun = shutil.which("rerun") or str(Path(sys.executable).with_name("rerun"))
-    if not Path(args.rrd).is_file():
-        raise SpinrigError(f"{args.rrd} does not exist")
-    command = [rerun, "--bind", "127.0.0.1"]
-    if args.web:
-        command += ["--serve-web", "--web-viewer-port", str(args.port)]
-        note(f"web viewer on http://127.0.0.1:{args.port} (Ctrl-C stops it)")
-    command.append(args.rrd)
-    try:
-        return subprocess.call(command)
-    except KeyboardInterrupt:
+    from rig_analysis import viewer
+
+    if args.connect:
+        viewer.push(args.rrd, args.connect)
         return 0
+    return viewer.serve(args.rrd, web=args.web, grpc_port=args.grpc_port, web_port=args.port)
 
 
 def cmd_pipeline(args: argparse.Namespace) -> int:
@@ -81,7 +72,8 @@ def cmd_pipeline(args: argparse.Namespace) -> int:
         raise SpinrigError(f"--target = {args.target:g} must lie in [0.0001, 0.5]")
     if not 0.01 <= args.time_scale <= 1000.0:
         raise SpinrigError(f"--time-scale = {args.time_scale:g} must lie in [0.01, 1000]")
-    summary = run_pipeline(args.config, Path(args.out_dir), args.time_scale, args.timeout, args.set, args.target)
+    summary = run_pipeline(args.config, Path(args.out_dir), args.time_scale, args.timeout, args.set, args.target,
+                           view=args.view)
     if args.json:
         print_json(summary)
     if not summary.get("fit") or summary["fit"]["verdict"] != "converged":
@@ -102,10 +94,13 @@ def register(add) -> None:
     p.add_argument("--rate", type=float, default=1.0, metavar="X", help="playback speed factor")
     p.add_argument("--topic", action="append", metavar="TOPIC", help="play only this topic (repeatable)")
 
-    p = add("view", cmd_view, "open an .rrd file in the Rerun viewer (bound to 127.0.0.1)")
+    p = add("view", cmd_view, "open an .rrd file in a Rerun viewer of its own (bound to 127.0.0.1), or send it to one")
     p.add_argument("rrd", metavar="REC.rrd")
-    p.add_argument("--web", action="store_true", help="serve the web viewer instead of the native one")
-    p.add_argument("--port", type=int, default=9090, help="web viewer port")
+    p.add_argument("--web", action="store_true", help="serve the web viewer and print the link that opens the recording")
+    p.add_argument("--port", type=int, metavar="P", help="web viewer HTTP port (default: a free one)")
+    p.add_argument("--grpc-port", type=int, metavar="P", help="the viewer's gRPC port (default: a free one)")
+    p.add_argument("--connect", metavar="ADDRESS",
+                   help="send the recording to a running viewer instead, e.g. rerun+http://127.0.0.1:9876/proxy")
 
     p = add("pipeline", cmd_pipeline,
             "run the rig node and the analysis node (separate processes, localhost DDS) to T_nut convergence")
@@ -115,6 +110,8 @@ def register(add) -> None:
                    help="simulated seconds per wall second (10: both nodes keep up on 2 cores, no message lost)")
     p.add_argument("--out-dir", default="out", metavar="DIR", help="where the .mcap, .rrd and summary go")
     p.add_argument("--timeout", type=float, default=600.0, metavar="S", help="give up after this many wall seconds")
+    p.add_argument("--view", nargs="?", const="native", choices=["native", "web"],
+                   help="watch the analysis live in a Rerun viewer of its own (web: print its link); it stays open")
     p.add_argument("--target", type=float, default=DEFAULT_TARGET_REL, metavar="REL",
                    help="converged when the T_nut interval half-width is below this fraction of T_nut")
     p.add_argument("--json", action="store_true")

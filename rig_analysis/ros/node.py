@@ -108,10 +108,14 @@ class AnalysisNode(Node):
                 "window_s": repr(p["window_s"]), "target_rel": repr(p["target_rel"])}})
             files.callback(self.mcap.close)
             self.get_logger().info(f"recording to {p['mcap_path']}")
+        if p["rerun_connect"] and not p["rrd_path"]:
+            raise SpinrigError(f"parameter rerun_connect = {p['rerun_connect']!r} needs rrd_path (the .rrd is written too)")
         if p["rrd_path"]:
-            self.session.rerun = RerunLog(p["rrd_path"], recording_id=f"live:{Path(p['rrd_path']).stem}:{time.time_ns()}")
+            self.session.rerun = RerunLog(p["rrd_path"], recording_id=f"live:{Path(p['rrd_path']).stem}:{time.time_ns()}",
+                                          connect=p["rerun_connect"] or None)
             files.callback(self.session.rerun.close)
-            self.get_logger().info(f"logging to {p['rrd_path']}")
+            self.get_logger().info(f"logging to {p['rrd_path']}"
+                                   + (f", streaming to {p['rerun_connect']}" if p["rerun_connect"] else ""))
         self.done = False
         self._before_clock: list[tuple[str, bytes]] = []
         self.nutation_pub = self.create_publisher(Vector3Stamped, NUTATION_TOPIC, 100)
@@ -143,6 +147,8 @@ class AnalysisNode(Node):
             "mcap_path": declare("mcap_path", "", "MCAP file to record to ('' = no recording)"),
             "mcap_compression": declare("mcap_compression", "zstd", "MCAP chunk compression: zstd or none"),
             "rrd_path": declare("rrd_path", "", "Rerun .rrd file to log to ('' = none)"),
+            "rerun_connect": declare("rerun_connect", "", "also stream the .rrd to this Rerun viewer, e.g. "
+                                     "rerun+http://127.0.0.1:9876/proxy ('' = none)"),
             "summary_path": declare("summary_path", "", "JSON summary written at exit ('' = none)"),
             "window_s": declare("window_s", DEFAULT_WINDOW_S, "nutation cone-fit window [s]", WINDOW_RANGE_S),
             "target_rel": declare("target_rel", DEFAULT_TARGET_REL,
@@ -252,7 +258,7 @@ class AnalysisNode(Node):
         self._publish(self.fit_pub, FIT_TOPIC, self.fit_message())
         session, rerun = self.session, self.session.rerun
         if rerun is not None and session.fit is not None:
-            rerun.log_final(session.fit, session.fit_origin_s - session.origin_s, session.summary_markdown())
+            rerun.log_final(session.fit, session.fit_origin_s, session.summary_markdown())
         if self.summary_path is not None:
             self.summary_path.parent.mkdir(parents=True, exist_ok=True)
             self.summary_path.write_text(json.dumps(session.summary(), indent=2, default=str) + "\n")

@@ -13,6 +13,7 @@ import time
 from pathlib import Path
 from typing import Any, Sequence
 
+from rig_analysis import viewer as rerun_viewer
 from rig_analysis.progress import note
 from rig_analysis.session import READY_MARK
 from rig_analysis.tnut import DEFAULT_TARGET_REL
@@ -83,8 +84,34 @@ class _Child:
 
 
 def run_pipeline(source: str, out_dir: Path, time_scale: float, timeout_s: float,
-                 assignments: Sequence[str] = (), target_rel: float = DEFAULT_TARGET_REL) -> dict[str, Any]:
-    """Run the whole rig session; returns the analysis summary with the file paths."""
+                 assignments: Sequence[str] = (), target_rel: float = DEFAULT_TARGET_REL,
+                 view: str | None = None) -> dict[str, Any]:
+    """Run the whole rig session; returns the analysis summary with the file paths. With ``view``
+    ("native" or "web") a Rerun viewer of its own shows the analysis live (the analysis node streams
+    there as it writes the .rrd) and stays open after the summary until it is closed or Ctrl-C."""
+    if view is None:
+        return _run(source, out_dir, time_scale, timeout_s, assignments, target_rel)
+    watcher = rerun_viewer.start(None, web=view == "web")
+    try:
+        watcher.wait_ready()
+        note(f"pipeline: live Rerun viewer ({view}): {watcher.link}")
+        summary = _run(source, out_dir, time_scale, timeout_s, assignments, target_rel,
+                       rerun_viewer.proxy_url(watcher.grpc_port))
+        note(f"pipeline: done; the viewer stays open ({watcher.link}); Ctrl-C ends it")
+        previous = signal.signal(signal.SIGTERM, signal.default_int_handler)
+        try:
+            watcher.process.wait()
+        except KeyboardInterrupt:
+            pass
+        finally:
+            signal.signal(signal.SIGTERM, previous)
+        return summary
+    finally:
+        watcher.stop()
+
+
+def _run(source: str, out_dir: Path, time_scale: float, timeout_s: float, assignments: Sequence[str],
+         target_rel: float, rerun_connect: str = "") -> dict[str, Any]:
     config = load_config(source)
     overrides = dict(parse_assignment(a) for a in assignments)
     config = config.replace(overrides)  # validated here, before any process starts
@@ -104,7 +131,8 @@ def run_pipeline(source: str, out_dir: Path, time_scale: float, timeout_s: float
     analysis = _Child("analysis", [sys.executable, "-m", "rig_analysis.ros.node", "--ros-args",
                                    "-p", "use_sim_time:=true", "-p", f"mcap_path:={mcap}", "-p", f"rrd_path:={rrd}",
                                    "-p", f"summary_path:={summary_path}", "-p", "exit_on_converged:=true",
-                                   "-p", f"target_rel:={_ros_value(float(target_rel))}"],
+                                   "-p", f"target_rel:={_ros_value(float(target_rel))}",
+                                   "-p", f"rerun_connect:={rerun_connect}"],
                       env, marker=READY_MARK)
     rig = None
     start = time.monotonic()
