@@ -73,7 +73,8 @@ TILT_MARGIN = 1.12
 """The tilt view's bounds leave this much room around the outer circle for its labels."""
 CIRCLE_POINTS = 121
 MIN_THETA_DEG = 1e-6
-"""theta_nut floor before the log10 (a zero angle has no logarithm)."""
+"""theta_nut at or below this is left out of the log plot: zero (the spin-up, the body held
+upright by the bearings) has no logarithm."""
 TRAIL_S = 10.0
 """History shown in the tilt view [s]."""
 DETAIL_S = 10.0
@@ -213,8 +214,10 @@ def blueprint(config: RigConfig | None = None) -> rrb.Blueprint:
     )
 
 
-def _log10_deg(theta_deg: np.ndarray) -> np.ndarray:
-    return np.log10(np.maximum(theta_deg, MIN_THETA_DEG))
+def _log10_deg(t_s: np.ndarray, theta_deg: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(stamps, log10 theta_nut [deg]) of the rows with a theta_nut above MIN_THETA_DEG."""
+    keep = np.asarray(theta_deg) > MIN_THETA_DEG
+    return np.asarray(t_s)[keep], np.log10(np.asarray(theta_deg)[keep])
 
 
 def _rx_ry_quaternions(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -475,8 +478,8 @@ class RerunLog:
         if len(idx):
             t, p = t_s[idx], position[idx]
             if "theta_nut" in column:
-                self._queue("/plots/nutation/truth", lambda v: rr.Scalars.columns(scalars=v), t,
-                            _log10_deg(np.degrees(p[:, column["theta_nut"]])))
+                self._queue("/plots/nutation/truth", lambda v: rr.Scalars.columns(scalars=v),
+                            *_log10_deg(t, np.degrees(p[:, column["theta_nut"]])))
             if "phi" in column and "psi" in column:
                 self._queue("/plots/main_body/truth", lambda v: rr.Scalars.columns(scalars=v), t,
                             np.degrees(p[:, [column["phi"], column["psi"]]]))
@@ -539,8 +542,8 @@ class RerunLog:
         if samples:
             t = np.array([s.t_s for s in samples])
             self._seen(t)
-            self._queue("/plots/nutation/measured", lambda v: rr.Scalars.columns(scalars=v), t,
-                        _log10_deg(np.degrees([s.theta_rad for s in samples])))
+            self._queue("/plots/nutation/measured", lambda v: rr.Scalars.columns(scalars=v),
+                        *_log10_deg(t, np.degrees([s.theta_rad for s in samples])))
 
     def log_fit(self, stamp_s: float, fit: TnutEstimate, truth_t_nut_s: float | None) -> None:
         """The running T_nut fit with its interval (and the truth fit), and a summary of it, at stamp_s."""

@@ -122,23 +122,28 @@ def settled(browser: DevTools, timeout_s: float) -> bytes:
     raise RuntimeError(f"the viewer did not settle within {timeout_s:g} s")
 
 
-def shoot(rrd: Path, out: Path, width: int, height: int, chromium: str, timeout_s: float) -> None:
-    with viewer.start(rrd, web=True) as served, tempfile.TemporaryDirectory(prefix="spinrig-chromium-") as profile:
-        served.wait_ready()
+def capture(link: str, width: int, height: int, chromium: str, timeout_s: float) -> bytes:
+    """The settled page at ``link``."""
+    with tempfile.TemporaryDirectory(prefix="spinrig-chromium-") as profile:
         browser = DevTools(chromium, width, height, Path(profile))
         try:
-            browser.call("Page.navigate", session=True, url=served.link)
-            png = settled(browser, timeout_s)
+            browser.call("Page.navigate", session=True, url=link)
+            return settled(browser, timeout_s)
         finally:
             browser.close()
+
+
+def save(png: bytes, out: Path, what: str, width: int, height: int) -> None:
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_bytes(png)
-    print(f"{out}: {rrd} at {width}x{height}")
+    print(f"{out}: {what} at {width}x{height}")
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("rrd", nargs="+", type=Path, metavar="REC.rrd")
+    parser.add_argument("rrd", nargs="*", type=Path, metavar="REC.rrd")
+    parser.add_argument("--link", metavar="URL", help="also capture a running web viewer (e.g. spinrig pipeline "
+                                                      "--view web's link) as viewer_live.png")
     parser.add_argument("--out-dir", type=Path, default=Path("docs/figures"), help="PNGs go here as viewer_<name>.png")
     parser.add_argument("--size", default="1920x1080", metavar="WxH", help="browser window size [px]")
     parser.add_argument("--chromium", default=shutil.which("chromium") or "/usr/bin/chromium")
@@ -149,7 +154,13 @@ def main(argv: list[str] | None = None) -> int:
         print(f"screenshot: no chromium at {args.chromium} (apt-get install chromium)", file=sys.stderr)
         return 2
     for rrd in args.rrd:
-        shoot(rrd, args.out_dir / f"viewer_{rrd.stem}.png", width, height, args.chromium, args.timeout)
+        with viewer.start(rrd, web=True) as served:
+            served.wait_ready()
+            png = capture(served.link, width, height, args.chromium, args.timeout)
+        save(png, args.out_dir / f"viewer_{rrd.stem}.png", str(rrd), width, height)
+    if args.link:
+        save(capture(args.link, width, height, args.chromium, args.timeout), args.out_dir / "viewer_live.png",
+             args.link, width, height)
     return 0
 
 
