@@ -73,8 +73,7 @@ TILT_MARGIN = 1.12
 """The tilt view's bounds leave this much room around the outer circle for its labels."""
 CIRCLE_POINTS = 121
 MIN_THETA_DEG = 1e-6
-"""theta_nut at or below this is left out of the log plot: zero (the spin-up, the body held
-upright by the bearings) has no logarithm."""
+"""theta_nut at or below this is left out of the log plot (zero has no logarithm)."""
 TRAIL_S = 10.0
 """History shown in the tilt view [s]."""
 DETAIL_S = 10.0
@@ -87,6 +86,9 @@ CONFIG_WAIT_S = 5.0
 [s] (the blueprint is laid out for the configuration's tanks and scales)."""
 CONE_TRAIL_S = 2.0
 """History of the spin-axis trail in the 3D view [s]: a few coning periods."""
+FROM_ORIGIN = frozenset({"/plots/nutation/measured", "/plots/nutation/truth"})
+"""Plotted from the release on: before it the bearings hold the body (truth theta_nut = 0) and the
+windows of the spin-up measure the sensor's noise, 1/50 of the nutation on the log scale."""
 FIT_CURVE_POINTS = 200
 WINDOW_BAR_DECADES = 0.01
 """The fit-window bar sits this far (log10 units) below the fit line's start."""
@@ -163,7 +165,7 @@ def blueprint(config: RigConfig | None = None) -> rrb.Blueprint:
     key = "xyz = rgb"
     liquids = [rrb.TimeSeriesView(name=f"liquid {n}: q − q_eq [°], {key}", origin=f"/plots/liquids/tank{n}",
                                   plot_legend=rrb.PlotLegend(visible=False), **detail) for n in numbers] or [
-        rrb.TimeSeriesView(name=f"liquids, q − q_eq [°]: {key}", origin="/plots/liquids", **detail)]
+        rrb.TimeSeriesView(name=f"liquids: q − q_eq [°], {key}", origin="/plots/liquids", **detail)]
     return rrb.Blueprint(
         rrb.Horizontal(
             rrb.Vertical(
@@ -253,8 +255,9 @@ class _Liquids:
     frames: np.ndarray
     """(n, 3, 3) liquid reference frame L0 -> body."""
     offsets_m: np.ndarray
+    """Tank centre to liquid c.m. [m] (l_z of Eq. 1f)."""
     q_x_eq_rad: np.ndarray
-
+    """Equilibrium q_x = -alpha [rad]."""
     radii_m: np.ndarray
 
     def direction(self, k: int, q_x: np.ndarray, q_y: np.ndarray) -> np.ndarray:
@@ -365,10 +368,12 @@ class RerunLog:
 
     def _send(self, path: str) -> None:
         columns, times, rows = self._buffers.pop(path)
-        t = np.concatenate(times)
+        t, values = np.concatenate(times), np.concatenate(rows)
+        if path in FROM_ORIGIN:
+            t, values = t[t >= self.origin_s], values[t >= self.origin_s]
         if len(t):
             self.rec.send_columns(path, indexes=[rr.TimeColumn(TIMELINE, duration=t - self.origin_s)],
-                                  columns=columns(np.concatenate(rows)))
+                                  columns=columns(values))
 
     def _decimate(self, key: str, t_s: np.ndarray, period_s: float) -> np.ndarray:
         """Indices of the first sample in each period_s bucket of time, continuing across calls."""

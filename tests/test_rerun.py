@@ -159,9 +159,11 @@ def test_shipped_recordings_replay_with_the_release_at_zero(name, tmp_path):
     assert released == [0.0]
     first = times_s(entities["/plots/main_body/measured"]).min()
     assert first == pytest.approx({"nominal": 7.9, "tanks_inside": -9.99}[name], abs=0.01)
-    # theta_nut is zero in the spin-up (the bearings hold the body): no log10 of it is plotted
-    theta = 10 ** np.array(column(entities["/plots/nutation/truth"], "Scalars:scalars")).ravel()
-    assert times_s(entities["/plots/nutation/truth"]).min() >= min(first, 0.0) and theta.min() > 0.09
+    # theta_nut from the release on: zero in the spin-up (the bearings hold the body), and the
+    # spin-up's windows measure only the sensor noise
+    for series in ("truth", "measured"):
+        theta = 10 ** np.array(column(entities[f"/plots/nutation/{series}"], "Scalars:scalars")).ravel()
+        assert times_s(entities[f"/plots/nutation/{series}"]).min() >= 0.0 and theta.min() > 0.09, series
     if name == "tanks_inside":
         assert times_s(entities["/plots/nutation/truth"]).min() == pytest.approx(0.0, abs=1.01 / DEFAULT_MAX_RATE_HZ)
 

@@ -132,7 +132,7 @@ def _run(source: str, out_dir: Path, time_scale: float, timeout_s: float, assign
                                    "-p", "use_sim_time:=true", "-p", f"mcap_path:={mcap}", "-p", f"rrd_path:={rrd}",
                                    "-p", f"summary_path:={summary_path}", "-p", "exit_on_converged:=true",
                                    "-p", f"target_rel:={_ros_value(float(target_rel))}",
-                                   "-p", f"rerun_connect:={rerun_connect}"],
+                                   *(["-p", f"rerun_connect:={rerun_connect}"] if rerun_connect else [])],
                       env, marker=READY_MARK)
     rig = None
     start = time.monotonic()
