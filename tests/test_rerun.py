@@ -280,3 +280,12 @@ def test_live_stream_reaches_a_viewer_and_the_file_is_written(tmp_path):
 def test_an_unusable_address_is_an_error(tmp_path):
     with pytest.raises(RecordingError, match="cannot stream to 'localhost:9876'"):
         RerunLog(tmp_path / "r.rrd", "bad", connect="localhost:9876")
+
+
+def test_the_node_streams_only_beside_a_file(ros_env):
+    """analysis_node's rerun_connect needs rrd_path: the .rrd is always written (exit 2 otherwise)."""
+    proc = subprocess.run([sys.executable, "-m", "rig_analysis.ros.node", "--ros-args", "-p",
+                           "rerun_connect:=rerun+http://127.0.0.1:9876/proxy"], env=ros_env, capture_output=True,
+                          text=True, timeout=120)
+    assert proc.returncode == 2
+    assert "rerun_connect = 'rerun+http://127.0.0.1:9876/proxy' needs rrd_path" in proc.stderr
