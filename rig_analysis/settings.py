@@ -27,6 +27,8 @@ class AnalysisSettings(Section):
     mcap_compression: str = param("zstd", "", "MCAP chunk compression (none is rosbag2's default; zstd its "
                                   "zstd_fast preset)", choices=tuple(COMPRESSION))
     rrd_path: OptionalPath = param(None, "", "Rerun .rrd file to log to (empty: none)")
+    rerun_connect: str = param("", "", "also stream the Rerun log to this viewer while running, e.g. "
+                               "rerun+http://127.0.0.1:9876/proxy (empty: none; needs rrd_path)")
     summary_path: OptionalPath = param(None, "", "JSON summary written at exit (empty: none)")
     window_s: float = param(DEFAULT_WINDOW_S, "s", "nutation cone-fit window (five nutation periods of the "
                             "nominal rig)", ge=WINDOW_MIN_S, le=WINDOW_MAX_S)

@@ -107,8 +107,10 @@ class PipelineResult:
 
 
 def run_pipeline(source: str, out_dir: Path, time_scale: float, timeout_s: float,
-                 assignments: Sequence[str] = (), target_rel: float = DEFAULT_TARGET_REL) -> PipelineResult:
-    """Run the whole rig session (node logs and progress on stderr); returns what it found and wrote."""
+                 assignments: Sequence[str] = (), target_rel: float = DEFAULT_TARGET_REL,
+                 rerun_connect: str = "") -> PipelineResult:
+    """Run the whole rig session (node logs and progress on stderr); returns what it found and wrote.
+    ``rerun_connect``: the analysis node also streams its Rerun log to this viewer (gRPC proxy URL)."""
     base = load_config(source)
     config = load_config(source, assignments)  # validated here, before any process starts
     if config.is_space:
@@ -128,7 +130,8 @@ def run_pipeline(source: str, out_dir: Path, time_scale: float, timeout_s: float
     analysis = _Child("analysis", [sys.executable, "-m", "rig_analysis.ros.node", "--ros-args",
                                    "-p", "use_sim_time:=true", "-p", f"mcap_path:={mcap}", "-p", f"rrd_path:={rrd}",
                                    "-p", f"summary_path:={summary_path}", "-p", "exit_on_converged:=true",
-                                   "-p", f"target_rel:={_ros_value(float(target_rel))}"],
+                                   "-p", f"target_rel:={_ros_value(float(target_rel))}",
+                                   *(["-p", f"rerun_connect:={rerun_connect}"] if rerun_connect else [])],
                       env, marker=READY_MARK)
     rig = None
     start = time.monotonic()
