@@ -35,6 +35,7 @@ ROSDEP_KEYS = {
     "matplotlib": "python3-matplotlib",
     "mcap": "python3-mcap-pip",
     "rerun": "python3-rerun-sdk-pip",
+    "rerun_cli": "python3-rerun-sdk-pip",
 }
 """Rosdep key of each third-party module the code imports (rosdistro's rosdep/python.yaml; the
 *-pip keys it lacks are in ros/rosdep.yaml). ROS modules are their package's name."""

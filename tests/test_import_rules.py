@@ -10,7 +10,8 @@ Rules:
   rig_analysis/cli/, import no rclpy and no ROS message package; rig_sim/ros/dds.py neither
   (the CLI loads it before rclpy).
 - ``layers``: rig_sim imports no rig_analysis (rig_sim/ros/ included).
-- ``rerun``: only rig_analysis/rerun_log.py imports rerun.
+- ``rerun``: only rig_analysis/rerun_log.py imports rerun, and rig_analysis/viewer.py (which
+  starts viewers and pushes files into them) inside its functions.
 - ``rerun_log``: outside rig_analysis/ros/, rig_analysis.rerun_log is imported only inside
   functions or for type checking (``if TYPE_CHECKING:``), never when a module is loaded.
 - ``cli``: rig_analysis/cli/ imports rclpy, ROS message packages and rig_analysis.ros only inside
@@ -176,7 +177,8 @@ def violations(imports: list[Import]) -> set[tuple[str, str, str]]:
             breaks(imp, "ros")
         if in_sim and imp.top == "rig_analysis":
             breaks(imp, "layers")
-        if imp.top == "rerun" and path != "rig_analysis/rerun_log.py":
+        if imp.top == "rerun" and not (path == "rig_analysis/rerun_log.py"
+                                       or (path == "rig_analysis/viewer.py" and imp.where != "module")):
             breaks(imp, "rerun")
         if (imp.names("rig_analysis.rerun_log") and imp.where == "module" and path != "rig_analysis/rerun_log.py"
                 and not _under(path, "rig_analysis/ros")):
