@@ -3,7 +3,9 @@
 The recording's messages go through the same :class:`AnalysisSession` as in the live node, in
 log-time order: configuration and diagnostics as they come, the high-rate topics in batches of
 ``BATCH_S`` of log time (the live node batches on a wall-clock timer), so the fit equals the
-node's on the same data.
+node's on the same data. The rig's topics are found by their names relative to one namespace
+(``/lab/rig_a/rig/attitude`` is the rig of ``/lab/rig_a``) and decoded with the interface's
+types (:mod:`rig_sim.interface`), never with a type named in the file.
 """
 
 from __future__ import annotations
@@ -13,29 +15,21 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from rig_analysis.recording.mcap import SPINRIG_METADATA, Recording, RecordingError, read_recording
 from rig_analysis.rerun_log import RerunLog
-from rig_analysis.session import (
-    ATTITUDE_TOPIC,
-    CONFIG_TOPIC,
-    DIAGNOSTICS_TOPIC,
-    FIT_STATUS_NAME,
-    FIT_TOPIC,
-    RIG_STATUS_NAME,
-    TRUTH_MOMENTUM_TOPIC,
-    TRUTH_STATE_TOPIC,
-    AnalysisSession,
-)
+from rig_analysis.session import AnalysisSession
 from rig_analysis.tnut import TnutEstimate
+from rig_sim import interface
 from rig_sim.config import RigConfig
 from rig_sim.errors import SpinrigError
+from rig_sim.interface import ATTITUDE, CONFIG, DIAGNOSTICS, FIT, TRUTH_MOMENTUM, TRUTH_STATE, CdrError, Topic
 
 BATCH_S = 1.0
 """Log time covered by one batch of high-rate messages [s]."""
 LOSS_MARGIN = 0.005
 """Missing frames beyond the sensor's dropout rate plus this fraction mean messages were lost."""
+REPLAYED = (CONFIG, DIAGNOSTICS, ATTITUDE, TRUTH_STATE, TRUTH_MOMENTUM)
+"""The topics fed into the session."""
 
 
 class ReplayError(SpinrigError):
@@ -55,90 +49,79 @@ class ReplayResult:
     warnings: list[str]
 
 
-def message_class(type_name: str) -> type:
-    """The rclpy message class of ``pkg/msg/Type``."""
-    package, _, name = type_name.split("/")
-    return getattr(__import__(f"{package}.msg", fromlist=[name]), name)
-
-
-def deserialize(data: bytes, type_name: str) -> Any:
-    """Decode one CDR message with rclpy's type support (no ROS graph needed)."""
-    from rclpy.serialization import deserialize_message
-
-    return deserialize_message(data, message_class(type_name))
-
-
-def status_values(data: bytes, name: str) -> dict[str, str] | None:
-    """Key/values of the DiagnosticStatus called ``name`` in a DiagnosticArray message."""
-    array = deserialize(data, "diagnostic_msgs/msg/DiagnosticArray")
-    for status in array.status:
-        if status.name == name:
-            return {kv.key: kv.value for kv in status.values}
-    return None
-
-
-def momentum_series(blobs: list[bytes]) -> tuple[np.ndarray, np.ndarray]:
-    """(stamps [s], H (N, 3)) of Vector3Stamped messages."""
-    decoded = [deserialize(b, "geometry_msgs/msg/Vector3Stamped") for b in blobs]
-    t = np.array([d.header.stamp.sec + 1e-9 * d.header.stamp.nanosec for d in decoded])
-    return t, np.array([[d.vector.x, d.vector.y, d.vector.z] for d in decoded]).reshape(-1, 3)
-
-
 class Batcher:
-    """High-rate messages held until the next batch, then fed in the live node's order."""
+    """High-rate messages held until the next batch, then fed in the live node's order. Only the
+    rig status of the rig node in ``namespace`` is taken from /diagnostics."""
 
-    def __init__(self, session: AnalysisSession) -> None:
+    def __init__(self, session: AnalysisSession, namespace: str = "/") -> None:
         self.session = session
-        self.pending: dict[str, list[bytes]] = {ATTITUDE_TOPIC: [], TRUTH_STATE_TOPIC: [], TRUTH_MOMENTUM_TOPIC: []}
+        self.namespace = namespace
+        self.pending: dict[str, list[bytes]] = {ATTITUDE.name: [], TRUTH_STATE.name: [], TRUTH_MOMENTUM.name: []}
+        """By relative topic name (a str: hashed once, this runs for every message)."""
 
     def flush(self) -> list:
         """Feed what is pending; returns the new nutation windows."""
         pending, self.pending = self.pending, {k: [] for k in self.pending}
         session = self.session
-        session.on_truth_state(pending[TRUTH_STATE_TOPIC])
-        if pending[TRUTH_MOMENTUM_TOPIC] and session.rerun is not None:
+        session.on_truth_state(pending[TRUTH_STATE.name])
+        momentum_blobs = pending[TRUTH_MOMENTUM.name]
+        if momentum_blobs and session.rerun is not None:
             try:
-                session.on_truth_momentum(*momentum_series(pending[TRUTH_MOMENTUM_TOPIC]))
-            except Exception:  # noqa: BLE001 - rclpy raises various errors on bad bytes
-                session.counts.undecodable += len(pending[TRUTH_MOMENTUM_TOPIC])
-        return session.on_attitude(pending[ATTITUDE_TOPIC])
+                momentum = interface.decode_momentum(momentum_blobs)
+            except CdrError:
+                session.counts.undecodable += len(momentum_blobs)
+            else:
+                session.on_truth_momentum(interface.s_from_ns(momentum.stamp_ns), momentum.vector)
+        return session.on_attitude(pending[ATTITUDE.name])
 
-    def on_message(self, topic: str, data: bytes) -> None:
+    def on_message(self, topic: Topic, data: bytes) -> None:
         """Low-rate topics go to the session at once, high-rate ones wait for the batch."""
-        if topic in self.pending:
-            self.pending[topic].append(data)
+        pending = self.pending.get(topic.name)
+        if pending is not None:
+            pending.append(data)
             return
         try:
-            if topic == CONFIG_TOPIC:
-                self.session.on_config(deserialize(data, "std_msgs/msg/String").data)
-            elif topic == DIAGNOSTICS_TOPIC:
-                values = status_values(data, RIG_STATUS_NAME)
+            if topic.name == CONFIG.name:
+                self.session.on_config(interface.decode_string(data))
+            elif topic.name == DIAGNOSTICS.name:
+                values = interface.decode_status_values(data, interface.RIG_STATUS_NAME, self.namespace)
                 if values:
                     self.session.on_rig_status(values)
-        except Exception:  # noqa: BLE001 - rclpy raises various errors on bad bytes
+        except CdrError:
             self.session.counts.undecodable += 1
+
+
+def rig_namespace(recording: Recording) -> str:
+    """The namespace of the rig whose topics the recording holds ('/' at the root; '/' if none).
+    Raises ReplayError if it holds the topics of rigs in more than one namespace."""
+    found = interface.namespaces(recording.topic_types)
+    if len(found) > 1:
+        raise ReplayError(f"{recording.path} holds the topics of {len(found)} rigs, in the namespaces "
+                          f"{', '.join(found)}; spinrig replay analyses one rig per recording")
+    return found[0] if found else "/"
 
 
 def replay_into(recording: Recording, session: AnalysisSession) -> dict[str, str] | None:
     """Feed a recording into a session; returns the last fit the live node recorded."""
-    topics = [t for t in (CONFIG_TOPIC, DIAGNOSTICS_TOPIC, ATTITUDE_TOPIC, TRUTH_STATE_TOPIC, TRUTH_MOMENTUM_TOPIC)
-              if recording.messages.get(t)]
-    batcher = Batcher(session)
+    namespace = rig_namespace(recording)
+    topic_of = {topic.resolve(namespace): topic for topic in REPLAYED}
+    batcher = Batcher(session, namespace)
     batch_end = None
-    for message in heapq.merge(*(recording.messages[t] for t in topics), key=lambda m: m.log_time_ns):
+    streams = [recording.messages[name] for name in topic_of if recording.messages.get(name)]
+    for message in heapq.merge(*streams, key=lambda m: m.log_time_ns):
         t = message.log_time_ns * 1e-9
         if batch_end is None:
             batch_end = t + BATCH_S
         elif t >= batch_end:
             batcher.flush()
             batch_end = t + BATCH_S
-        batcher.on_message(message.topic, message.data)
+        batcher.on_message(topic_of[message.topic], message.data)
     batcher.flush()
     session.finish()
-    recorded = recording.messages.get(FIT_TOPIC, [])
+    recorded = recording.messages.get(FIT.resolve(namespace), [])
     try:
-        return status_values(recorded[-1].data, FIT_STATUS_NAME) if recorded else None
-    except Exception:  # noqa: BLE001
+        return interface.decode_status_values(recorded[-1].data, interface.FIT_STATUS_NAME) if recorded else None
+    except CdrError:
         return None
 
 
@@ -155,12 +138,19 @@ def analyze_recording(path: str | Path, rrd_path: str | Path | None = None) -> R
         recording = read_recording(path)
     except RecordingError as exc:
         raise ReplayError(str(exc)) from None
+    namespace = rig_namespace(recording)
+    attitude = ATTITUDE.resolve(namespace)
+    for topic in REPLAYED:
+        recorded_type = recording.topic_types.get(topic.resolve(namespace), topic.type_name)
+        if recorded_type != topic.type_name:
+            raise ReplayError(f"{path}: {topic.resolve(namespace)} has type {recorded_type!r}, "
+                              f"not the interface's {topic.type_name}")
     warnings = []
     if not recording.complete:
         warnings.append(f"{path} is damaged ({recording.problem or 'no footer'}): analysed the "
-                        f"{recording.count(ATTITUDE_TOPIC)} attitude messages before the damage")
-    if not recording.count(ATTITUDE_TOPIC):
-        raise ReplayError(f"{path} has no {ATTITUDE_TOPIC} messages "
+                        f"{recording.count(attitude)} attitude messages before the damage")
+    if not recording.count(attitude):
+        raise ReplayError(f"{path} has no {attitude} messages "
                           f"(topics: {', '.join(sorted(recording.topic_types)) or 'none'})")
     rerun = RerunLog(rrd_path, recording_id=f"replay:{path.name}") if rrd_path else None
     session = AnalysisSession(rerun=rerun, **_live_settings(recording))

@@ -16,26 +16,15 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from rig_analysis.recording.cdr import CdrError, decode_joint_states, decode_pose_covariance
 from rig_analysis.nutation import DEFAULT_WINDOW_S, NutationEstimator, NutationSample
 from rig_analysis.rerun_log import RerunLog
 from rig_analysis.tnut import DEFAULT_TARGET_REL, TnutEstimate, estimate_tnut
 from rig_sim.config import RigConfig
 from rig_sim.errors import SpinrigError
 from rig_sim.fit import FitResult, fit_exponential
+from rig_sim.interface import (RELEASE_STAMP_KEY, THETA_NUT_JOINT, CdrError, decode_attitude, decode_truth_state,
+                               s_from_ns)
 
-NS = 1e-9
-
-ATTITUDE_TOPIC = "/rig/attitude"
-TRUTH_STATE_TOPIC = "/rig/truth/state"
-TRUTH_ATTITUDE_TOPIC = "/rig/truth/attitude"
-TRUTH_MOMENTUM_TOPIC = "/rig/truth/angular_momentum"
-CONFIG_TOPIC = "/rig/config"
-DIAGNOSTICS_TOPIC = "/diagnostics"
-NUTATION_TOPIC = "/analysis/nutation"
-FIT_TOPIC = "/analysis/tnut"
-RIG_STATUS_NAME = "rig_sim: rig"
-FIT_STATUS_NAME = "rig_analysis: T_nut"
 READY_MARK = "analysis_node ready"
 """Logged by the analysis node once its subscriptions exist (the pipeline waits for it)."""
 HISTORY_S = 30.0
@@ -97,7 +86,7 @@ class AnalysisSession:
     # ---- inputs ----------------------------------------------------------------------------
 
     def on_config(self, toml_text: str) -> None:
-        """The rig's configuration (``/rig/config``); invalid text is ignored."""
+        """The rig's configuration (``rig/config``); invalid text is ignored."""
         try:
             config = RigConfig.from_dict(tomllib.loads(toml_text))
         except (tomllib.TOMLDecodeError, SpinrigError):
@@ -111,7 +100,7 @@ class AnalysisSession:
     def on_rig_status(self, values: dict[str, str]) -> None:
         """Key/values of the rig's DiagnosticStatus; a new ``release_stamp`` starts a segment."""
         try:
-            release = float(values.get("release_stamp") or "nan")
+            release = float(values.get(RELEASE_STAMP_KEY) or "nan")
         except ValueError:
             self.counts.undecodable += 1
             return
@@ -135,10 +124,10 @@ class AnalysisSession:
         if not blobs:
             return []
         try:
-            batch = decode_pose_covariance(blobs)
+            batch = decode_attitude(blobs)
         except CdrError:
             return self._on_attitude_each(blobs)
-        t = batch.stamp_ns * NS
+        t = s_from_ns(batch.stamp_ns)
         q = batch.quaternion
         keep = np.zeros(len(t), dtype=bool)
         norms = np.linalg.norm(q, axis=1)
@@ -178,7 +167,7 @@ class AnalysisSession:
         out = []
         for blob in blobs:
             try:
-                decode_pose_covariance([blob])
+                decode_attitude([blob])
             except CdrError:
                 self.counts.undecodable += 1
                 continue
@@ -190,7 +179,7 @@ class AnalysisSession:
         if not blobs:
             return
         try:
-            batch = decode_joint_states(blobs)
+            batch = decode_truth_state(blobs)
         except CdrError:
             if len(blobs) > 1:
                 for blob in blobs:
@@ -198,11 +187,11 @@ class AnalysisSession:
             else:
                 self.counts.undecodable += 1
             return
-        if "theta_nut" in batch.names:
-            self.truth_t.append(batch.stamp_ns * NS)
-            self.truth_theta.append(batch.position[:, batch.names.index("theta_nut")])
+        if THETA_NUT_JOINT in batch.names:
+            self.truth_t.append(s_from_ns(batch.stamp_ns))
+            self.truth_theta.append(batch.position[:, batch.names.index(THETA_NUT_JOINT)])
         if self.rerun is not None and self.origin_s is not None:
-            self.rerun.log_truth_state(batch.stamp_ns * NS - self.origin_s, batch.names, batch.position)
+            self.rerun.log_truth_state(s_from_ns(batch.stamp_ns) - self.origin_s, batch.names, batch.position)
 
     def on_truth_momentum(self, t_s: np.ndarray, h: np.ndarray) -> None:
         if self.rerun is not None and self.origin_s is not None and len(t_s):

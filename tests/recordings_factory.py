@@ -1,59 +1,40 @@
-"""Build MCAP recordings in tests: what the rig node publishes, from a simulation (no ROS graph)."""
+"""Build MCAP recordings in tests: what the rig node publishes, from a simulation (no ROS graph).
+
+The messages come from rig_sim.interface's builders, the rig node's own, so a change of the wire
+format reaches the analysis tests."""
 
 from __future__ import annotations
 
 import numpy as np
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from geometry_msgs.msg import PoseWithCovarianceStamped
-from rclpy.serialization import serialize_message
-from rosbags.typesys import Stores, get_typestore
-from std_msgs.msg import String
 
 from rig_analysis.recording.mcap import Ros2McapWriter
+from rig_sim import interface
 from rig_sim.config import RigConfig
 from rig_sim.emulator.sensor import VisualSensor
+from rig_sim.interface import Level, Status, ns_from_s
 from rig_sim.simulation import SimulationResult, simulate
 
 T0_S = 100.0
 """Stamp of the release in the factory's recordings [s]."""
-TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
 
 
-def stamp(msg, t_s: float) -> None:
-    sec, nsec = divmod(int(round(t_s * 1e9)), 1_000_000_000)
-    msg.header.stamp.sec, msg.header.stamp.nanosec = sec, nsec
-
-
-def attitude_message(t_s: float, q: np.ndarray, variance: np.ndarray) -> PoseWithCovarianceStamped:
-    msg = PoseWithCovarianceStamped()
-    msg.header.frame_id = "rig_world"
-    stamp(msg, t_s)
-    o = msg.pose.pose.orientation
-    o.w, o.x, o.y, o.z = (float(v) for v in q)
-    for i, v in enumerate(variance):
-        msg.pose.covariance[(3 + i) * 6 + 3 + i] = float(v)
-    return msg
-
-
-def joint_state_cdr(t_s: float, names: list[str], position: np.ndarray) -> bytes:
-    """JointState CDR bytes as DDS carries them. (rclpy's serialize_message appends 8 stray bytes
-    to messages with double sequences, which strict readers such as rosbags reject.)"""
-    sec, nsec = divmod(int(round(t_s * 1e9)), 1_000_000_000)
-    types = TYPESTORE.types
-    msg = types["sensor_msgs/msg/JointState"](
-        header=types["std_msgs/msg/Header"](stamp=types["builtin_interfaces/msg/Time"](sec=sec, nanosec=nsec),
-                                            frame_id=""),
-        name=names, position=np.asarray(position, dtype=np.float64), velocity=np.empty(0), effort=np.empty(0))
-    return bytes(TYPESTORE.serialize_cdr(msg, "sensor_msgs/msg/JointState"))
+def rig_status(config: RigConfig, release_s: float, namespace: str = "/") -> Status:
+    """The rig node's status right after a release at ``release_s`` [s]."""
+    return Status(name=interface.RIG_STATUS_NAME, level=Level.OK, message="released", hardware_id="rig_node", values={
+        "phase": "released", "sim_time_s": f"{release_s:.3f}", "spin_rps": f"{config.run.spin_rps:.4f}",
+        "release_stamp": interface.stamp_text(ns_from_s(release_s)), "theta_nut_deg": "0.0000",
+        "config": config.name, "time_scale": "1", "stop_reason": "", "publish_delay_max_ms": "0.000",
+        "namespace": namespace})
 
 
 def simulate_for_sensor(config: RigConfig, duration_s: float) -> SimulationResult:
     return simulate(config.replace({"run.sample_period_s": 1.0 / config.sensor.rate_hz, "run.duration_s": duration_s}))
 
 
-def write_rig_recording(path, result: SimulationResult, attitude_hook=None, truth: bool = True) -> int:
-    """The rig's topics from release on (stamps T0_S + t); ``attitude_hook(t, q)`` may edit the
-    measured series (returns new t, q). Returns the number of attitude messages written."""
+def write_rig_recording(path, result: SimulationResult, attitude_hook=None, truth: bool = True,
+                        namespace: str = "/") -> int:
+    """The rig's topics (under ``namespace``) from release on (stamps T0_S + t); ``attitude_hook(t, q)``
+    may edit the measured series (returns new t, q). Returns the number of attitude messages written."""
     config = result.config
     sensor = VisualSensor(config.sensor)
     m = sensor.measure(np.arange(len(result.t_s)), result.main_quaternion)
@@ -61,25 +42,27 @@ def write_rig_recording(path, result: SimulationResult, attitude_hook=None, trut
     if attitude_hook is not None:
         t, q = attitude_hook(t, q)
     writer = Ros2McapWriter(path)
-    writer.add_topic("/rig/config", "std_msgs/msg/String")
-    writer.write("/rig/config", serialize_message(String(data=config.to_toml())), int(T0_S * 1e9) - 1)
-    status = DiagnosticStatus(name="rig_sim: rig", level=DiagnosticStatus.OK,
-                              values=[KeyValue(key="phase", value="released"),
-                                      KeyValue(key="release_stamp", value=repr(T0_S))])
-    writer.add_topic("/diagnostics", "diagnostic_msgs/msg/DiagnosticArray")
-    writer.write("/diagnostics", serialize_message(DiagnosticArray(status=[status])), int(T0_S * 1e9))
-    writer.add_topic("/rig/attitude", "geometry_msgs/msg/PoseWithCovarianceStamped")
-    for ti, qi in zip(t, q):
-        writer.write("/rig/attitude", serialize_message(attitude_message(ti, qi, sensor.variance_rad2)),
-                     int(round((ti + config.sensor.latency_s) * 1e9)))
+    config_topic = interface.CONFIG.resolve(namespace)
+    writer.add_topic(config_topic, interface.CONFIG.type_name)
+    writer.write(config_topic, interface.string_message(config.to_toml()), ns_from_s(T0_S) - 1)
+    writer.add_topic(interface.DIAGNOSTICS.name, interface.DIAGNOSTICS.type_name)
+    writer.write(interface.DIAGNOSTICS.name, interface.diagnostics_message(
+        ns_from_s(T0_S), [rig_status(config, T0_S, namespace)]), ns_from_s(T0_S))
+    attitude_topic = interface.ATTITUDE.resolve(namespace)
+    writer.add_topic(attitude_topic, interface.ATTITUDE.type_name)
+    covariance = interface.attitude_covariance(sensor.variance_rad2)
+    for data, log_ns in zip(interface.pose_covariance_messages(ns_from_s(t), q, covariance),
+                            ns_from_s(t + config.sensor.latency_s).tolist(), strict=True):
+        writer.write(attitude_topic, data, log_ns)
     if truth:
-        writer.add_topic("/rig/truth/state", "sensor_msgs/msg/JointState")
-        names = ["phi", "psi", "lambda", "theta_nut"] + [
-            f"tank{n}_q{a}" for n, _ in config.numbered_tanks() for a in "xyz"]
+        state_topic = interface.TRUTH_STATE.resolve(namespace)
+        writer.add_topic(state_topic, interface.TRUTH_STATE.type_name)
+        names = interface.joint_names(n for n, _ in config.numbered_tanks())
         positions = np.column_stack([result.main_euler_rad, result.theta_nut_rad,
                                      result.liquid_euler_rad.reshape(len(result.t_s), -1)])
-        for ti, position in zip(result.t_s, positions):
-            writer.write("/rig/truth/state", joint_state_cdr(ti + T0_S, names, position),
-                         int(round((ti + T0_S) * 1e9)))
+        stamps = ns_from_s(result.t_s + T0_S)
+        for data, log_ns in zip(interface.joint_state_messages(stamps, names, positions), stamps.tolist(),
+                                strict=True):
+            writer.write(state_topic, data, log_ns)
     writer.close()
     return len(t)

@@ -12,12 +12,14 @@ import sys
 import time
 
 import pytest
+from rclpy.serialization import deserialize_message
 from rosbags.highlevel import AnyReader
 
 from rig_analysis.recording.mcap import read_recording
-from rig_analysis.replay import analyze_recording, deserialize
+from rig_analysis.replay import analyze_recording
 from rig_analysis.session import READY_MARK
 from rig_sim.presets import PRESETS
+from rig_sim.ros.wire import message_class
 from recordings_factory import simulate_for_sensor, write_rig_recording
 
 pytestmark = pytest.mark.slow
@@ -94,7 +96,7 @@ def test_recording_decodes_with_rosbags_and_rclpy(tmp_path, ros_env, source):
     assert count == sum(len(v) for v in recording.messages.values())
     for topic, messages in recording.messages.items():
         for m in messages[:50]:
-            deserialize(m.data, recording.topic_types[topic])
+            deserialize_message(m.data, message_class(recording.topic_types[topic]))
 
 
 def test_sigkill_keeps_all_but_the_last_second(tmp_path, ros_env, source):

@@ -101,13 +101,12 @@ def test_missing_file_and_recording_without_attitude_exit_2(tmp_path, capsys):
     assert main(["replay", str(tmp_path / "nope.mcap")]) == 2
     assert "cannot open" in capsys.readouterr().err
     from rig_analysis.recording.mcap import Ros2McapWriter
-    from rclpy.serialization import serialize_message
-    from std_msgs.msg import String
+    from rig_sim.interface import string_message
 
     path = tmp_path / "config_only.mcap"
     writer = Ros2McapWriter(path)
     writer.add_topic("/rig/config", "std_msgs/msg/String")
-    writer.write("/rig/config", serialize_message(String(data="x")), 1)
+    writer.write("/rig/config", string_message("x"), 1)
     writer.close()
     with pytest.raises(ReplayError, match="has no /rig/attitude messages"):
         analyze_recording(path)
@@ -127,3 +126,55 @@ def test_without_diagnostics_the_fit_starts_at_the_first_attitude(nominal, tmp_p
     assert session.release_s is None and session.segments == 0
     assert session.fit_origin_s == pytest.approx(100.0, abs=0.02)
     assert session.fit.t_nut_s == pytest.approx(clean[1].fit.t_nut_s, rel=0.01)
+
+
+def test_a_namespaced_rig_replays_as_at_the_root(nominal, tmp_path, clean):
+    path = tmp_path / "namespaced.mcap"
+    write_rig_recording(path, nominal, namespace="/lab/rig_a")
+    result = analyze_recording(path)
+    assert result.config == nominal.config and result.summary["segments"] == 1
+    assert result.fit.t_nut_s == clean[1].fit.t_nut_s
+    assert result.summary["inputs"] == clean[1].summary["inputs"]
+
+
+def _mcap_with_topics(path, topics: dict[str, str]) -> None:
+    """An MCAP file with one message per topic (name -> schema name), written with the mcap
+    library (the schema names need not exist anywhere)."""
+    from mcap.writer import Writer
+
+    from rig_sim.interface import pose_covariance_message
+
+    with open(path, "wb") as f:
+        writer = Writer(f)
+        writer.start(profile="ros2")
+        for k, (topic, type_name) in enumerate(topics.items()):
+            schema = writer.register_schema(name=type_name, encoding="ros2msg", data=b"")
+            channel = writer.register_channel(topic=topic, message_encoding="cdr", schema_id=schema)
+            data = pose_covariance_message(10**9 * (k + 1), (1.0, 0.0, 0.0, 0.0), np.zeros(36))
+            writer.add_message(channel_id=channel, log_time=10**9 * (k + 1), data=data, publish_time=0)
+        writer.finish()
+
+
+def test_two_rigs_in_one_recording_exit_2_naming_both(tmp_path, capsys):
+    path = tmp_path / "two_rigs.mcap"
+    _mcap_with_topics(path, {"/lab/rig_a/rig/attitude": "geometry_msgs/msg/PoseWithCovarianceStamped",
+                             "/lab/rig_b/rig/attitude": "geometry_msgs/msg/PoseWithCovarianceStamped"})
+    with pytest.raises(ReplayError, match="namespaces /lab/rig_a, /lab/rig_b"):
+        analyze_recording(path)
+    assert main(["replay", str(path)]) == 2
+    assert "/lab/rig_a, /lab/rig_b" in capsys.readouterr().err
+
+
+def test_types_named_in_a_file_are_never_imported(tmp_path, capsys):
+    """A schema ``this/msg/Foo`` once made ``play`` import (and run) the module ``this``."""
+    import sys
+
+    path = tmp_path / "foreign.mcap"
+    _mcap_with_topics(path, {"/rig/attitude": "this/msg/Foo"})
+    assert "this" not in sys.modules
+    with pytest.raises(ReplayError, match="has type 'this/msg/Foo', not the interface's"):
+        analyze_recording(path)
+    assert main(["play", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert "/rig/attitude (this/msg/Foo) not of spinrig's message types" in err and "Traceback" not in err
+    assert "this" not in sys.modules

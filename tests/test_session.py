@@ -3,20 +3,25 @@
 import numpy as np
 import pytest
 
-from rig_analysis.recording.cdr import CdrError, decode_joint_states, decode_pose_covariance
+from rosbags.typesys import Stores, get_typestore
+
 from rig_analysis.session import AnalysisSession
-from recordings_factory import attitude_message, joint_state_cdr, simulate_for_sensor
-from rclpy.serialization import serialize_message
+from recordings_factory import simulate_for_sensor
+from rig_sim.cdr import CdrError, decode_joint_states, decode_pose_covariance
+from rig_sim.interface import (attitude_covariance, joint_state_message, ns_from_s, pose_covariance_message,
+                               pose_covariance_messages)
 from rig_sim.presets import PRESETS
 from rig_sim.emulator.sensor import VisualSensor
+
+
+def joint_state_cdr(t_s: float, names: list[str], position: list[float]) -> bytes:
+    return joint_state_message(ns_from_s(t_s), names, position)
 
 
 def test_joint_states_of_mixed_layouts_decode_at_their_own_offsets():
     names = ["phi", "psi", "theta_nut"]
     blobs = [joint_state_cdr(1.0, names, [1.0, 2.0, 3.0]), joint_state_cdr(2.0, names, [4.0, 5.0, 6.0]),
              joint_state_cdr(3.0, names, [7.0, 8.0, 9.0])]
-    from rosbags.typesys import Stores, get_typestore
-
     store = get_typestore(Stores.ROS2_JAZZY)
     longer = store.deserialize_cdr(blobs[1], "sensor_msgs/msg/JointState")
     longer.header.frame_id = "a_much_longer_frame_id"
@@ -30,7 +35,7 @@ def test_joint_states_of_mixed_layouts_decode_at_their_own_offsets():
 
 
 def test_pose_decoder_rejects_garbage():
-    good = serialize_message(attitude_message(1.0, np.array([1.0, 0, 0, 0]), np.zeros(3)))
+    good = pose_covariance_message(ns_from_s(1.0), (1.0, 0.0, 0.0, 0.0), attitude_covariance(np.zeros(3)))
     assert decode_pose_covariance([good]).quaternion.tolist() == [[1.0, 0.0, 0.0, 0.0]]
     for bad in (b"", b"\x01\x00\x00\x00" + good[4:], good[:100]):
         with pytest.raises(CdrError):
@@ -40,8 +45,8 @@ def test_pose_decoder_rejects_garbage():
 def _attitude_blobs(result, t0):
     sensor = VisualSensor(result.config.sensor)
     m = sensor.measure(np.arange(len(result.t_s)), result.main_quaternion)
-    return [serialize_message(attitude_message(t + t0, q, sensor.variance_rad2))
-            for t, q in zip(m.exposure_s[m.valid], m.quat[m.valid], strict=True)]
+    return pose_covariance_messages(ns_from_s(m.exposure_s[m.valid] + t0), m.quat[m.valid],
+                                    attitude_covariance(sensor.variance_rad2))
 
 
 def test_a_second_release_starts_a_new_segment():

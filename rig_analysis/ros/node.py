@@ -3,7 +3,9 @@
 A thin rclpy adapter: subscriptions take the serialized bytes (``raw=True``), which go unchanged
 into the MCAP file and into :class:`rig_analysis.replay.Batcher`, the same feeder ``spinrig
 replay`` uses; a 10 Hz wall-clock timer flushes the batch into the session. Publishes
-``/analysis/nutation`` (one message per window) and ``/analysis/tnut`` (the current fit).
+``analysis/nutation`` (one message per window) and ``analysis/tnut`` (the current fit). Names
+(:mod:`rig_sim.interface`) are relative to the node's namespace, so ``__ns:=/lab/rig_a`` follows
+the rig of that namespace (and only its status on the global /diagnostics).
 SIGINT/SIGTERM finalize both files. The EventsExecutor (rclpy.experimental) takes ~3x the
 message rate of the SingleThreadedExecutor here.
 """
@@ -21,39 +23,24 @@ from pathlib import Path
 from typing import Any, Callable
 
 import rclpy
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped, Vector3Stamped
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.serialization import serialize_message
-from rosgraph_msgs.msg import Clock as ClockMsg
-from sensor_msgs.msg import JointState
-from std_msgs.msg import String
+from rclpy.publisher import Publisher
 
 from rig_analysis.recording.mcap import COMPRESSION, SPINRIG_METADATA, Ros2McapWriter, qos_profile
 from rig_analysis.nutation import DEFAULT_WINDOW_S, NutationSample
 from rig_analysis.replay import Batcher
 from rig_analysis.rerun_log import RerunLog
-from rig_analysis.session import (
-    ATTITUDE_TOPIC,
-    CONFIG_TOPIC,
-    DIAGNOSTICS_TOPIC,
-    FIT_STATUS_NAME,
-    FIT_TOPIC,
-    NUTATION_TOPIC,
-    READY_MARK,
-    TRUTH_ATTITUDE_TOPIC,
-    TRUTH_MOMENTUM_TOPIC,
-    TRUTH_STATE_TOPIC,
-    AnalysisSession,
-)
+from rig_analysis.session import READY_MARK, AnalysisSession
 from rig_analysis.tnut import DEFAULT_TARGET_REL
+from rig_sim import interface
 from rig_sim.errors import SpinrigError
+from rig_sim.interface import Level, Status, Topic, ns_from_s
+from rig_sim.ros import wire
 from rig_sim.ros.dds import ensure_localhost_dds
 
 try:
@@ -65,27 +52,12 @@ EXIT_USAGE = 2
 PROCESS_PERIOD_S = 0.1
 """Wall-clock period of the batch that moves received messages into the session."""
 FLUSH_PERIOD_S = 0.5
-QUEUE_DEPTH = 1000
-"""Subscription depth: 10 s of a 100 Hz sensor."""
-LEVELS = {"converged": DiagnosticStatus.OK, "not_yet": DiagnosticStatus.WARN,
-          "not_exponential": DiagnosticStatus.ERROR}
+LEVELS = {"converged": Level.OK, "not_yet": Level.WARN, "not_exponential": Level.ERROR}
 WINDOW_RANGE_S = (2.0, 60.0)
 """window_s: at least ~2 nutation periods of the slowest rig, at most a minute."""
 TARGET_RANGE = (1e-4, 0.5)
 
-SUBSCRIBED: dict[str, type] = {
-    ATTITUDE_TOPIC: PoseWithCovarianceStamped,
-    TRUTH_STATE_TOPIC: JointState,
-    TRUTH_ATTITUDE_TOPIC: PoseStamped,
-    TRUTH_MOMENTUM_TOPIC: Vector3Stamped,
-    DIAGNOSTICS_TOPIC: DiagnosticArray,
-    CONFIG_TOPIC: String,
-    "/clock": ClockMsg,
-}
-
-
-def _type_name(cls: type) -> str:
-    return f"{cls.__module__.split('.')[0]}/msg/{cls.__name__}"
+SUBSCRIBED = (*interface.RIG_TOPICS, interface.DIAGNOSTICS, interface.CLOCK_TOPIC)
 
 
 def _policy_name(policy: Any) -> str:
@@ -99,7 +71,7 @@ class AnalysisNode(Node):
         super().__init__("analysis_node")
         p = self._declare_parameters()
         self.session = AnalysisSession(window_s=p["window_s"], target_rel=p["target_rel"])
-        self.batcher = Batcher(self.session)
+        self.batcher = Batcher(self.session, namespace=self.get_namespace())
         self.exit_on_converged: bool = p["exit_on_converged"]
         self.summary_path = Path(p["summary_path"]) if p["summary_path"] else None
         self.mcap: Ros2McapWriter | None = None
@@ -114,18 +86,17 @@ class AnalysisNode(Node):
             self.get_logger().info(f"logging to {p['rrd_path']}")
         self.done = False
         self._before_clock: list[tuple[str, bytes]] = []
-        self.nutation_pub = self.create_publisher(Vector3Stamped, NUTATION_TOPIC, 100)
-        self.fit_pub = self.create_publisher(DiagnosticArray, FIT_TOPIC, 10)
+        self.nutation_pub = wire.create_publisher(self, interface.NUTATION)
+        self.fit_pub = wire.create_publisher(self, interface.FIT)
         if self.mcap is not None:
-            self.mcap.add_topic(NUTATION_TOPIC, _type_name(Vector3Stamped))
-            self.mcap.add_topic(FIT_TOPIC, _type_name(DiagnosticArray))
-        for topic, cls in SUBSCRIBED.items():
-            self._subscribe(topic, cls)
+            for topic, publisher in ((interface.NUTATION, self.nutation_pub), (interface.FIT, self.fit_pub)):
+                self.mcap.add_topic(publisher.topic_name, topic.type_name, [_recorded_qos(topic)])
+        names = [self._subscribe(topic) for topic in SUBSCRIBED]
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(PROCESS_PERIOD_S, self._process, clock=steady)
         if self.mcap is not None:
             self.create_timer(FLUSH_PERIOD_S, self.mcap.maybe_flush, clock=steady)
-        self.get_logger().info(f"{READY_MARK}: subscribed to {', '.join(SUBSCRIBED)}")
+        self.get_logger().info(f"{READY_MARK}: subscribed to {', '.join(names)}")
 
     def _declare_parameters(self) -> dict[str, Any]:
         def declare(name: str, default: Any, text: str, limits: tuple[float, float] | None = None) -> Any:
@@ -154,23 +125,22 @@ class AnalysisNode(Node):
                                f"{', '.join(COMPRESSION)}")
         return p
 
-    def _subscribe(self, topic: str, cls: type) -> None:
-        latched = topic == CONFIG_TOPIC
-        qos = QoSProfile(depth=1 if latched else QUEUE_DEPTH,
-                         reliability=ReliabilityPolicy.BEST_EFFORT if topic == "/clock" else ReliabilityPolicy.RELIABLE,
-                         durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
-        self.create_subscription(cls, topic, self._handler(topic, cls), qos, raw=True)
+    def _subscribe(self, topic: Topic) -> str:
+        """Subscribe to ``topic``; its resolved (and remapped) name, as recorded."""
+        name = self.resolve_topic_name(topic.name)
+        wire.create_raw_subscription(self, topic, self._handler(topic, name))
+        return name
 
-    def _handler(self, topic: str, cls: type) -> Callable[[bytes], None]:
+    def _handler(self, topic: Topic, name: str) -> Callable[[bytes], None]:
         registered = False
 
         def on_message(data: bytes) -> None:
             nonlocal registered
             if self.mcap is not None:
                 if not registered:
-                    self.mcap.add_topic(topic, _type_name(cls), self._offered_qos(topic))
+                    self.mcap.add_topic(name, topic.type_name, self._offered_qos(name))
                     registered = True
-                self._record(topic, data)
+                self._record(name, data)
             self.batcher.on_message(topic, data)
 
         return on_message
@@ -201,61 +171,59 @@ class AnalysisNode(Node):
         for sample in new:
             self._publish_sample(sample)
         if new and self.session.fit is not None:
-            self._publish(self.fit_pub, FIT_TOPIC, self.fit_message())
+            self._publish(self.fit_pub, self.fit_message())
             if self.exit_on_converged and self.session.fit.verdict == "converged" and not self.done:
                 self.get_logger().info(f"T_nut converged: {self.session.fit.t_nut_s:.1f} s; shutting down")
                 self.done = True
 
     def _publish_sample(self, sample: NutationSample) -> None:
-        msg = Vector3Stamped()
-        msg.header.frame_id = "rig_world"
-        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(int(round(sample.t_s * 1e9)), 1_000_000_000)
-        msg.vector.x, msg.vector.y, msg.vector.z = sample.theta_rad, sample.sigma_rad, sample.coning_hz
-        self._publish(self.nutation_pub, NUTATION_TOPIC, msg)
+        self._publish(self.nutation_pub, interface.nutation_message(
+            ns_from_s(sample.t_s), sample.theta_rad, sample.sigma_rad, sample.coning_hz))
 
-    def fit_message(self) -> DiagnosticArray:
+    def fit_message(self) -> bytes:
+        """The analysis/tnut message of the current fit (CDR bytes)."""
         fit = self.session.fit
-        array = DiagnosticArray()
-        array.header.stamp = self.get_clock().now().to_msg()
-        status = DiagnosticStatus(name=FIT_STATUS_NAME, hardware_id=self.get_name())
         if fit is None:
-            status.level, status.message = DiagnosticStatus.WARN, "not enough data"
+            status = Status(interface.FIT_STATUS_NAME, Level.WARN, "not enough data", self.get_name(), {})
         else:
-            status.level, status.message = LEVELS[fit.verdict], f"{fit.verdict}: {fit.message}"
             truth = self.session.truth_fit()
             values = {"verdict": fit.verdict, "t_nut_s": fit.t_nut_s, "interval_lo_s": fit.interval_s[0],
                       "interval_hi_s": fit.interval_s[1], "confidence": fit.confidence, "c_deg": fit.c_deg,
                       "fit_start_s": fit.fit_start_s, "fit_end_s": fit.fit_end_s,
                       "t_nut_half_1_s": fit.t_nut_half_s[0], "t_nut_half_2_s": fit.t_nut_half_s[1],
                       "n_windows": fit.n_windows, "chi2_red": fit.chi2_red,
-                      "truth_t_nut_s": truth.t_nut_s if truth else ""}
-            status.values = [KeyValue(key=k, value=v if isinstance(v, str) else repr(float(v)))
-                             for k, v in values.items()]
-        array.status = [status]
-        return array
+                      "truth_t_nut_s": truth.t_nut_s if truth else None}
+            status = Status(interface.FIT_STATUS_NAME, LEVELS[fit.verdict], f"{fit.verdict}: {fit.message}",
+                            self.get_name(), values)
+        return interface.diagnostics_message(self.get_clock().now().nanoseconds, [status])
 
-    def _publish(self, publisher: Any, topic: str, msg: Any) -> None:
+    def _publish(self, publisher: Publisher, data: bytes) -> None:
         if self.context.ok():
             try:
-                publisher.publish(msg)
+                publisher.publish(data)
             except RCLError:  # the context was shut down by a signal: keep recording, stop publishing
                 if self.context.ok():
                     raise
         if self.mcap is not None and not self.mcap.closed:
-            self._record(topic, serialize_message(msg))
+            self._record(publisher.topic_name, data)
 
     def finish(self) -> None:
         """Last batch and window, the final fit published (while rclpy is up) and recorded, the
         fitted curve logged and the summary written. The files close after (see ``main``)."""
         self._process()
         self.session.finish()
-        self._publish(self.fit_pub, FIT_TOPIC, self.fit_message())
+        self._publish(self.fit_pub, self.fit_message())
         session, rerun = self.session, self.session.rerun
         if rerun is not None and session.fit is not None:
             rerun.log_final(session.fit, session.fit_origin_s - session.origin_s, session.summary_markdown())
         if self.summary_path is not None:
             self.summary_path.parent.mkdir(parents=True, exist_ok=True)
             self.summary_path.write_text(json.dumps(session.summary(), indent=2, default=str) + "\n")
+
+
+def _recorded_qos(topic: Topic) -> dict[str, Any]:
+    """The QoS a topic's publishers offer, as rosbag2 records it."""
+    return qos_profile(reliability=topic.qos.reliability.value, durability=topic.qos.durability.value)
 
 
 def main(args: list[str] | None = None) -> int:

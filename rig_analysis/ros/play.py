@@ -3,7 +3,9 @@
 Messages go out in log-time order, paced by the wall clock divided by ``rate``; ``/clock`` carries
 the recording's log time, so ``use_sim_time`` nodes (the analysis node among them) follow it.
 Recorded ``/clock`` messages are not replayed: this player is the clock; neither are the
-analysis node's own outputs (``/analysis/...``) unless named with ``--topic``.
+analysis node's own outputs (``analysis/...`` under any namespace) unless named with ``--topic``.
+Only topics of the interface's message types (:mod:`rig_sim.interface`) are played, with the
+interface's QoS for the topics it names; the bytes go out as recorded.
 """
 
 from __future__ import annotations
@@ -14,8 +16,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
-from rig_analysis.recording.mcap import read_recording
-from rig_analysis.replay import ReplayError, message_class
+from rig_analysis.recording.mcap import Recording, read_recording
+from rig_analysis.replay import ReplayError
+from rig_sim import interface
+from rig_sim.interface import QosSpec
 from rig_sim.ros.dds import ensure_localhost_dds
 
 CLOCK_PERIOD_S = 0.01
@@ -23,8 +27,9 @@ CLOCK_PERIOD_S = 0.01
 MATCH_WAIT_S = 3.0
 """Longest wait for subscribers to match before the first message goes out (discovery takes
 a moment on localhost; messages published before it would be lost)."""
-ANALYSIS_PREFIX = "/analysis/"
-"""Topics an analysis node wrote: not replayed unless asked for with --topic."""
+NOT_REPLAYED = (interface.CLOCK_TOPIC, *interface.ANALYSIS_TOPICS)
+"""Recorded topics left out unless asked for with --topic: this player's own /clock, and what an
+analysis node wrote."""
 ACK_WAIT_S = 2.0
 SETTLE_S = 0.5
 """Pause after the match: a reliable writer that has just matched can still miss its reader."""
@@ -45,16 +50,17 @@ def play(path: str | Path, rate: float = 1.0, topics: list[str] | None = None,
     from rclpy._rclpy_pybind11 import RCLError
     from rclpy.duration import Duration
     from rclpy.executors import ExternalShutdownException
-    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-    from rosgraph_msgs.msg import Clock
+
+    from rig_sim.ros import wire
 
     if not rate > 0.0:
         raise ReplayError(f"--rate = {rate:g} must be > 0")
     recording = read_recording(path)
     chosen = [t for t in recording.messages if t in topics] if topics else [
-        t for t in recording.messages if t != "/clock" and not t.startswith(ANALYSIS_PREFIX)]
+        t for t in recording.messages if _replayed_by_default(t)]
     if not chosen:
         raise ReplayError(f"{path} has no messages on {', '.join(topics) if topics else 'any topic'}")
+    _check_types(recording, chosen)
     queue = heapq.merge(*[recording.messages[t] for t in chosen], key=lambda m: m.log_time_ns)
     stamps = [m.log_time_ns for t in chosen for m in recording.messages[t] if m.log_time_ns > 0]
     first_ns = min(stamps, default=0)  # log time 0: a message recorded before any /clock
@@ -65,13 +71,10 @@ def play(path: str | Path, rate: float = 1.0, topics: list[str] | None = None,
     sent = 0
     start = time.monotonic()
     try:
-        publishers = {}
-        for topic in chosen:
-            latched = topic == "/rig/config"
-            qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
-                             durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
-            publishers[topic] = node.create_publisher(message_class(recording.topic_types[topic]), topic, qos)
-        clock_pub = node.create_publisher(Clock, "/clock", QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE))
+        publishers = {topic: node.create_publisher(wire.message_class(recording.topic_types[topic]), topic,
+                                                   wire.qos_profile(_qos(topic)))
+                      for topic in chosen}
+        clock_pub = wire.create_publisher(node, interface.CLOCK_TOPIC)
         deadline = time.monotonic() + MATCH_WAIT_S
         while time.monotonic() < deadline and not all(p.get_subscription_count() for p in publishers.values()):
             time.sleep(0.05)
@@ -85,7 +88,7 @@ def play(path: str | Path, rate: float = 1.0, topics: list[str] | None = None,
                 now = time.monotonic() - start
                 if now >= next_clock:
                     clock_ns = first_ns + int(min(now, due) * rate * 1e9)
-                    clock_pub.publish(Clock(clock=_time_msg(clock_ns)))
+                    clock_pub.publish(interface.clock_message(clock_ns))
                     next_clock = now + CLOCK_PERIOD_S
                 if now >= due:
                     break
@@ -94,7 +97,7 @@ def play(path: str | Path, rate: float = 1.0, topics: list[str] | None = None,
             sent += 1
             if progress is not None and sent % 500 == 0:
                 progress((log_ns - first_ns) * 1e-9, (last_ns - first_ns) * 1e-9)
-        clock_pub.publish(Clock(clock=_time_msg(last_ns)))
+        clock_pub.publish(interface.clock_message(last_ns))
         for publisher in publishers.values():  # reliable delivery of the tail before leaving
             publisher.wait_for_all_acked(Duration(seconds=ACK_WAIT_S))
     except (KeyboardInterrupt, ExternalShutdownException):
@@ -108,8 +111,21 @@ def play(path: str | Path, rate: float = 1.0, topics: list[str] | None = None,
     return PlayStats(sent, (last_ns - first_ns) * 1e-9, time.monotonic() - start)
 
 
-def _time_msg(ns: int):
-    from builtin_interfaces.msg import Time
+def _replayed_by_default(name: str) -> bool:
+    found = interface.find_topic(name)
+    return found is None or found[0] not in NOT_REPLAYED
 
-    sec, nsec = divmod(ns, 1_000_000_000)
-    return Time(sec=sec, nanosec=nsec)
+
+def _check_types(recording: Recording, names: list[str]) -> None:
+    """Only the interface's message types are played (no class is looked up by a recorded name)."""
+    foreign = [f"{name} ({recording.topic_types.get(name) or 'no type'})" for name in names
+               if recording.topic_types.get(name) not in interface.MESSAGE_TYPES]
+    if foreign:
+        raise ReplayError(f"{recording.path}: {', '.join(foreign)} not of spinrig's message types "
+                          f"({', '.join(interface.MESSAGE_TYPES)}); choose the topics to play with --topic")
+
+
+def _qos(name: str) -> QosSpec:
+    """The interface's QoS of a topic it names, else that of the rig's data topics."""
+    found = interface.find_topic(name)
+    return found[0].qos if found is not None else interface.SENSOR_QOS

@@ -5,16 +5,16 @@ A thin adapter around :class:`rig_sim.emulator.phases.RigRun`, with three thread
 - the executor (main thread): the services ``~/release`` and ``~/reset`` and parameter changes;
 - the physics worker: produces frames (truth and sensor samples) in sim-time chunks ahead of the
   clock (``LEAD_WALL_S``) and queues them;
-- the publisher: sleeps until the next frame falls due, builds its messages and publishes them,
-  with ``/clock`` and ``/diagnostics``. Nothing is integrated there.
+  and builds their messages (CDR bytes, :mod:`rig_sim.interface`);
+- the publisher: sleeps until the next frame falls due and publishes its messages, with
+  ``/clock`` and ``/diagnostics``. Nothing is integrated there.
 
-Topics: ``rig/attitude`` (PoseWithCovarianceStamped, the measurement, sent latency_s after its
-exposure), ``rig/truth/attitude`` (PoseStamped), ``rig/truth/state`` (JointState: phi, psi,
-lambda, theta_nut, each tank's q_x, q_y, q_z [rad]), ``rig/truth/angular_momentum``
-(Vector3Stamped [N m s]), ``rig/config`` (String, TOML, latched), ``/diagnostics``, ``/clock``.
-Frame ``rig_world`` is inertial (Z up, against gravity; origin at the bearing); the attitude is
-that of the main body (rig_body) in it. Stamps are exposure times: sim time from 0 at node start
-when time_scale != 1 (the node then publishes /clock), else the node's clock at start plus sim time.
+Topics (names, types, QoS and frames: :mod:`rig_sim.interface`; relative to the node's namespace):
+``rig/attitude`` (the measurement, sent latency_s after its exposure), ``rig/truth/attitude``,
+``rig/truth/state`` (phi, psi, lambda, theta_nut, each tank's q_x, q_y, q_z [rad]),
+``rig/truth/angular_momentum`` [N m s], ``rig/config`` (TOML, latched), ``/diagnostics``,
+``/clock``. Stamps are exposure times: sim time from 0 at node start when time_scale != 1 (the
+node then publishes /clock), else the node's clock at start plus sim time.
 """
 
 from __future__ import annotations
@@ -32,24 +32,20 @@ from collections import deque
 
 import numpy as np
 import rclpy
-from builtin_interfaces.msg import Time
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped, Vector3Stamped
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.exceptions import InvalidHandle, InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-from rosgraph_msgs.msg import Clock
-from sensor_msgs.msg import JointState
-from std_msgs.msg import Header, String
 from std_srvs.srv import Trigger
 
-from rig_sim.config import RigConfig, parameter_rows
+from rig_sim import interface
+from rig_sim.config import parameter_rows
 from rig_sim.errors import ConfigError, SpinrigError
 from rig_sim.presets import load_config
 from rig_sim.emulator.phases import NORMAL_STOPS, FrameBatch, PhaseError, RigRun, RigSetup, Timing, phase_at, release_time
+from rig_sim.interface import Level, Status, ns_from_s
+from rig_sim.ros import wire
 from rig_sim.ros.dds import ensure_localhost_dds
 from rig_sim.ros.parameters import SETTING_KEYS, NodeSettings, declare_config, declare_settings
 
@@ -59,17 +55,8 @@ except ImportError:  # other rclpy builds
     RCLError = UnknownROSArgsError = RuntimeError
 
 NODE_NAME = "rig_node"
-WORLD_FRAME = "rig_world"
-DIAGNOSTIC_NAME = "rig_sim: rig"
 EXIT_CONFIG = 2
 """Exit code of an invalid configuration (as the spinrig CLI)."""
-
-SENSOR_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
-"""Attitude and truth topics: reliable, keep last 1000 (a subscriber that stalls for a moment, or a
-burst at high time_scale, loses nothing)."""
-CONFIG_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
-CLOCK_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
-"""Matches rclpy's best-effort /clock subscription and ordinary reliable subscribers."""
 
 LEAD_WALL_S = 0.5
 """Frames are produced this much wall time ahead of the clock [s]."""
@@ -85,8 +72,6 @@ DIAGNOSTICS_PERIOD_S = 1.0
 """/diagnostics period [s, sim time] ..."""
 DIAGNOSTICS_MIN_WALL_S = 0.1
 """... but at most 10 per wall second at high time_scale."""
-POSITION_VARIANCE_M2 = 1.0e6
-"""Position block of the attitude covariance: the position is not measured (large variance)."""
 SWITCH_INTERVAL_S = 5e-4
 """Python's thread switch interval: the publisher waits at most this long for the GIL while the
 physics worker runs (the default 5 ms would dominate the publish jitter)."""
@@ -114,8 +99,8 @@ class SimClock:
 class Outbox:
     """Messages waiting for their due time (sim seconds), in two queues ordered by due time:
     truth (due at exposure) and measurements (due at exposure + latency; a reset may lower the
-    latency, so not always in exposure order). Items are tuples (due_s, exposure_s, ...) of plain
-    values (see ``RigNode._items``); use under ``lock``."""
+    latency, so not always in exposure order). Items are tuples (due_s, exposure_s, ...) with the
+    messages' CDR bytes (see ``RigNode._items``); use under ``lock``."""
 
     def __init__(self) -> None:
         self.lock = threading.Condition()
@@ -171,15 +156,13 @@ class RigNode(Node):
         self._delay_max_s = 0.0
         """Largest wall time a message waited past its due time since the last diagnostics [s]."""
 
-        self._pub_attitude = self.create_publisher(PoseWithCovarianceStamped, "rig/attitude", SENSOR_QOS)
-        self._pub_truth = self.create_publisher(PoseStamped, "rig/truth/attitude", SENSOR_QOS)
-        self._pub_state = self.create_publisher(JointState, "rig/truth/state", SENSOR_QOS)
-        self._pub_momentum = self.create_publisher(Vector3Stamped, "rig/truth/angular_momentum", SENSOR_QOS)
-        self._pub_config = self.create_publisher(String, "rig/config", CONFIG_QOS)
-        self._pub_diagnostics = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
-        self._pub_clock = self.create_publisher(Clock, "/clock", CLOCK_QOS) if self._sim_mode else None
-        self.create_service(Trigger, "~/release", self._on_release)
-        self.create_service(Trigger, "~/reset", self._on_reset)
+        self._pub_attitude = wire.create_publisher(self, interface.ATTITUDE)
+        self._pub_truth = [wire.create_publisher(self, topic) for topic in interface.TRUTH_TOPICS]
+        self._pub_config = wire.create_publisher(self, interface.CONFIG)
+        self._pub_diagnostics = wire.create_publisher(self, interface.DIAGNOSTICS)
+        self._pub_clock = wire.create_publisher(self, interface.CLOCK_TOPIC) if self._sim_mode else None
+        wire.create_service(self, interface.RELEASE, self._on_release)
+        wire.create_service(self, interface.RESET, self._on_reset)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._threads = [threading.Thread(target=self._produce_loop, name="rig-physics", daemon=True),
                          threading.Thread(target=self._publish_loop, name="rig-publish", daemon=True)]
@@ -190,7 +173,7 @@ class RigNode(Node):
         self._sim_clock.start()
         if not self._sim_mode:
             self._origin_ns = self.get_clock().now().nanoseconds
-        self._pub_config.publish(String(data=self._config.to_toml()))
+        self._pub_config.publish(interface.string_message(self._config.to_toml()))
         for thread in self._threads:
             thread.start()
         timing = self._run.timing
@@ -242,7 +225,7 @@ class RigNode(Node):
         self._wake.set()
         if config != self._config:
             self._config = config
-            self._pub_config.publish(String(data=config.to_toml()))
+            self._pub_config.publish(interface.string_message(config.to_toml()))
         response.success, response.message = True, f"spin-up restarted at t = {t:.3f} s (sim time)"
         return response
 
@@ -301,25 +284,28 @@ class RigNode(Node):
             self._outbox.lock.notify()
 
     def _items(self, batch: FrameBatch) -> tuple[list, list]:
-        """Outbox items as plain floats (messages are built when due: fewer live objects, so
-        shorter garbage-collector pauses): truth (t, t, quat, positions, h, theta_deg, spin_rps,
-        names) and measurements (publish time, t, quat, covariance)."""
+        """Outbox items with their messages built here, in batches (a few bytes objects per
+        frame: few live objects, so short garbage-collector pauses): truth (t, t, messages of
+        the truth topics (none with publish_truth off), theta_deg, spin_rps) and measurements
+        (publish time, t, attitude message)."""
         if not len(batch):
             return [], []
         m = batch.measurements
-        covariance = np.zeros((6, 6))
-        covariance[[0, 1, 2], [0, 1, 2]] = POSITION_VARIANCE_M2
-        covariance[[3, 4, 5], [3, 4, 5]] = self._run.sensor.variance_rad2
-        covariance = covariance.ravel()
-        names = _joint_names(self._run.setup.config)
-        positions = np.column_stack([batch.main_euler_rad, batch.theta_nut_rad,
-                                     batch.liquid_euler_rad.reshape(len(batch), -1)]).tolist()
-        t_s, quat, h = batch.t_s.tolist(), batch.quat.tolist(), batch.h_inertial.tolist()
-        truth = [(t, t, q, p, v, theta, spin, names) for t, q, p, v, theta, spin in
-                 zip(t_s, quat, positions, h, np.degrees(batch.theta_nut_rad).tolist(), batch.spin_rps.tolist(),
-                     strict=True)]
-        sensor = [(due, t, q, covariance) for due, t, q, ok in
-                  zip(m.publish_s.tolist(), t_s, m.quat.tolist(), m.valid.tolist(), strict=True) if ok]
+        stamp_ns = self._origin_ns + ns_from_s(batch.t_s)
+        if self._publish_truth:
+            names = interface.joint_names(number for number, _ in self._run.setup.config.numbered_tanks())
+            positions = np.column_stack([batch.main_euler_rad, batch.theta_nut_rad,
+                                         batch.liquid_euler_rad.reshape(len(batch), -1)])
+            messages = interface.truth_messages(stamp_ns, batch.quat, names, positions, batch.h_inertial)
+        else:
+            messages = [()] * len(batch)
+        t_s = batch.t_s.tolist()
+        truth = [(t, t, msgs, theta, spin) for t, msgs, theta, spin in
+                 zip(t_s, messages, np.degrees(batch.theta_nut_rad).tolist(), batch.spin_rps.tolist(), strict=True)]
+        valid = m.valid
+        covariance = interface.attitude_covariance(self._run.sensor.variance_rad2)
+        attitude = interface.pose_covariance_messages(stamp_ns[valid], m.quat[valid], covariance)
+        sensor = list(zip(m.publish_s[valid].tolist(), batch.t_s[valid].tolist(), attitude, strict=True))
         return truth, sensor
 
     # ---- publisher ---------------------------------------------------------------------------
@@ -342,16 +328,13 @@ class RigNode(Node):
                     self._delay_max_s = max(self._delay_max_s, now - clock.wall(items[0][0]))
             try:
                 if self._pub_clock is not None:
-                    self._pub_clock.publish(Clock(clock=self._stamp(t)))
+                    self._pub_clock.publish(interface.clock_message(self._stamp_ns(t)))
                     next_clock_wall = now + CLOCK_PERIOD_WALL_S
-                for _, t_s, quat, covariance in sensor:  # first: the sensor's timing is what it emulates
-                    self._pub_attitude.publish(_pose_covariance(self._stamp(t_s), quat, covariance))
-                for _, t_s, quat, positions, h, theta_deg, spin_rps, names in truth:
-                    if self._publish_truth:
-                        stamp = self._stamp(t_s)
-                        self._pub_truth.publish(_pose_stamped(stamp, quat))
-                        self._pub_state.publish(JointState(header=Header(stamp=stamp), name=names, position=positions))
-                        self._pub_momentum.publish(_vector_stamped(stamp, h))
+                for _, _, data in sensor:  # first: the sensor's timing is what it emulates
+                    self._pub_attitude.publish(data)
+                for _, _, messages, theta_deg, spin_rps in truth:
+                    for publisher, data in zip(self._pub_truth, messages):
+                        publisher.publish(data)
                     self._status = (theta_deg, spin_rps)
                 if t >= next_diagnostics_s:
                     self._pub_diagnostics.publish(self._diagnostics(t))
@@ -362,7 +345,7 @@ class RigNode(Node):
                     raise
                 break
 
-    def _diagnostics(self, t_s: float) -> DiagnosticArray:
+    def _diagnostics(self, t_s: float) -> bytes:
         schedule = self._run.schedule
         segment = phase_at(schedule, t_s)
         released_s = release_time(schedule, t_s)
@@ -371,59 +354,27 @@ class RigNode(Node):
             "phase": segment.phase.value,
             "sim_time_s": f"{t_s:.3f}",
             "spin_rps": f"{spin_rps:.4f}",
-            "release_stamp": "" if released_s is None else _seconds(self._stamp(released_s)),
+            "release_stamp": "" if released_s is None else interface.stamp_text(self._stamp_ns(released_s)),
             "theta_nut_deg": f"{theta_deg:.4f}",
             "config": self._config.name,
             "time_scale": f"{self._sim_clock.time_scale:g}",
             "stop_reason": segment.reason,
             "publish_delay_max_ms": f"{1e3 * self._delay_max_s:.3f}",
+            "namespace": self.get_namespace(),
         }
         failed = bool(segment.reason) and segment.reason not in NORMAL_STOPS
-        status = DiagnosticStatus(
-            level=DiagnosticStatus.ERROR if failed else DiagnosticStatus.OK, name=DIAGNOSTIC_NAME,
-            message=segment.phase.value + (f": {segment.reason}" if segment.reason else ""),
-            hardware_id=self.get_name(), values=[KeyValue(key=k, value=v) for k, v in values.items()])
-        return DiagnosticArray(header=Header(stamp=self._stamp(t_s)), status=[status])
+        status = Status(name=interface.RIG_STATUS_NAME, level=Level.ERROR if failed else Level.OK,
+                        message=segment.phase.value + (f": {segment.reason}" if segment.reason else ""),
+                        hardware_id=self.get_name(), values=values)
+        return interface.diagnostics_message(self._stamp_ns(t_s), [status])
 
-    def _stamp(self, t_s: float) -> Time:
-        ns = self._origin_ns + round(t_s * 1e9)
-        return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+    def _stamp_ns(self, t_s: float) -> int:
+        """ROS time [ns] of sim time t_s."""
+        return self._origin_ns + ns_from_s(t_s)
 
 
 def _timing(settings: NodeSettings) -> Timing:
     return Timing(spin_up_s=settings.spin_up_s, release_delay_s=settings.release_delay_s)
-
-
-def _joint_names(config: RigConfig) -> list[str]:
-    """/rig/truth/state names: main body Euler angles, theta_nut, then each tank's liquid angles."""
-    tanks = [f"tank{number}_{axis}" for number, _ in config.numbered_tanks() for axis in ("qx", "qy", "qz")]
-    return ["phi", "psi", "lambda", "theta_nut", *tanks]
-
-
-def _pose_stamped(stamp: Time, q: list[float]) -> PoseStamped:
-    msg = PoseStamped(header=Header(stamp=stamp, frame_id=WORLD_FRAME))
-    o = msg.pose.orientation
-    o.w, o.x, o.y, o.z = q
-    return msg
-
-
-def _pose_covariance(stamp: Time, q: list[float], covariance: np.ndarray) -> PoseWithCovarianceStamped:
-    msg = PoseWithCovarianceStamped(header=Header(stamp=stamp, frame_id=WORLD_FRAME))
-    o = msg.pose.pose.orientation
-    o.w, o.x, o.y, o.z = q
-    msg.pose.covariance = covariance
-    return msg
-
-
-def _vector_stamped(stamp: Time, v: list[float]) -> Vector3Stamped:
-    msg = Vector3Stamped(header=Header(stamp=stamp, frame_id=WORLD_FRAME))
-    msg.vector.x, msg.vector.y, msg.vector.z = v
-    return msg
-
-
-def _seconds(stamp: Time) -> str:
-    """A ROS time as seconds, a decimal string with nanosecond digits."""
-    return f"{stamp.sec}.{stamp.nanosec:09d}"
 
 
 def main(args: list[str] | None = None) -> int:
