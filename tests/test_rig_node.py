@@ -28,6 +28,7 @@ from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
 from rig_sim.config import RigConfig
+from rig_sim.interface import RIG_STATUS_KEYS
 from rig_sim.ros.node import Outbox
 from rig_sim.presets import PRESETS
 from rig_sim.emulator.phases import NORMAL_STOPS, FrameBatch, Phase, PhaseError, RigRun, RigSetup, Segment, Timing, phase_at
@@ -375,6 +376,7 @@ def test_diagnostics_report_phase_release_and_settings(main_run):
     assert last["release_stamp"] == f"{RELEASE_S:.9f}"
     assert last["stop_reason"] == "duration"
     assert last["config"] == "nominal" and last["time_scale"] == "10"
+    assert set(last) == set(RIG_STATUS_KEYS) and last["namespace"] == "/"
     assert float(last["spin_rps"]) == pytest.approx(2.0, abs=0.01)
     assert float(last["sim_time_s"]) > RELEASE_S + DURATION_S
     assert all(values(s)["release_stamp"] == "" for s in found if values(s)["phase"] == "spin_up")
@@ -424,6 +426,7 @@ def test_same_seed_same_series_remapping_and_params_file(main_run, tmp_path, ros
             assert wait_until(both_stopped, START_TIMEOUT_S), a.output() + b.output()
             exits = [a.stop(signal.SIGINT), b.stop(signal.SIGTERM)]
     assert all(e.returncode == 0 and "Traceback" not in e.output for e in exits), [e.output for e in exits]
+    assert {values(s)["namespace"] for s in statuses(diagnostics, "rig_a")} == {"/a"}
     main, series_a, series_b = by_stamp(main_run.attitude), by_stamp(attitude_a), by_stamp(attitude_b)
     same = sorted(set(main) & set(series_a))
     assert len(same) > 400
