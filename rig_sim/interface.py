@@ -269,9 +269,13 @@ NS_PER_S = cdr.NS_PER_S
 
 @overload
 def ns_from_s(t_s: float) -> int: ...
+
+
 @overload
 def ns_from_s(t_s: np.ndarray) -> np.ndarray: ...
-def ns_from_s(t_s):
+
+
+def ns_from_s(t_s: float | np.ndarray) -> int | np.ndarray:
     """Seconds -> integer nanoseconds (rounded to the nearest; arrays give int64 arrays)."""
     if np.ndim(t_s) == 0:
         return round(float(t_s) * 1e9)
@@ -330,22 +334,23 @@ def _pose(q: Sequence[float]) -> Any:
                                         orientation=_T["geometry_msgs/msg/Quaternion"](x=x, y=y, z=z, w=w))
 
 
-def pose_covariance_message(stamp_ns: int, q: Sequence[float], covariance: Sequence[float],
-                            frame_id: str = WORLD_FRAME) -> bytes:
+def pose_covariance_message(stamp_ns: int, q: Sequence[float], covariance: Sequence[float]) -> bytes:
     """PoseWithCovarianceStamped: orientation q (w, x, y, z), position 0, covariance (36,)."""
     pose = _T["geometry_msgs/msg/PoseWithCovariance"](pose=_pose(q), covariance=np.asarray(covariance, dtype=float))
-    msg = _T[POSE_COVARIANCE_STAMPED](header=_header(stamp_ns, frame_id), pose=pose)
+    msg = _T[POSE_COVARIANCE_STAMPED](header=_header(stamp_ns, WORLD_FRAME), pose=pose)
     return _serialize(msg, POSE_COVARIANCE_STAMPED)
 
 
-def pose_message(stamp_ns: int, q: Sequence[float], frame_id: str = WORLD_FRAME) -> bytes:
+def pose_message(stamp_ns: int, q: Sequence[float]) -> bytes:
     """PoseStamped: orientation q (w, x, y, z), position 0."""
-    return _serialize(_T[POSE_STAMPED](header=_header(stamp_ns, frame_id), pose=_pose(q)), POSE_STAMPED)
+    return _serialize(_T[POSE_STAMPED](header=_header(stamp_ns, WORLD_FRAME), pose=_pose(q)), POSE_STAMPED)
 
 
-def vector3_message(stamp_ns: int, v: Sequence[float], frame_id: str = WORLD_FRAME) -> bytes:
+def vector3_message(stamp_ns: int, v: Sequence[float]) -> bytes:
+    """Vector3Stamped in rig_world."""
     x, y, z = (float(c) for c in v)
-    msg = _T[VECTOR3_STAMPED](header=_header(stamp_ns, frame_id), vector=_T["geometry_msgs/msg/Vector3"](x=x, y=y, z=z))
+    vector = _T["geometry_msgs/msg/Vector3"](x=x, y=y, z=z)
+    msg = _T[VECTOR3_STAMPED](header=_header(stamp_ns, WORLD_FRAME), vector=vector)
     return _serialize(msg, VECTOR3_STAMPED)
 
 
@@ -383,21 +388,20 @@ def diagnostics_message(stamp_ns: int, statuses: Sequence[Status]) -> bytes:
 _IDENTITY = (1.0, 0.0, 0.0, 0.0)
 
 
-def pose_covariance_messages(stamp_ns: np.ndarray, quaternion: np.ndarray, covariance: Sequence[float],
-                             frame_id: str = WORLD_FRAME) -> list[bytes]:
+def pose_covariance_messages(stamp_ns: np.ndarray, quaternion: np.ndarray, covariance: Sequence[float]) -> list[bytes]:
     """:func:`pose_covariance_message` of each stamp [ns] and row of ``quaternion`` (N, 4), one covariance."""
-    template = pose_covariance_message(0, _IDENTITY, np.zeros(36), frame_id)
+    template = pose_covariance_message(0, _IDENTITY, np.zeros(36))
     return cdr.encode_pose_covariance(template, stamp_ns, quaternion, covariance)
 
 
-def pose_messages(stamp_ns: np.ndarray, quaternion: np.ndarray, frame_id: str = WORLD_FRAME) -> list[bytes]:
+def pose_messages(stamp_ns: np.ndarray, quaternion: np.ndarray) -> list[bytes]:
     """:func:`pose_message` of each stamp [ns] and row of ``quaternion`` (N, 4)."""
-    return cdr.encode_pose(pose_message(0, _IDENTITY, frame_id), stamp_ns, quaternion)
+    return cdr.encode_pose(pose_message(0, _IDENTITY), stamp_ns, quaternion)
 
 
-def vector3_messages(stamp_ns: np.ndarray, vector: np.ndarray, frame_id: str = WORLD_FRAME) -> list[bytes]:
+def vector3_messages(stamp_ns: np.ndarray, vector: np.ndarray) -> list[bytes]:
     """:func:`vector3_message` of each stamp [ns] and row of ``vector`` (N, 3)."""
-    return cdr.encode_vector3_stamped(vector3_message(0, (0.0, 0.0, 0.0), frame_id), stamp_ns, vector)
+    return cdr.encode_vector3_stamped(vector3_message(0, (0.0, 0.0, 0.0)), stamp_ns, vector)
 
 
 def joint_state_messages(stamp_ns: np.ndarray, names: Sequence[str], position: np.ndarray) -> list[bytes]:
