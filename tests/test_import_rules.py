@@ -44,15 +44,7 @@ ROS_MODULE_PATTERN = re.compile(r"(rcl|rmw|rosidl)\w*|\w+_(msgs|srvs|interfaces|
 HEAVY_MODULES = ("rclpy", "rerun", "scipy", "numba", "numpy", "matplotlib", "mcap")
 """What ``import rig_sim, rig_analysis`` must not load."""
 
-KNOWN_VIOLATIONS: dict[tuple[str, str, str], str] = {
-    ("rig_analysis/replay.py", "ros", "rclpy.serialization.deserialize_message"):
-        "CDR decoding through rclpy; being replaced by the pure interface module (branch l8-interface)",
-    ("rig_analysis/replay.py", "dynamic", "<dynamic>"):
-        "message_class() imports ROS message packages by name for that decoding (branch l8-interface)",
-    ("rig_analysis/replay.py", "rerun_log", "rig_analysis.rerun_log.RerunLog"):
-        "imported at module level; belongs inside analyze_recording() (replay.py is being rewritten "
-        "on branch l8-interface)",
-}
+KNOWN_VIOLATIONS: dict[tuple[str, str, str], str] = {}
 """(file, rule, imported name) -> why it is still there. Remove an entry with its cause: the test
 fails on entries that no longer occur."""
 
