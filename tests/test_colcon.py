@@ -36,6 +36,7 @@ ROSDEP_KEYS = {
     "mcap": "python3-mcap-pip",
     "rerun": "python3-rerun-sdk-pip",
     "rerun_cli": "python3-rerun-sdk-pip",
+    "rosbags": "python3-rosbags-pip",
 }
 """Rosdep key of each third-party module the code imports (rosdistro's rosdep/python.yaml; the
 *-pip keys it lacks are in ros/rosdep.yaml). ROS modules are their package's name."""
