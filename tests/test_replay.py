@@ -132,9 +132,9 @@ def test_a_namespaced_rig_replays_as_at_the_root(nominal, tmp_path, clean):
     path = tmp_path / "namespaced.mcap"
     write_rig_recording(path, nominal, namespace="/lab/rig_a")
     result = analyze_recording(path)
-    assert result.config == nominal.config and result.summary["segments"] == 1
+    assert result.config == nominal.config and result.summary.segments == 1
     assert result.fit.t_nut_s == clean[1].fit.t_nut_s
-    assert result.summary["inputs"] == clean[1].summary["inputs"]
+    assert result.summary.inputs == clean[1].summary.inputs
 
 
 def _mcap_with_topics(path, topics: dict[str, str]) -> None:
