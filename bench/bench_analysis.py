@@ -22,13 +22,13 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
-from recordings_factory import simulate_for_sensor, write_rig_recording  # noqa: E402
+from rig_analysis.recording.mcap import read_recording
+from rig_analysis.replay import analyze_recording
+from rig_analysis.session import READY_MARK
+from rig_sim.presets import PRESETS
+from rig_sim.ros.dds import configure_dds
 
-from rig_analysis.recording.mcap import read_recording  # noqa: E402
-from rig_analysis.replay import analyze_recording  # noqa: E402
-from rig_analysis.session import READY_MARK  # noqa: E402
-from rig_sim.presets import PRESETS  # noqa: E402
-from rig_sim.ros.dds import configure_dds  # noqa: E402
+from recordings_factory import simulate_for_sensor, write_rig_recording
 
 REPLAY_S = 900.0
 NODE_SOURCE_S = 60.0

@@ -32,7 +32,7 @@ os.environ.pop("ROS_STATIC_PEERS", None)
 os.environ.setdefault("ROS_DOMAIN_ID", str(os.getpid() % 100 + 1))
 os.environ.setdefault("ROS_LOG_DIR", tempfile.mkdtemp(prefix="bench-rig-node-"))
 
-import numpy as np  # noqa: E402
+import numpy as np
 
 SWEEP_RATE_HZ = 50.0
 SWEEP_SCALES = (10, 20, 40, 80, 160, 320, 640)
@@ -123,7 +123,7 @@ def sweep() -> None:
             print(f"{scale:>10}{stamps.size:>10}  (no data)")
             break
         period_ns = 1e9 / SWEEP_RATE_HZ
-        missing = int(round((stamps[-1] - stamps[0]) / period_ns)) + 1 - stamps.size
+        missing = round((stamps[-1] - stamps[0]) / period_ns) + 1 - stamps.size
         pace = (stamps[-1] - stamps[0]) * 1e-9 / (r["recv"][-1] - r["recv"][0]) / scale
         delay = max(r["delay_ms"], default=float("nan"))
         ok = missing == 0 and pace >= KEEP_PACE and delay < MAX_DELAY_MS

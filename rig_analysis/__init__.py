@@ -24,7 +24,8 @@ from __future__ import annotations
 
 import importlib
 import os
-from typing import TYPE_CHECKING, Any, Sequence
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
     import numpy as np
@@ -48,7 +49,23 @@ _LAZY: dict[str, str] = {
 }
 """Public name -> the module that defines it, imported when the name is first used."""
 
-__all__ = ["analyse", "calibrate", "extrapolate", "estimate_nutation", "estimate_tnut", *_LAZY]
+__all__ = [
+    "analyse",
+    "calibrate",
+    "extrapolate",
+    "estimate_nutation",
+    "estimate_tnut",
+    "Measurement",
+    "Calibration",
+    "Extrapolation",
+    "CalibrationError",
+    "ReplayResult",
+    "ReplayError",
+    "TnutEstimate",
+    "NutationSample",
+]
+"""The public names: the functions defined here, then the lazy names of ``_LAZY`` (a test
+keeps the two in step)."""
 
 CALIBRATION_SUFFIX = ".json"
 """``extrapolate`` reads a source path with this suffix as a calibration file (``spinrig calibrate
@@ -173,7 +190,8 @@ def calibrate(ground: RigConfig | str | os.PathLike[str], measured: Measurement 
     >>> f"{cal.reference.cstar:.4e}"
     '5.7043e-03'
     """
-    from rig_analysis.studies.calibration import CSTAR_RANGE, Measurement, calibrate as calibrate_config
+    from rig_analysis.studies.calibration import CSTAR_RANGE, Measurement
+    from rig_analysis.studies.calibration import calibrate as calibrate_config
 
     if isinstance(measured, Measurement):
         measurements: Sequence[Measurement] = [measured]
@@ -317,7 +335,8 @@ def estimate_tnut(samples: Sequence[NutationSample], release_s: float | None = N
     >>> fit.verdict, abs(fit.t_nut_s / 309.9 - 1) < 0.02
     ('converged', True)
     """
-    from rig_analysis.tnut import CONFIDENCE, DEFAULT_TARGET_REL, estimate_tnut as fit_windows
+    from rig_analysis.tnut import CONFIDENCE, DEFAULT_TARGET_REL
+    from rig_analysis.tnut import estimate_tnut as fit_windows
 
     return fit_windows(samples, release_s, CONFIDENCE if confidence is None else confidence,
                        DEFAULT_TARGET_REL if target_rel is None else target_rel)

@@ -28,9 +28,10 @@ Time series are decimated to ``max_rate_hz``, the 3D and tilt views to SPATIAL_R
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 import rerun as rr
@@ -41,8 +42,8 @@ from rig_analysis.progress import note
 from rig_analysis.recording.mcap import RecordingError
 from rig_analysis.tnut import TnutEstimate
 from rig_sim.config import RigConfig
-from rig_sim.liquid import liquid_body
 from rig_sim.equilibrium import reference_frame, solve_equilibrium, tank_centers
+from rig_sim.liquid import liquid_body
 from rig_sim.rotations import euler_xyz_series
 
 APPLICATION_ID = "spinrig"

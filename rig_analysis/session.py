@@ -11,8 +11,9 @@ from __future__ import annotations
 
 import math
 import tomllib
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field, replace
-from typing import TYPE_CHECKING, Any, Sequence
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -22,8 +23,14 @@ from rig_analysis.tnut import DEFAULT_TARGET_REL, TnutEstimate, estimate_tnut
 from rig_sim.config import RigConfig
 from rig_sim.errors import SpinrigError
 from rig_sim.fit import FitResult, fit_exponential
-from rig_sim.interface import (RELEASE_STAMP_KEY, THETA_NUT_JOINT, CdrError, decode_attitude, decode_truth_state,
-                               s_from_ns)
+from rig_sim.interface import (
+    RELEASE_STAMP_KEY,
+    THETA_NUT_JOINT,
+    CdrError,
+    decode_attitude,
+    decode_truth_state,
+    s_from_ns,
+)
 
 if TYPE_CHECKING:
     from rig_analysis.rerun_log import RerunLog
@@ -91,7 +98,7 @@ class AnalysisSummary:
         }
 
     @classmethod
-    def from_dict(cls, data: dict[str, Any]) -> "AnalysisSummary":
+    def from_dict(cls, data: dict[str, Any]) -> AnalysisSummary:
         fit = data["fit"]
         if fit is not None:
             fit = TnutEstimate(**{**fit, "interval_s": tuple(fit["interval_s"]),

@@ -9,8 +9,9 @@ import the command line. A text is a list of (label, value) lines, rendered with
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import fields
-from typing import TYPE_CHECKING, Sequence
+from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
     from rig_analysis.session import AnalysisSummary

@@ -4,8 +4,9 @@ interval and a verdict. The live node and ``spinrig replay`` call :func:`estimat
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -72,7 +73,8 @@ def _settled_start(t: np.ndarray, y: np.ndarray, sigma: np.ndarray) -> float:
         if not early.any():  # a gap: judge the next candidate
             continue
         line = fit_line(t[later], y[later], sigma[later])
-        pulls = (y[early] - (line.intercept + line.slope * t[early])) / (sigma[early] * math.sqrt(max(1.0, line.chi2_red)))
+        scale = sigma[early] * math.sqrt(max(1.0, line.chi2_red))
+        pulls = (y[early] - (line.intercept + line.slope * t[early])) / scale
         head = pulls[: max(1, len(pulls) // 3)]  # a decaying transient is largest right after the start
         if max(abs(p.mean()) * math.sqrt(len(p)) for p in (pulls, head)) < SETTLED_Z:
             return float(start)
@@ -129,7 +131,8 @@ def _verdict(t_nut: float, interval: tuple[float, float], span: float, first: Li
                                    f"({diff / diff_sigma:.1f} sigma): the growth is not exponential")
     width = 0.5 * (interval[1] - interval[0]) / abs(t_nut) if math.isfinite(interval[1] - interval[0]) else math.inf
     if span < MIN_SPAN_T_NUT * abs(t_nut):
-        return "not_yet", f"the fit spans {span:.0f} s, less than {MIN_SPAN_T_NUT:g} T_nut = {MIN_SPAN_T_NUT * abs(t_nut):.0f} s"
+        return "not_yet", (f"the fit spans {span:.0f} s, less than {MIN_SPAN_T_NUT:g} T_nut = "
+                           f"{MIN_SPAN_T_NUT * abs(t_nut):.0f} s")
     if width > target_rel:
         return "not_yet", f"interval half-width {100 * width:.1f} % > target {100 * target_rel:.1f} %"
     return "converged", f"T_nut known to +-{100 * width:.2f} % over {span:.0f} s"

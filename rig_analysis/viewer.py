@@ -129,7 +129,8 @@ class Viewer:
         while not all(_listening(p) for p in ports):
             code = self.process.poll()
             if code is not None:
-                raise ViewerError(f"the Rerun viewer exited with code {code} before it was ready (see its message above)")
+                raise ViewerError(f"the Rerun viewer exited with code {code} before it was ready "
+                                  "(see its message above)")
             if time.monotonic() > deadline:
                 self.stop()
                 raise ViewerError(f"the Rerun viewer did not open ports {ports} within {timeout_s:g} s")

@@ -22,7 +22,8 @@ from __future__ import annotations
 
 import importlib
 import os
-from typing import TYPE_CHECKING, Any, Mapping
+from collections.abc import Mapping
+from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
     from rig_sim.config import RigConfig
@@ -44,7 +45,21 @@ _LAZY: dict[str, str] = {
 }
 """Public name -> the module that defines it, imported when the name is first used."""
 
-__all__ = ["load_config", "simulate", *_LAZY]
+__all__ = [
+    "load_config",
+    "simulate",
+    "RigConfig",
+    "SimulationResult",
+    "FitResult",
+    "PRESETS",
+    "PAPER_TNUT_S",
+    "SpinrigError",
+    "ConfigError",
+    "SimulationError",
+    "FitError",
+]
+"""The public names: the functions defined here, then the lazy names of ``_LAZY`` (a test
+keeps the two in step)."""
 
 
 def __getattr__(name: str) -> Any:

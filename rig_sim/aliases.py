@@ -6,8 +6,9 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, Callable
+from typing import Any
 
 from rig_sim.config import RigConfig, Tank, unknown_key_message
 from rig_sim.errors import ConfigError

@@ -13,8 +13,8 @@ everywhere in spinrig; ROS orders them (x, y, z, w) on the wire.
 from __future__ import annotations
 
 import struct
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
 
 import numpy as np
 

@@ -17,9 +17,10 @@ import difflib
 import math
 import operator
 import tomllib
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Iterable, Iterator, get_type_hints
+from typing import Any, get_type_hints
 
 from rig_sim.errors import ConfigError
 from rig_sim.liquid import paper_shape_min_fill_ratio, shape_functions
@@ -254,7 +255,8 @@ class Run(Section):
 class Solver(Section):
     """Integrator and tolerances (SciPy's odeint/LSODA or solve_ivp/DOP853)."""
 
-    method: str = param("lsoda", "", "LSODA (scipy.integrate.odeint) or DOP853 (solve_ivp)", choices=("lsoda", "dop853"))
+    method: str = param("lsoda", "", "LSODA (scipy.integrate.odeint) or DOP853 (solve_ivp)",
+                        choices=("lsoda", "dop853"))
     rtol: float = param(1e-8, "1", "relative tolerance", gt=0.0, lt=1.0)
     atol: float = param(1e-10, "1", "absolute tolerance on the state (rad, rad/s, m/s)", gt=0.0)
 
@@ -343,7 +345,7 @@ class RigConfig:
                 out[f"{section_name}.{f.name}"] = getattr(section, f.name)
         return out
 
-    def replace(self, overrides: dict[str, Any]) -> "RigConfig":
+    def replace(self, overrides: dict[str, Any]) -> RigConfig:
         """A new, validated config with ``{dotted.key: value}`` overrides applied."""
         tree = self.to_dict()
         for key, value in overrides.items():
@@ -371,7 +373,7 @@ class RigConfig:
         return "\n".join(lines) + "\n"
 
     @classmethod
-    def from_dict(cls, tree: dict[str, Any], base: "RigConfig | None" = None) -> "RigConfig":
+    def from_dict(cls, tree: dict[str, Any], base: RigConfig | None = None) -> RigConfig:
         """Build from a nested dict (TOML layout); missing keys keep ``base``'s values."""
         base = base or cls()
         known = base.to_dict()

@@ -22,10 +22,37 @@ from numba import njit
 
 from rig_sim import vec3 as v3
 from rig_sim.friction import friction_torque
-from rig_sim.layout import (OMEGA_1_B, OMEGA_REL_L, P_COM_1_B, P_GRAVITY, P_INERTIA_1_B, P_MASS_1, Q_1, Q_L,
-                            QUATERNION, ROW_CENTER_B, ROW_COM_OFFSET, ROW_INERTIA_A, ROW_INERTIA_B, ROW_K_A,
-                            ROW_K_S, ROW_MASS, ROW_N_A, ROW_N_S, ROW_R_L0_TO_B, V_O_N, VECTOR, X_OMEGA_1_B,
-                            X_V_O_B, is_space, liquid_start, n_liquids, row_start, u_liquid_start, x_size)
+from rig_sim.layout import (
+    OMEGA_1_B,
+    OMEGA_REL_L,
+    P_COM_1_B,
+    P_GRAVITY,
+    P_INERTIA_1_B,
+    P_MASS_1,
+    Q_1,
+    Q_L,
+    QUATERNION,
+    ROW_CENTER_B,
+    ROW_COM_OFFSET,
+    ROW_INERTIA_A,
+    ROW_INERTIA_B,
+    ROW_K_A,
+    ROW_K_S,
+    ROW_MASS,
+    ROW_N_A,
+    ROW_N_S,
+    ROW_R_L0_TO_B,
+    V_O_N,
+    VECTOR,
+    X_OMEGA_1_B,
+    X_V_O_B,
+    is_space,
+    liquid_start,
+    n_liquids,
+    row_start,
+    u_liquid_start,
+    x_size,
+)
 from rig_sim.rotations import quat_rate
 
 

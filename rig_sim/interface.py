@@ -17,9 +17,10 @@ Quaternions are (w, x, y, z) in every function here. Stamps are integer nanoseco
 
 from __future__ import annotations
 
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from enum import IntEnum, StrEnum
-from typing import Any, Iterable, Mapping, Sequence, overload
+from typing import Any, overload
 
 import numpy as np
 from rosbags.typesys import Stores, get_typestore
@@ -427,7 +428,7 @@ def decode(data: bytes, type_name: str) -> Any:
         raise InterfaceError(f"{type_name!r} is not one of spinrig's message types ({', '.join(MESSAGE_TYPES)})")
     try:
         return TYPESTORE.deserialize_cdr(data, type_name)
-    except Exception as exc:  # noqa: BLE001 - rosbags raises several kinds of error on bad bytes
+    except Exception as exc:
         raise CdrError(f"not a {type_name}: {type(exc).__name__}: {exc}") from None
 
 

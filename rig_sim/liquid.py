@@ -100,6 +100,7 @@ EQ25_EXPONENT = 0.5
 """k of C* ~ spin^-k: Eq. (25), when the slosh frequency scales with the spin (Eq. 22)."""
 
 
-def scale_cstar_to_spin(cstar: float, from_spin_rps: float, to_spin_rps: float, exponent: float = EQ25_EXPONENT) -> float:
+def scale_cstar_to_spin(cstar: float, from_spin_rps: float, to_spin_rps: float,
+                        exponent: float = EQ25_EXPONENT) -> float:
     """C* at another spin rate, C* ~ spin^-exponent (Eq. 25 by default)."""
     return cstar * (from_spin_rps / to_spin_rps) ** exponent

@@ -6,8 +6,8 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Sequence
 
 from rig_sim.aliases import apply_overrides
 from rig_sim.config import Friction, Liquid, MainBody, RigConfig, Run, Tank, parse_assignment, read_toml

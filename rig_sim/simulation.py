@@ -175,11 +175,11 @@ def simulate(config: RigConfig, progress: Progress | None = None) -> SimulationR
     run = config.run
     integrator = Integrator(config, model, y0)
     stop = math.radians(run.stop_nutation_deg)
-    count = int(math.floor(run.duration_s / run.sample_period_s + 1e-9)) + 1
+    count = math.floor(run.duration_s / run.sample_period_s + 1e-9) + 1
     t_all = np.arange(count) * run.sample_period_s
     chunks = [y0[None, :]]
     stop_reason = "duration"
-    per_chunk = max(1, int(round(CHUNK_S / run.sample_period_s)))
+    per_chunk = max(1, round(CHUNK_S / run.sample_period_s))
     for first in range(1, count, per_chunk):
         times = t_all[first:first + per_chunk]
         states = integrator.advance(times)

@@ -3,15 +3,15 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict, dataclass
-from typing import Any, Callable
+from typing import Any
 
 from rig_sim.config import RigConfig
-from rig_sim.liquid import RPS_TO_RAD_S, plate_flow_cstar, scale_cstar_to_spin
-from rig_sim.presets import (GLYCERIN, HYDRAZINE, PAPER_TABLE2, PAPER_TNUT_S, PRESETS, WATER, WATER_CSTAR,
-                             paper_t_nut_s)
 from rig_sim.equilibrium import solve_equilibrium
+from rig_sim.liquid import RPS_TO_RAD_S, plate_flow_cstar, scale_cstar_to_spin
+from rig_sim.presets import GLYCERIN, HYDRAZINE, PAPER_TABLE2, PAPER_TNUT_S, PRESETS, WATER, WATER_CSTAR, paper_t_nut_s
 from rig_sim.simulation import simulate
 
 PAPER_SLOSH_HZ = 0.75

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import base64
+import contextlib
 import fcntl
 import io
 import json
@@ -94,10 +95,8 @@ class DevTools:
         return base64.b64decode(self.call("Page.captureScreenshot", session=True, format="png")["data"])
 
     def close(self) -> None:
-        try:
+        with contextlib.suppress(RuntimeError, OSError):
             self.call("Browser.close")
-        except (RuntimeError, OSError):
-            pass
         try:
             self.process.wait(10)
         except subprocess.TimeoutExpired:

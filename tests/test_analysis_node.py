@@ -20,6 +20,7 @@ from rig_analysis.replay import analyze_recording
 from rig_analysis.session import READY_MARK
 from rig_sim.presets import PRESETS
 from rig_sim.ros.wire import message_class
+
 from recordings_factory import simulate_for_sensor, write_rig_recording
 
 pytestmark = pytest.mark.slow

@@ -9,14 +9,21 @@ from pathlib import Path
 
 import pytest
 
+from rig_analysis.cli.main import main
 from rig_analysis.studies import calibration as cal
 from rig_analysis.studies.calibration import (
-    Calibration, CalibrationError, Measurement, PointCalibration, calibrate, load_calibration,
-    measurement_from_recording, parse_measurement, parse_tnut,
+    Calibration,
+    CalibrationError,
+    Measurement,
+    PointCalibration,
+    calibrate,
+    load_calibration,
+    measurement_from_recording,
+    parse_measurement,
+    parse_tnut,
 )
 from rig_analysis.studies.extrapolation import extrapolate
 from rig_analysis.studies.runs import RunRecord, simulate_run
-from rig_analysis.cli.main import main
 from rig_sim.aliases import with_cstar
 from rig_sim.liquid import scale_cstar_to_spin
 from rig_sim.presets import PAPER_TNUT_S, PRESETS

@@ -14,7 +14,7 @@ JSON_KEYS = {"t_nut_s", "c_deg", "t_nut_half_s", "equilibrium_deg", "slosh_hz", 
 def test_simulate_json(capsys):
     assert main(["simulate", "nominal", "--duration", "200", "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
-    assert JSON_KEYS <= set(out)
+    assert set(out) >= JSON_KEYS
     assert len(out["t_nut_half_s"]) == 2
     assert out["equilibrium_deg"] == pytest.approx([-18.11, -18.11], abs=0.05)
     assert out["t_nut_s"] == pytest.approx(309.9, rel=0.02)

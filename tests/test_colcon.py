@@ -182,7 +182,7 @@ def test_ros2_run_finds_both_executables_in_the_built_workspace(workspace, monke
 
 @pytest.mark.slow
 def test_rig_node_from_the_workspace_publishes_attitude(workspace, monkeypatch, tmp_path):
-    root, env = workspace
+    _, env = workspace
     monkeypatch.setenv("AMENT_PREFIX_PATH", env["AMENT_PREFIX_PATH"])
     rig_node = ros2_run_executables("rig_sim")["rig_node"]
     with RosProbe("colcon_probe") as probe:

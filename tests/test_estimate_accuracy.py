@@ -5,9 +5,9 @@ import pytest
 
 from rig_analysis.nutation import estimate_series
 from rig_analysis.tnut import estimate_tnut
+from rig_sim.emulator.sensor import VisualSensor
 from rig_sim.fit import fit_exponential
 from rig_sim.presets import PRESETS
-from rig_sim.emulator.sensor import VisualSensor
 from rig_sim.simulation import simulate
 
 pytestmark = pytest.mark.slow

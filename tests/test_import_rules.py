@@ -26,6 +26,7 @@ Rules:
 from __future__ import annotations
 
 import ast
+import importlib
 import json
 import re
 import subprocess
@@ -227,6 +228,8 @@ def test_the_public_names_come_from_pure_modules(package):
         assert module.startswith(package + "."), (name, module)
         assert not module.startswith((f"{package}.ros", f"{package}.cli", "rig_analysis.rerun_log")), (name, module)
         assert (ROOT / (module.replace(".", "/") + ".py")).is_file(), (name, module)
+    public = importlib.import_module(package).__all__
+    assert len(set(public)) == len(public) and set(table) <= set(public), "__all__ lists every lazy name once"
 
 
 # ---- the checker catches what it should -----------------------------------------------------
@@ -296,7 +299,8 @@ def test_using_the_public_api_loads_no_ros_and_rig_sim_no_rerun(ros_env):
     loaded = _loaded_after(rig_sim_names, ros_env)
     assert {"numpy", "scipy", "numba"} <= loaded  # the names really were imported
     assert not loaded & {"rclpy", "rerun", "rig_analysis"}
-    loaded = _loaded_after(rig_sim_names + "\nimport rig_analysis\nfor n in rig_analysis.__all__: getattr(rig_analysis, n)",
+    rig_analysis_names = "\nimport rig_analysis\nfor n in rig_analysis.__all__: getattr(rig_analysis, n)"
+    loaded = _loaded_after(rig_sim_names + rig_analysis_names,
                            ros_env)
     assert "rclpy" not in loaded
     assert not {m for m in loaded if ROS_MODULE_PATTERN.fullmatch(m)}

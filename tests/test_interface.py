@@ -12,8 +12,20 @@ from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
 
 from rig_sim import cdr, interface
-from rig_sim.interface import (ATTITUDE, CONFIG, DIAGNOSTICS, FIT, NUTATION, TRUTH_STATE, TYPESTORE, CdrError,
-                               InterfaceError, Level, Status, ns_from_s)
+from rig_sim.interface import (
+    ATTITUDE,
+    CONFIG,
+    DIAGNOSTICS,
+    FIT,
+    NUTATION,
+    TRUTH_STATE,
+    TYPESTORE,
+    CdrError,
+    InterfaceError,
+    Level,
+    Status,
+    ns_from_s,
+)
 from rig_sim.ros import wire
 
 REAL_TIME_NS = 1_754_000_000_123_456_789

@@ -27,6 +27,7 @@ from rcl_interfaces.msg import ParameterType
 from rclpy.parameter import parameter_value_to_python
 
 from rig_sim.emulator.settings import NodeSettings
+
 from ros_helpers import NodeProcess, RosProbe, ament_executable, wait_until
 
 REPOSITORY = Path(__file__).resolve().parent.parent
@@ -184,7 +185,7 @@ def describe_python(path: Path, monkeypatch: pytest.MonkeyPatch) -> Description:
 def evaluate(value: str, arguments: dict[str, str]) -> str:
     """Resolve ``$(var name)``, then ``$(eval '...')`` (launch evaluates Python expressions)."""
     value = re.sub(r"\$\(var (\w+)\)", lambda m: arguments[m.group(1)], value)
-    return re.sub(r"\$\(eval '([^']*)'\)", lambda m: str(eval(m.group(1), {})), value)  # noqa: S307 - our launch text
+    return re.sub(r"\$\(eval '([^']*)'\)", lambda m: str(eval(m.group(1), {})), value)
 
 
 def launch_arguments(described: Description, overrides: dict[str, str]) -> dict[str, str]:

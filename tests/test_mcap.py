@@ -11,6 +11,7 @@ from pathlib import Path
 
 import pytest
 import yaml
+from geometry_msgs.msg import PoseWithCovarianceStamped
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 from rclpy.serialization import deserialize_message
@@ -18,9 +19,8 @@ from rosbags.highlevel import AnyReader
 
 from rig_analysis.recording.mcap import ROSBAG2_METADATA, message_definition, read_recording
 from rig_sim.presets import PRESETS
-from recordings_factory import simulate_for_sensor, write_rig_recording
 
-from geometry_msgs.msg import PoseWithCovarianceStamped
+from recordings_factory import simulate_for_sensor, write_rig_recording
 
 
 @pytest.fixture(scope="module")

@@ -11,6 +11,7 @@ import pytest
 from rig_analysis.recording.mcap import read_recording
 from rig_analysis.replay import analyze_recording
 from rig_analysis.session import READY_MARK
+
 from ros_helpers import NodeProcess, module_command, wait_until
 
 pytestmark = pytest.mark.slow

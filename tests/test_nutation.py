@@ -93,7 +93,7 @@ def test_streaming_equals_batch(nominal):
     rng = np.random.default_rng(0)
     cuts = np.sort(rng.choice(len(t), size=200, replace=False))
     streamed = []
-    for a, b in zip(np.r_[0, cuts], np.r_[cuts, len(t)]):
+    for a, b in zip(np.r_[0, cuts], np.r_[cuts, len(t)], strict=True):
         streamed += estimator.add(t[a:b], q[a:b])
     streamed += estimator.flush()
     assert streamed == batch

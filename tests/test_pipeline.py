@@ -32,6 +32,6 @@ def test_pipeline_converges_records_and_summarises(tmp_path, ros_env):
 
 
 def test_pipeline_refuses_a_space_case(tmp_path, ros_env):
-    proc = subprocess.run([sys.executable, "-m", "rig_analysis.cli.main", "pipeline", "space", "--out-dir", str(tmp_path)],
-                          env=ros_env, capture_output=True, text=True, timeout=60)
+    command = [sys.executable, "-m", "rig_analysis.cli.main", "pipeline", "space", "--out-dir", str(tmp_path)]
+    proc = subprocess.run(command, env=ros_env, capture_output=True, text=True, timeout=60)
     assert proc.returncode == 2 and "free-space case" in proc.stderr

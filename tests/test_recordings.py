@@ -9,8 +9,8 @@ from pathlib import Path
 import pytest
 from rosbags.highlevel import AnyReader
 
-from rig_analysis.studies.calibration import calibrate, measurement_from_recording
 from rig_analysis.replay import analyze_recording
+from rig_analysis.studies.calibration import calibrate, measurement_from_recording
 from rig_sim.presets import PRESETS
 
 pytestmark = pytest.mark.slow

@@ -8,6 +8,7 @@ import pytest
 from rig_analysis.cli.main import main
 from rig_analysis.replay import ReplayError, analyze_recording
 from rig_sim.presets import PRESETS
+
 from recordings_factory import simulate_for_sensor, write_rig_recording
 
 pytestmark = pytest.mark.slow

@@ -22,6 +22,7 @@ from rig_analysis.rerun_log import DEFAULT_MAX_RATE_HZ, SPATIAL_RATE_HZ, TIMELIN
 from rig_analysis.session import AnalysisSession
 from rig_sim.model import solve_equilibrium
 from rig_sim.presets import PRESETS
+
 from recordings_factory import simulate_for_sensor, write_rig_recording
 
 pytestmark = pytest.mark.slow
@@ -105,7 +106,8 @@ def test_entities_and_row_counts(rrd):
     assert rows["/plots/tnut/estimate"] >= 5
     assert rows["/plots/tnut/truth"] == rows["/plots/tnut/estimate"]
     estimates = [value for chunk in reader.stream()
-                 if chunk.entity_path == "/plots/tnut/estimate" and not chunk.is_static for value in chunk.to_record_batch().column("Scalars:scalars").flatten().to_pylist()]
+                 if chunk.entity_path == "/plots/tnut/estimate" and not chunk.is_static
+                 for value in chunk.to_record_batch().column("Scalars:scalars").flatten().to_pylist()]
     assert estimates[-1] == pytest.approx(analysis.fit.t_nut_s, rel=1e-9)
     texts = [text for chunk in reader.stream() if chunk.entity_path == "/events"
              for text in chunk.to_record_batch().column("TextLog:text").flatten().to_pylist()]
@@ -114,10 +116,11 @@ def test_entities_and_row_counts(rrd):
 
 
 def test_one_timeline_with_its_origin_at_the_release(rrd):
-    path, analysis = rrd
+    path, _ = rrd
     entities = temporal(path)
     assert {name for chunks in entities.values() for c in chunks for name in c.timeline_names} == {TIMELINE}
-    released = [t for t, text in zip(times_s(entities["/events"]), column(entities["/events"], "TextLog:text"))
+    events = entities["/events"]
+    released = [t for t, text in zip(times_s(events), column(events, "TextLog:text"), strict=True)
                 if "motor released" in text[0]]
     assert released == [0.0]
     # the factory's data starts at the release: the first attitude is at +0, the last one SECONDS later
@@ -154,7 +157,8 @@ def test_shipped_recordings_replay_with_the_release_at_zero(name, tmp_path):
     """nominal.mcap begins 7.9 s after its release, tanks_inside.mcap 10 s before: one origin for both."""
     analyze_recording(RECORDINGS / f"{name}.mcap", tmp_path / "r.rrd")
     entities = temporal(tmp_path / "r.rrd")
-    released = [t for t, text in zip(times_s(entities["/events"]), column(entities["/events"], "TextLog:text"))
+    events = entities["/events"]
+    released = [t for t, text in zip(times_s(events), column(events, "TextLog:text"), strict=True)
                 if "motor released" in text[0]]
     assert released == [0.0]
     first = times_s(entities["/plots/main_body/measured"]).min()

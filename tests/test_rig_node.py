@@ -28,14 +28,24 @@ from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
 from rig_sim.config import RigConfig
-from rig_sim.interface import RIG_STATUS_KEYS
-from rig_sim.ros.node import Outbox
-from rig_sim.presets import PRESETS
-from rig_sim.emulator.phases import NORMAL_STOPS, FrameBatch, Phase, PhaseError, RigRun, RigSetup, Segment, Timing, phase_at
-from rig_sim.simulation import Integrator
+from rig_sim.emulator.phases import (
+    NORMAL_STOPS,
+    FrameBatch,
+    Phase,
+    PhaseError,
+    RigRun,
+    RigSetup,
+    Segment,
+    Timing,
+    phase_at,
+)
 from rig_sim.emulator.sensor import quat_conjugate, quat_multiply, quat_to_rotvec
+from rig_sim.interface import RIG_STATUS_KEYS
+from rig_sim.presets import PRESETS
+from rig_sim.ros.node import Outbox
+from rig_sim.simulation import Integrator
 
-from ros_helpers import (NodeProcess, Recording, RosProbe, ament_executable, module_command, stamp_s, wait_until)
+from ros_helpers import NodeProcess, Recording, RosProbe, ament_executable, module_command, stamp_s, wait_until
 
 NOMINAL_50HZ = PRESETS["nominal"].replace({"sensor.rate_hz": 50.0})
 SPIN_RAD_S = 2.0 * 2.0 * math.pi
@@ -99,7 +109,7 @@ def test_release_is_continuous_and_starts_at_the_initial_nutation(setup):
 def test_release_and_reset_rules(setup):
     run = RigRun(setup, Timing(spin_up_s=2.0, release_delay_s=-1.0))
     produce_until(run, 1.0)
-    with pytest.raises(PhaseError, match="ramp ends at t = 2.000 s"):
+    with pytest.raises(PhaseError, match=r"ramp ends at t = 2\.000 s"):
         run.release(1.0)
     produce_until(run, 4.0)  # produced ahead of a release at 2.5 s: dropped, then produced again
     assert len(run.catch_up(2.5)) == 0

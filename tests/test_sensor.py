@@ -1,6 +1,7 @@
 """Visual sensor model (rig_sim.emulator.sensor): error statistics, drift, quantization, latency, dropouts,
 and the same measurements bit for bit for the same seed, however the frames are requested."""
 
+import itertools
 import math
 
 import numpy as np
@@ -113,7 +114,7 @@ def test_same_seed_same_measurements_bit_for_bit_in_any_chunking():
     sensor = VisualSensor(params)
     rng = np.random.default_rng(0)
     edges = np.unique(np.concatenate([[0, count], rng.integers(0, count, 12)]))
-    chunks = list(zip(edges[:-1], edges[1:], strict=True))
+    chunks = list(itertools.pairwise(edges))
     pieces = {a: sensor.measure(np.arange(a, b), truth[a:b]) for a, b in reversed(chunks)}  # out of order
     again = sensor.measure(np.arange(1_000, 1_200), truth[1_000:1_200])  # a rewind
     chunked = [pieces[a] for a, _ in chunks]

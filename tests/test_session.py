@@ -2,16 +2,21 @@
 
 import numpy as np
 import pytest
-
 from rosbags.typesys import Stores, get_typestore
 
 from rig_analysis.session import AnalysisSession
-from recordings_factory import simulate_for_sensor
 from rig_sim.cdr import CdrError, decode_joint_states, decode_pose_covariance
-from rig_sim.interface import (attitude_covariance, joint_state_message, ns_from_s, pose_covariance_message,
-                               pose_covariance_messages)
-from rig_sim.presets import PRESETS
 from rig_sim.emulator.sensor import VisualSensor
+from rig_sim.interface import (
+    attitude_covariance,
+    joint_state_message,
+    ns_from_s,
+    pose_covariance_message,
+    pose_covariance_messages,
+)
+from rig_sim.presets import PRESETS
+
+from recordings_factory import simulate_for_sensor
 
 
 def joint_state_cdr(t_s: float, names: list[str], position: list[float]) -> bytes:

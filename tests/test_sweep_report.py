@@ -3,6 +3,7 @@
 import csv
 import itertools
 import json
+from pathlib import Path
 
 import pytest
 
@@ -62,7 +63,7 @@ def test_sweep_over_tank_offset_gives_table2_ratio(tmp_path, capsys):
         rows = list(csv.DictReader(stream))
     assert [float(r["tank.offset_m"]) for r in rows] == [0.110, 0.155]
     assert float(rows[0]["t_nut_s"]) == pytest.approx(inside)
-    assert open(out["png"], "rb").read(8) == PNG_MAGIC
+    assert Path(out["png"]).read_bytes()[:8] == PNG_MAGIC
 
 
 @pytest.mark.slow

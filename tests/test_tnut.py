@@ -14,7 +14,7 @@ def windows(t_nut=310.0, c=1.8e-3, span=600.0, rel_noise=0.01, seed=0, window=4.
     t = np.arange(window / 2, span, window)
     theta = c * np.exp(t / t_nut) if shape is None else shape(t)
     theta = theta * (1.0 + rel_noise * rng.normal(size=t.size))
-    return [NutationSample(float(a), float(b), float(rel_noise * b), 1.25, 400) for a, b in zip(t, theta)]
+    return [NutationSample(float(a), float(b), float(rel_noise * b), 1.25, 400) for a, b in zip(t, theta, strict=True)]
 
 
 def test_recovers_time_constant_with_honest_interval():

@@ -19,6 +19,7 @@ from rerun.chunk import RrdReader
 from rig_analysis import viewer
 from rig_analysis.replay import analyze_recording
 from rig_sim.presets import PRESETS
+
 from recordings_factory import simulate_for_sensor, write_rig_recording
 
 pytestmark = pytest.mark.slow

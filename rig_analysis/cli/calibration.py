@@ -8,21 +8,19 @@ import os
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from rig_analysis.cli.common import JSON_HELP, emit, format_done, positive_int
+from rig_analysis.progress import ProgressLine, note
+from rig_analysis.text import format_interval
 from rig_sim.aliases import with_cstar
 from rig_sim.config import RigConfig
 from rig_sim.presets import load_config
 
-from rig_analysis.cli.common import JSON_HELP, emit, format_done, positive_int
-from rig_analysis.progress import ProgressLine, note
-from rig_analysis.text import format_interval
-
 if TYPE_CHECKING:
-    from rig_sim.study import CaseSummary
-
     from rig_analysis.studies.calibration import Calibration
     from rig_analysis.studies.extrapolation import Extrapolation
     from rig_analysis.studies.runs import RunRecord
     from rig_analysis.studies.sweep import SweepResult
+    from rig_sim.study import CaseSummary
 
 # The command modules import SciPy, Numba and matplotlib; they load inside the commands so that
 # every other `spinrig` command starts fast.
@@ -96,7 +94,12 @@ def _common(p: argparse.ArgumentParser) -> None:
 
 def cmd_calibrate(args: argparse.Namespace) -> int:
     from rig_analysis.studies.calibration import (
-        CalibrationError, calibrate, measurement_from_recording, parse_cstar_range, parse_measurement, parse_tnut,
+        CalibrationError,
+        calibrate,
+        measurement_from_recording,
+        parse_cstar_range,
+        parse_measurement,
+        parse_tnut,
     )
     config = load_config(args.config, args.set, args.duration)
     if args.tnut_sigma is not None and args.tnut is None:

@@ -5,14 +5,15 @@ from __future__ import annotations
 import argparse
 import os
 import sys
-from typing import TYPE_CHECKING, Callable, Sequence
+from collections.abc import Callable, Sequence
+from typing import TYPE_CHECKING
 
-from rig_sim.errors import SpinrigError
-from rig_sim.presets import PRESET_DESCRIPTIONS, load_config
-
-from rig_analysis.cli import calibration as calibration_cli, recordings as recording_cli
+from rig_analysis.cli import calibration as calibration_cli
+from rig_analysis.cli import recordings as recording_cli
 from rig_analysis.cli.common import JSON_HELP, emit, format_done, positive_int
 from rig_analysis.progress import ProgressLine, note
+from rig_sim.errors import SpinrigError
+from rig_sim.presets import PRESET_DESCRIPTIONS, load_config
 
 if TYPE_CHECKING:
     from rig_sim.config import RigConfig

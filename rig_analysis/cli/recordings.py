@@ -5,6 +5,7 @@ The heavy modules (rerun, rclpy) are imported inside the commands, so ``spinrig 
 from __future__ import annotations
 
 import argparse
+import contextlib
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -102,10 +103,8 @@ def _pipeline_with_viewer(args: argparse.Namespace) -> PipelineResult:
                                   args.target, viewer.proxy_url(watcher.grpc_port))
             emit(result.to_dict(), format_pipeline(result), args.json)
             note(f"pipeline: done; the viewer stays open ({watcher.link}); Ctrl-C ends it")
-            try:
+            with contextlib.suppress(KeyboardInterrupt):
                 watcher.process.wait()
-            except KeyboardInterrupt:
-                pass
     finally:
         signal.signal(signal.SIGTERM, previous)
     return result
@@ -136,7 +135,8 @@ def register(add) -> None:
 
     p = add("view", cmd_view, "open an .rrd file in a Rerun viewer of its own (bound to 127.0.0.1), or send it to one")
     p.add_argument("rrd", metavar="REC.rrd")
-    p.add_argument("--web", action="store_true", help="serve the web viewer and print the link that opens the recording")
+    p.add_argument("--web", action="store_true",
+                   help="serve the web viewer and print the link that opens the recording")
     p.add_argument("--port", type=int, metavar="P", help="web viewer HTTP port (default: a free one)")
     p.add_argument("--grpc-port", type=int, metavar="P", help="the viewer's gRPC port (default: a free one)")
     p.add_argument("--connect", metavar="ADDRESS",

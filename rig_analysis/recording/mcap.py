@@ -19,9 +19,10 @@ import os
 import re
 import sys
 import time
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, BinaryIO, Iterable
+from typing import Any, BinaryIO
 
 from mcap.records import Channel, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
@@ -121,7 +122,8 @@ def _yaml(node: Any, indent: int = 0) -> str:
         lines = []
         for key, value in node.items():
             if isinstance(value, (dict, list)):
-                body = _yaml(value, indent + 2) if value else " " * (indent + 2) + ("[]" if isinstance(value, list) else "{}")
+                empty = "[]" if isinstance(value, list) else "{}"
+                body = _yaml(value, indent + 2) if value else " " * (indent + 2) + empty
                 lines.append(f"{pad}{key}:\n{body}")
             else:
                 lines.append(f"{pad}{key}: {_yaml_scalar(value)}")
@@ -166,7 +168,7 @@ class Ros2McapWriter:
         self.path = Path(path)
         try:
             self.path.parent.mkdir(parents=True, exist_ok=True)
-            self._file = open(self.path, "wb")
+            self._file = open(self.path, "wb")  # noqa: SIM115 - the writer owns it until close()
         except OSError as exc:
             raise RecordingError(f"cannot write {self.path}: {exc.strerror}") from None
         self._writer = Writer(self._file, chunk_size=CHUNK_SIZE, compression=COMPRESSION[compression])
@@ -289,7 +291,7 @@ def read_recording(path: str | Path, topics: Iterable[str] | None = None) -> Rec
     path = Path(path)
     wanted = set(topics) if topics is not None else None
     try:
-        handle: BinaryIO = open(path, "rb")
+        handle: BinaryIO = open(path, "rb")  # noqa: SIM115 - closed by the `with handle:` below
     except OSError as exc:
         raise RecordingError(f"cannot open {path}: {exc.strerror}") from exc
     recording = Recording(path)
@@ -310,7 +312,7 @@ def read_recording(path: str | Path, topics: Iterable[str] | None = None) -> Rec
                             RawMessage(topic, record.log_time, record.publish_time, record.data))
                 elif isinstance(record, Metadata):
                     recording.metadata[record.name] = dict(record.metadata)
-        except Exception as exc:  # noqa: BLE001 - damage shows as any parser or decompressor error
+        except Exception as exc:
             recording.complete = False
             recording.problem = f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
     if not channels and not recording.complete:

@@ -17,8 +17,9 @@ import json
 import signal
 import sys
 import time
+from collections.abc import Callable
 from contextlib import ExitStack
-from typing import Any, Callable
+from typing import Any
 
 import rclpy
 import scipy.optimize  # noqa: F401 - solve_equilibrium needs it on /rig/config: import it before the callbacks run
@@ -29,8 +30,8 @@ from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.publisher import Publisher
 
-from rig_analysis.recording.mcap import SPINRIG_METADATA, Ros2McapWriter, qos_profile
 from rig_analysis.nutation import NutationSample
+from rig_analysis.recording.mcap import SPINRIG_METADATA, Ros2McapWriter, qos_profile
 from rig_analysis.replay import Batcher
 from rig_analysis.rerun_log import RerunLog
 from rig_analysis.session import READY_MARK, AnalysisSession
@@ -81,7 +82,8 @@ class AnalysisNode(Node):
             files.callback(self.mcap.close)
             self.get_logger().info(f"recording to {p.mcap_path}")
         if p.rerun_connect and p.rrd_path is None:
-            raise SpinrigError(f"parameter rerun_connect = {p.rerun_connect!r} needs rrd_path (the .rrd is written too)")
+            raise SpinrigError(f"parameter rerun_connect = {p.rerun_connect!r} needs rrd_path "
+                               "(the .rrd is written too)")
         if p.rrd_path is not None:
             self.session.rerun = RerunLog(p.rrd_path, recording_id=f"live:{p.rrd_path.stem}:{time.time_ns()}",
                                           connect=p.rerun_connect or None)

@@ -12,9 +12,9 @@ from __future__ import annotations
 
 import heapq
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable
 
 from rig_analysis.recording.mcap import Recording, read_recording
 from rig_analysis.replay import ReplayError

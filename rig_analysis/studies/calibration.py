@@ -20,21 +20,21 @@ import dataclasses
 import itertools
 import json
 import math
+from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable, NoReturn, Sequence
+from typing import Any, NoReturn
 
 from scipy.optimize import brentq
 
+from rig_analysis.studies.runs import RunRecord, simulate_run
 from rig_sim.aliases import with_cstar
 from rig_sim.config import RigConfig
 from rig_sim.errors import SpinrigError
 from rig_sim.liquid import EQ25_EXPONENT, scale_cstar_to_spin
 from rig_sim.presets import physical_differences
 from rig_sim.simulation import Progress
-
-from rig_analysis.studies.runs import RunRecord, simulate_run
 
 CSTAR_RANGE = (1e-4, 0.1)
 """Default search range of C*. For the nominal rig (N = 1) T_nut falls monotonically with C* from
@@ -97,7 +97,7 @@ class Measurement:
             raise CalibrationError(f"confidence = {self.confidence:g} needs an interval and must lie between 0 and 1")
 
     @classmethod
-    def from_interval(cls, lo_s: float, hi_s: float, spin_rps: float | None = None) -> "Measurement":
+    def from_interval(cls, lo_s: float, hi_s: float, spin_rps: float | None = None) -> Measurement:
         """A measurement known as an interval; T_nut is its midpoint."""
         return cls(0.5 * (lo_s + hi_s), interval_s=(lo_s, hi_s), spin_rps=spin_rps)
 
@@ -419,7 +419,7 @@ class Calibration:
         }
 
     @classmethod
-    def from_dict(cls, data: dict[str, Any]) -> "Calibration":
+    def from_dict(cls, data: dict[str, Any]) -> Calibration:
         if data.get("format") != FILE_FORMAT:
             raise CalibrationError(
                 f"not a spinrig calibration (format {data.get('format')!r}, expected {FILE_FORMAT!r})")

@@ -4,14 +4,14 @@ V; Eq. 25): the target simulated at the calibrated C* and at its interval ends."
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, Callable
-
-from rig_sim.config import RigConfig
-from rig_sim.liquid import scale_cstar_to_spin
+from typing import Any
 
 from rig_analysis.studies.calibration import Calibration, CalibrationError, require_ground, with_cstar
 from rig_analysis.studies.runs import RunRecord, run_all
+from rig_sim.config import RigConfig
+from rig_sim.liquid import scale_cstar_to_spin
 
 
 @dataclass(frozen=True)

@@ -9,24 +9,24 @@ Figures use matplotlib's object API (``Figure``, Agg canvas; no pyplot state).
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 from matplotlib.figure import Figure
-
-from rig_sim.aliases import with_cstar
-from rig_sim.config import RigConfig
-from rig_sim.presets import PAPER_TABLE2, PAPER_TNUT_S, PRESETS
-from rig_sim.simulation import SimulationResult, simulate
-from rig_sim.study import CaseSummary, summarize
 
 from rig_analysis.studies.calibration import Calibration, Measurement, calibrate
 from rig_analysis.studies.extrapolation import Extrapolation, extrapolate
 from rig_analysis.studies.sweep import DPI
 from rig_analysis.text import format_interval
+from rig_sim.aliases import with_cstar
+from rig_sim.config import RigConfig
+from rig_sim.presets import PAPER_TABLE2, PAPER_TNUT_S, PRESETS
+from rig_sim.simulation import SimulationResult, simulate
+from rig_sim.study import CaseSummary, summarize
 
 GLYCERIN_ASSUMED_REL = 0.05
 """The paper gives "about 300 s" for glycerin without an interval (Sec. IV.A); we assume +-5 %,

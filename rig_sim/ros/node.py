@@ -40,11 +40,20 @@ from rclpy.parameter import Parameter
 from std_srvs.srv import Trigger
 
 from rig_sim import interface
-from rig_sim.errors import ConfigError, SpinrigError
-from rig_sim.presets import load_config
-from rig_sim.emulator.phases import NORMAL_STOPS, FrameBatch, PhaseError, RigRun, RigSetup, Timing, phase_at, release_time
+from rig_sim.emulator.phases import (
+    NORMAL_STOPS,
+    FrameBatch,
+    PhaseError,
+    RigRun,
+    RigSetup,
+    Timing,
+    phase_at,
+    release_time,
+)
 from rig_sim.emulator.settings import NodeSettings
+from rig_sim.errors import ConfigError, SpinrigError
 from rig_sim.interface import Level, Status, ns_from_s
+from rig_sim.presets import load_config
 from rig_sim.ros import wire
 from rig_sim.ros.dds import configure_dds
 from rig_sim.ros.parameters import NodeParameters, help_text, wants_help
@@ -339,7 +348,7 @@ class RigNode(Node):
                 for _, _, data in sensor:  # first: the sensor's timing is what it emulates
                     self._pub_attitude.publish(data)
                 for _, _, messages, theta_deg, spin_rps in truth:
-                    for publisher, data in zip(self._pub_truth, messages):
+                    for publisher, data in zip(self._pub_truth, messages, strict=True):
                         publisher.publish(data)
                     self._status = (theta_deg, spin_rps)
                 if t >= next_diagnostics_s:

@@ -24,7 +24,8 @@ the parameter's type: ``ros2 param describe`` still reports a double.
 from __future__ import annotations
 
 import sys
-from typing import Any, Iterable, Sequence, TypeVar
+from collections.abc import Iterable, Sequence
+from typing import Any, TypeVar
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.node import Node

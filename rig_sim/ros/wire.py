@@ -8,7 +8,7 @@ data as it is); subscriptions deliver the bytes (``raw=True``).
 
 from __future__ import annotations
 
-from typing import Callable
+from collections.abc import Callable
 
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped, Vector3Stamped

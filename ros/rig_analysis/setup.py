@@ -4,6 +4,6 @@ import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-from ament_setup import setup_package  # noqa: E402
+from ament_setup import setup_package
 
 setup_package()
