@@ -140,7 +140,7 @@ def analyse(path: str | os.PathLike[str], rrd_path: str | os.PathLike[str] | Non
     """
     from rig_analysis.replay import analyze_recording
 
-    return analyze_recording(path, rrd_path)
+    return analyze_recording(os.fspath(path), os.fspath(rrd_path) if rrd_path is not None else None)
 
 
 def calibrate(ground: RigConfig | str | os.PathLike[str], measured: Measurement | float | Sequence[Measurement], *,
@@ -248,7 +248,7 @@ def extrapolate(source: Calibration | RigConfig | str | os.PathLike[str], to: st
     from rig_analysis.studies.extrapolation import extrapolate as extrapolate_source
 
     if isinstance(source, (str, os.PathLike)) and os.fspath(source).endswith(CALIBRATION_SUFFIX):
-        source = load_calibration(source)
+        source = load_calibration(os.fspath(source))
     elif not isinstance(source, Calibration):
         source = _config(source)
     return extrapolate_source(source, to, spin_rps, jobs)

@@ -13,6 +13,7 @@ from __future__ import annotations
 import heapq
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TypedDict
 
 from rig_analysis.recording.mcap import SPINRIG_METADATA, Recording, RecordingError, read_recording
 from rig_analysis.session import AnalysisSession, AnalysisSummary
@@ -124,10 +125,21 @@ def replay_into(recording: Recording, session: AnalysisSession) -> dict[str, str
         return None
 
 
-def _live_settings(recording: Recording) -> dict[str, float]:
+class _LiveSettings(TypedDict, total=False):
+    """The AnalysisSession settings the live node stores in its recordings."""
+
+    window_s: float
+    target_rel: float
+
+
+def _live_settings(recording: Recording) -> _LiveSettings:
     """The live node's analysis settings stored in the recording, so replay repeats them."""
     stored = recording.metadata.get(SPINRIG_METADATA, {})
-    return {key: float(stored[key]) for key in ("window_s", "target_rel") if key in stored}
+    settings = _LiveSettings()
+    for key in ("window_s", "target_rel"):
+        if key in stored:
+            settings[key] = float(stored[key])
+    return settings
 
 
 def analyze_recording(path: str | Path, rrd_path: str | Path | None = None) -> ReplayResult:
@@ -157,8 +169,9 @@ def analyze_recording(path: str | Path, rrd_path: str | Path | None = None) -> R
     session = AnalysisSession(rerun=rerun, **_live_settings(recording))
     try:
         recorded = replay_into(recording, session)
-        if rerun is not None and session.fit is not None:
-            rerun.log_final(session.fit, session.fit_origin_s, session.summary_markdown())
+        origin = session.fit_origin_s
+        if rerun is not None and session.fit is not None and origin is not None:  # a fit has an origin
+            rerun.log_final(session.fit, origin, session.summary_markdown())
     finally:
         if rerun is not None:
             rerun.close()
@@ -166,14 +179,18 @@ def analyze_recording(path: str | Path, rrd_path: str | Path | None = None) -> R
     if session.counts.dropped:
         warnings.append(f"dropped {session.counts.dropped} attitude messages: " + ", ".join(
             f"{reason} {n}" for reason, n in dropped_counts(summary) if n))
-    if _lost_in_transport(session):
-        warnings.append(f"{100 * session.missing_fraction:.1f} % of the sensor frames are missing, more than the "
-                        f"sensor's {100 * session.config.sensor.dropout_prob:.1f} % dropouts: messages were lost")
+    loss = _transport_loss(session)
+    if loss is not None:
+        warnings.append(loss)
     if session.fit is None:
         warnings.append("too few nutation windows for a T_nut fit")
     return ReplayResult(path, session.fit, session.config, summary, recorded, warnings)
 
 
-def _lost_in_transport(session: AnalysisSession) -> bool:
-    fraction = session.missing_fraction
-    return fraction is not None and fraction > session.config.sensor.dropout_prob + LOSS_MARGIN
+def _transport_loss(session: AnalysisSession) -> str | None:
+    """The warning when more sensor frames are missing than the sensor drops (messages were lost), else None."""
+    fraction, config = session.missing_fraction, session.config
+    if fraction is None or config is None or fraction <= config.sensor.dropout_prob + LOSS_MARGIN:
+        return None
+    return (f"{100 * fraction:.1f} % of the sensor frames are missing, more than the "
+            f"sensor's {100 * config.sensor.dropout_prob:.1f} % dropouts: messages were lost")

@@ -36,6 +36,7 @@ from typing import Any
 import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
+from rerun.blueprint.encodings import TextLogColumn
 
 from rig_analysis.nutation import NutationSample, spin_axis
 from rig_analysis.progress import note
@@ -161,7 +162,7 @@ def blueprint(config: RigConfig | None = None) -> rrb.Blueprint:
     k = magnification(config)
     bounds = TILT_MARGIN * tilt_frame_deg(config)
     numbers = [n for n, _ in config.numbered_tanks()] if config is not None else []
-    plot = {"axis_x": _whole_run()}
+    whole_run = _whole_run()
     detail = _before_cursor(DETAIL_S)
     key = "xyz = rgb"
     liquids = [rrb.TimeSeriesView(name=f"liquid {n}: q − q_eq [°], {key}", origin=f"/plots/liquids/tank{n}",
@@ -171,9 +172,9 @@ def blueprint(config: RigConfig | None = None) -> rrb.Blueprint:
         rrb.Horizontal(
             rrb.Vertical(
                 rrb.TimeSeriesView(name=f"θ_nut, log scale: log10(θ_nut / 1°); {log_scale_key(config)}",
-                                   origin="/plots/nutation", plot_legend=rrb.Corner2D.RightBottom, **plot),
+                                   origin="/plots/nutation", plot_legend=rrb.Corner2D.RightBottom, axis_x=whole_run),
                 rrb.TimeSeriesView(name="T_nut [s]: running fit, 95 % interval, truth fit", origin="/plots/tnut",
-                                   plot_legend=rrb.Corner2D.RightTop, **plot),
+                                   plot_legend=rrb.Corner2D.RightTop, axis_x=whole_run),
                 rrb.Horizontal(
                     rrb.TimeSeriesView(name="main body φ blue, ψ orange [°]",
                                        origin="/plots/main_body", plot_legend=rrb.PlotLegend(visible=False), **detail),
@@ -201,9 +202,9 @@ def blueprint(config: RigConfig | None = None) -> rrb.Blueprint:
                 rrb.Horizontal(
                     rrb.TextDocumentView(name="summary", origin="/summary"),
                     rrb.Tabs(rrb.TextLogView(name="events", origin="/events", columns=rrb.TextLogColumns(
-                                 text_log_columns=[rrb.encodings.TextLogColumn("EntityPath", visible=False),
-                                                   rrb.encodings.TextLogColumn("LogLevel"),
-                                                   rrb.encodings.TextLogColumn("Body")])),
+                                 text_log_columns=[TextLogColumn("EntityPath", visible=False),
+                                                   TextLogColumn("LogLevel"),
+                                                   TextLogColumn("Body")])),
                              rrb.TextDocumentView(name="configuration", origin="/config")),
                     column_shares=[3, 2],
                 ),
@@ -491,8 +492,9 @@ class RerunLog:
                             np.degrees(p[:, [column["phi"], column["psi"]]]))
             if self._liquids is not None:
                 for k, number in enumerate(self._liquids.numbers):
-                    cols = [column.get(f"tank{number}_q{axis}") for axis in "xyz"]
-                    if None not in cols:
+                    keys = [f"tank{number}_q{axis}" for axis in "xyz"]
+                    if all(key in column for key in keys):
+                        cols = [column[key] for key in keys]
                         relative = np.degrees(p[:, cols]) - [math.degrees(self._liquids.q_x_eq_rad[k]), 0.0, 0.0]
                         self._queue(f"/plots/liquids/tank{number}", lambda v: rr.Scalars.columns(scalars=v), t,
                                     relative)

@@ -43,7 +43,7 @@ def tnut_lines(summary: AnalysisSummary) -> Lines:
         ("fit window", f"{fit.fit_start_s:.0f} .. {fit.fit_end_s:.0f} s after release"),
         ("half-window T_nut", f"{fit.t_nut_half_s[0]:.1f} s / {fit.t_nut_half_s[1]:.1f} s"),
     ]
-    if summary.truth_t_nut_s is not None:
+    if summary.truth_t_nut_s is not None and summary.error_vs_truth is not None:
         lines.append(("truth fit", f"{summary.truth_t_nut_s:.1f} s over the same window "
                                    f"(error {100 * summary.error_vs_truth:+.2f} %)"))
     return lines
@@ -54,7 +54,7 @@ def input_lines(summary: AnalysisSummary) -> Lines:
     counts = summary.inputs
     dropped = ", ".join(f"{reason} {n}" for reason, n in dropped_counts(summary))
     lines = [("attitude messages", f"{counts.attitude} used, dropped: {dropped}")]
-    if summary.missing_fraction is not None:
+    if summary.missing_fraction is not None and summary.sensor_dropout_prob is not None:
         lines.append(("frames missing", f"{counts.missing} between stamps ({100 * summary.missing_fraction:.1f} %; "
                                         f"the sensor drops {100 * summary.sensor_dropout_prob:.1f} %)"))
     return lines

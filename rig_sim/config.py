@@ -20,7 +20,7 @@ import tomllib
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, get_type_hints
+from typing import Any, ClassVar, get_type_hints
 
 from rig_sim.errors import ConfigError
 from rig_sim.liquid import paper_shape_min_fill_ratio, shape_functions
@@ -93,6 +93,9 @@ class Entry:
 
 class Section:
     """Base of the leaf sections: checks every field against its :class:`Spec` on construction."""
+
+    __dataclass_fields__: ClassVar[dict[str, dataclasses.Field[Any]]]
+    """Every section is a dataclass (declared here for type checkers: ``dataclasses.fields`` takes it)."""
 
     def __post_init__(self) -> None:
         for entry in self.entries():

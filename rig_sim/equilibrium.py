@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import cast
 
 import numpy as np
 
@@ -48,7 +49,7 @@ def tank_centers(config: RigConfig) -> np.ndarray:
     return np.array([np.array(t.center_m) + offset for t in config.tanks])
 
 
-def reference_frame(center_B: np.ndarray, axis_point_B: np.ndarray) -> np.ndarray:
+def reference_frame(center_B: np.ndarray, axis_point_B: np.ndarray | tuple[float, float]) -> np.ndarray:
     """R_L0_to_B (columns X_L0, Y_L0, Z_L0 in B) of the tank at center_B: Z_L0 radially outward
     from the spin axis through axis_point_B, X_L0 = Z_L0 x Z_1 (horizontal, tangential),
     Y_L0 = -Z_1. The paper's q_x then tilts the liquid vertically."""
@@ -77,7 +78,7 @@ def _tilt(body: LiquidBody, inertia: tuple[float, float], radius_from_axis: floa
         return (m * l_z * (spin**2 * (radius_from_axis + l_z * math.cos(a)) * math.sin(a) - gravity * math.cos(a))
                 - (i_b - i_a) * spin**2 * math.sin(a) * math.cos(a))
 
-    return brentq(residual, 0.0, math.pi / 2.0, xtol=TILT_XTOL_RAD)
+    return cast(float, brentq(residual, 0.0, math.pi / 2.0, xtol=TILT_XTOL_RAD))  # full_output=False: the root
 
 
 def solve_equilibrium(config: RigConfig) -> Equilibrium:

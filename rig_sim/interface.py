@@ -310,7 +310,7 @@ POSITION_VARIANCE_M2 = 1.0e6
 """Position block of the attitude covariance: the position is not measured (large variance)."""
 
 
-def attitude_covariance(variance_rad2: Sequence[float]) -> np.ndarray:
+def attitude_covariance(variance_rad2: Sequence[float] | np.ndarray) -> np.ndarray:
     """(36,) row-major 6x6 covariance of rig/attitude: position (not measured), then the rotation
     about world X, Y, Z [rad^2]."""
     return np.diag([POSITION_VARIANCE_M2] * 3 + [float(v) for v in variance_rad2]).ravel()
@@ -335,7 +335,7 @@ def _pose(q: Sequence[float]) -> Any:
                                         orientation=_T["geometry_msgs/msg/Quaternion"](x=x, y=y, z=z, w=w))
 
 
-def pose_covariance_message(stamp_ns: int, q: Sequence[float], covariance: Sequence[float]) -> bytes:
+def pose_covariance_message(stamp_ns: int, q: Sequence[float], covariance: Sequence[float] | np.ndarray) -> bytes:
     """PoseWithCovarianceStamped: orientation q (w, x, y, z), position 0, covariance (36,)."""
     pose = _T["geometry_msgs/msg/PoseWithCovariance"](pose=_pose(q), covariance=np.asarray(covariance, dtype=float))
     msg = _T[POSE_COVARIANCE_STAMPED](header=_header(stamp_ns, WORLD_FRAME), pose=pose)
@@ -355,7 +355,7 @@ def vector3_message(stamp_ns: int, v: Sequence[float]) -> bytes:
     return _serialize(msg, VECTOR3_STAMPED)
 
 
-def joint_state_message(stamp_ns: int, names: Sequence[str], position: Sequence[float]) -> bytes:
+def joint_state_message(stamp_ns: int, names: Sequence[str], position: Sequence[float] | np.ndarray) -> bytes:
     """JointState: positions only (no velocity, no effort), no frame."""
     empty = np.empty(0)
     msg = _T[JOINT_STATE](header=_header(stamp_ns, ""), name=list(names), position=np.asarray(position, dtype=float),
@@ -378,7 +378,7 @@ def clock_message(ns: int) -> bytes:
 
 def diagnostics_message(stamp_ns: int, statuses: Sequence[Status]) -> bytes:
     key_value = _T["diagnostic_msgs/msg/KeyValue"]
-    status = [_T["diagnostic_msgs/msg/DiagnosticStatus"](
+    status: list[Any] = [_T["diagnostic_msgs/msg/DiagnosticStatus"](  # rosbags: list[Msg], invariant
         level=int(s.level), name=s.name, message=s.message, hardware_id=s.hardware_id,
         values=[key_value(key=k, value=value_text(v)) for k, v in s.values.items()]) for s in statuses]
     return _serialize(_T[DIAGNOSTIC_ARRAY](header=_header(stamp_ns, ""), status=status), DIAGNOSTIC_ARRAY)
@@ -389,7 +389,7 @@ def diagnostics_message(stamp_ns: int, statuses: Sequence[Status]) -> bytes:
 _IDENTITY = (1.0, 0.0, 0.0, 0.0)
 
 
-def pose_covariance_messages(stamp_ns: np.ndarray, quaternion: np.ndarray, covariance: Sequence[float]) -> list[bytes]:
+def pose_covariance_messages(stamp_ns: np.ndarray, quaternion: np.ndarray, covariance: np.ndarray) -> list[bytes]:
     """:func:`pose_covariance_message` of each stamp [ns] and row of ``quaternion`` (N, 4), one covariance."""
     template = pose_covariance_message(0, _IDENTITY, np.zeros(36))
     return cdr.encode_pose_covariance(template, stamp_ns, quaternion, covariance)

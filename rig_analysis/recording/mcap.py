@@ -232,8 +232,9 @@ class Ros2McapWriter:
 
     def _bag_metadata(self, initial: bool) -> str:
         topics = [] if initial else list(self._topics.values())
-        start = NS_MAX if initial or self._first_ns is None else self._first_ns
-        duration = 0 if initial or self._first_ns is None else self._last_ns - self._first_ns
+        first, last = self._first_ns, self._last_ns  # set together by write
+        start = NS_MAX if initial or first is None else first
+        duration = 0 if initial or first is None or last is None else last - first
         count = sum(t.count for t in topics)
         file_name = self.path.name
         meta = {

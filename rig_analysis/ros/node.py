@@ -22,11 +22,14 @@ from contextlib import ExitStack
 from typing import Any
 
 import rclpy
+import rclpy.logging
+import rclpy.utilities
 import scipy.optimize  # noqa: F401 - solve_equilibrium needs it on /rig/config: import it before the callbacks run
-from rclpy.clock import Clock, ClockType
+from rclpy.clock import Clock
+from rclpy.clock_type import ClockType
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
-from rclpy.experimental import EventsExecutor
+from rclpy.experimental.events_executor import EventsExecutor
 from rclpy.node import Node
 from rclpy.publisher import Publisher
 
@@ -119,12 +122,12 @@ class AnalysisNode(Node):
                 if not registered:
                     self.mcap.add_topic(name, topic.type_name, self._offered_qos(name))
                     registered = True
-                self._record(name, data)
+                self._record(self.mcap, name, data)
             self.batcher.on_message(topic, data)
 
         return on_message
 
-    def _record(self, topic: str, data: bytes) -> None:
+    def _record(self, mcap: Ros2McapWriter, topic: str, data: bytes) -> None:
         """Write with the receive time; before the first /clock (sim time 0) hold the message and
         write it with the first valid time, as log time 0 would mean 1970 to players."""
         now = self.get_clock().now().nanoseconds
@@ -132,9 +135,9 @@ class AnalysisNode(Node):
             self._before_clock.append((topic, data))
             return
         for held_topic, held in self._before_clock:
-            self.mcap.write(held_topic, held, now)
+            mcap.write(held_topic, held, now)
         self._before_clock.clear()
-        self.mcap.write(topic, data, now)
+        mcap.write(topic, data, now)
 
     def _offered_qos(self, topic: str) -> list[dict[str, Any]]:
         """The publishers' offered QoS as rosbag2 records it."""
@@ -184,7 +187,7 @@ class AnalysisNode(Node):
                 if self.context.ok():
                     raise
         if self.mcap is not None and not self.mcap.closed:
-            self._record(publisher.topic_name, data)
+            self._record(self.mcap, publisher.topic_name, data)
 
     def finish(self) -> None:
         """Last batch and window, the final fit published (while rclpy is up) and recorded, the
@@ -192,9 +195,9 @@ class AnalysisNode(Node):
         self._process()
         self.session.finish()
         self._publish(self.fit_pub, self.fit_message())
-        session, rerun = self.session, self.session.rerun
-        if rerun is not None and session.fit is not None:
-            rerun.log_final(session.fit, session.fit_origin_s, session.summary_markdown())
+        session, rerun, origin = self.session, self.session.rerun, self.session.fit_origin_s
+        if rerun is not None and session.fit is not None and origin is not None:  # a fit has an origin
+            rerun.log_final(session.fit, origin, session.summary_markdown())
         if self.summary_path is not None:
             self.summary_path.parent.mkdir(parents=True, exist_ok=True)
             self.summary_path.write_text(json.dumps(session.summary().to_dict(), indent=2, default=str) + "\n")
@@ -226,12 +229,12 @@ def main(args: list[str] | None = None) -> int:
                 return EXIT_USAGE
             executor = EventsExecutor()
             executor.add_node(node)
-            while rclpy.ok() and not node.done:
+            while rclpy.utilities.ok() and not node.done:
                 executor.spin_once(timeout_sec=0.1)
         except (KeyboardInterrupt, ExternalShutdownException):
             pass
         except RCLError:
-            if rclpy.ok():
+            if rclpy.utilities.ok():
                 raise
         finally:
             # a second Ctrl-C must not interrupt the finalization
@@ -243,7 +246,7 @@ def main(args: list[str] | None = None) -> int:
                 executor.shutdown(timeout_sec=1.0)
             if node is not None:
                 node.destroy_node()
-            rclpy.try_shutdown()
+            rclpy.utilities.try_shutdown()
     return 0
 
 

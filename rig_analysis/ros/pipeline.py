@@ -57,6 +57,7 @@ class _Child:
         threading.Thread(target=self._pump, daemon=True).start()
 
     def _pump(self) -> None:
+        assert self.proc.stdout is not None  # stdout=PIPE
         for line in self.proc.stdout:
             line = line.rstrip()
             note(f"[{self.name}] {line}")
@@ -120,7 +121,8 @@ def run_pipeline(source: str, out_dir: Path, time_scale: float, timeout_s: float
     mcap, rrd, summary_path = (out_dir / f"{config.name}{suffix}" for suffix in (".mcap", ".rrd", "-summary.json"))
     for path in (mcap, rrd, summary_path):
         path.unlink(missing_ok=True)
-    env = configure_dds(dict(os.environ), log=lambda line: note(f"pipeline: {line}"))
+    env = dict(os.environ)
+    configure_dds(env, log=lambda line: note(f"pipeline: {line}"))
     env.setdefault("ROS_LOG_DIR", str(out_dir / "ros-log"))
     rig_args = ["-p", f"preset:={source}"] if source in PRESETS else ["-p", f"config_file:={Path(source).resolve()}"]
     base_flat = base.flat()

@@ -47,6 +47,7 @@ def play(path: str | Path, rate: float = 1.0, topics: list[str] | None = None,
          progress: Callable[[float, float], None] | None = None) -> PlayStats:
     """Publish the recording; returns when done or on SIGINT/SIGTERM (rclpy's handlers)."""
     import rclpy
+    import rclpy.utilities
     from rclpy._rclpy_pybind11 import RCLError
     from rclpy.duration import Duration
     from rclpy.executors import ExternalShutdownException
@@ -103,11 +104,11 @@ def play(path: str | Path, rate: float = 1.0, topics: list[str] | None = None,
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except RCLError:  # a signal shut the context down mid-publish
-        if rclpy.ok():
+        if rclpy.utilities.ok():
             raise
     finally:
         node.destroy_node()
-        rclpy.try_shutdown()
+        rclpy.utilities.try_shutdown()
     return PlayStats(sent, (last_ns - first_ns) * 1e-9, time.monotonic() - start)
 
 

@@ -24,7 +24,7 @@ from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, NoReturn
+from typing import Any, NoReturn, cast
 
 from scipy.optimize import brentq
 
@@ -258,7 +258,7 @@ class CstarSearch:
         """brentq between ln C* = a and b; ends by _Converged or fails (brentq returns only runs
         outside TNUT_RTOL, residual having raised on the others)."""
         try:
-            x = brentq(residual, a, b, xtol=BRENTQ_XTOL, maxiter=MAX_SEARCH_RUNS)
+            x = cast(float, brentq(residual, a, b, xtol=BRENTQ_XTOL, maxiter=MAX_SEARCH_RUNS))  # full_output=False
         except RuntimeError:  # maxiter reached
             raise CalibrationError(
                 f"no C* between {math.exp(a):.6g} and {math.exp(b):.6g} gives T_nut = {t_target_s:g} s within "
@@ -431,7 +431,8 @@ class Calibration:
                 _pair(p["t_nut_interval_s"]))
             for p in data["points"])
         runs = tuple(RunRecord(**r) for r in data["runs"])
-        return cls(RigConfig.from_dict(data["config"]), points, runs, _pair(data["cstar_range"]))
+        cstar_lo, cstar_hi = data["cstar_range"]
+        return cls(RigConfig.from_dict(data["config"]), points, runs, (float(cstar_lo), float(cstar_hi)))
 
 
 def calibrate(config: RigConfig, measurements: Sequence[Measurement], cstar_range: tuple[float, float] = CSTAR_RANGE,

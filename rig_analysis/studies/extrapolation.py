@@ -40,7 +40,8 @@ class Extrapolation:
         """The ratio at the interval ends, like ends paired (low T_nut with low T_nut)."""
         if self.t_nut_interval_s is None or self.ground_t_nut_interval_s is None:
             return None
-        return tuple(sorted(t / g for t, g in zip(self.t_nut_interval_s, self.ground_t_nut_interval_s, strict=True)))
+        lo, hi = sorted(t / g for t, g in zip(self.t_nut_interval_s, self.ground_t_nut_interval_s, strict=True))
+        return lo, hi
 
     def to_dict(self) -> dict[str, Any]:
         run = self.target.run
@@ -68,8 +69,10 @@ def extrapolate(source: Calibration | RigConfig, environment: str = "space", spi
     Simulates the target at C* and at the C* interval ends (and, for a plain config, the ground
     case for the ratio), ``jobs`` processes at a time.
     """
-    calibration = source if isinstance(source, Calibration) else None
-    ground = calibration.config if calibration else source
+    if isinstance(source, Calibration):
+        calibration, ground = source, source.config
+    else:
+        calibration, ground = None, source
     require_ground(ground)
     if spin_rps is not None and not spin_rps > 0.0:
         raise CalibrationError(f"target spin rate {spin_rps:g} rps must be > 0")

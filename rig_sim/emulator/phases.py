@@ -292,10 +292,13 @@ class RigRun:
         if n == 0:
             self.schedule = self.schedule + (Segment(Phase.STOPPED, end_s, "duration"),)
             return 0
+        integrator = self._integrator
+        if integrator is None:  # _begin_release sets it with the released segment
+            raise RuntimeError("a released segment without its integrator (_begin_release did not run)")
         try:
-            states = self._integrator.advance(t[:n])
+            states = integrator.advance(t[:n])
         except SimulationError as exc:
-            self.schedule = self.schedule + (Segment(Phase.STOPPED, self._integrator.t, f"solver failed: {exc}"),)
+            self.schedule = self.schedule + (Segment(Phase.STOPPED, integrator.t, f"solver failed: {exc}"),)
             return frames.size
         theta = nutation_angle(invariants(states, self.setup.model.packed)[2])
         over = np.nonzero(theta > math.radians(run.stop_nutation_deg))[0]

@@ -104,8 +104,8 @@ class VisualSensor:
         """(3,) white-noise variances about world X, Y, Z [rad^2]."""
         return self._noise_rad**2
 
-    def exposure_s(self, frames: np.ndarray) -> np.ndarray:
-        """Exposure times [s] of frame indices."""
+    def exposure_s(self, frames: np.ndarray | int) -> np.ndarray:
+        """Exposure times [s] of frame indices (an array of them, or one)."""
         return np.asarray(frames) / self.params.rate_hz
 
     def first_frame_after(self, t_s: float) -> int:

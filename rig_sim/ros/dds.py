@@ -66,7 +66,7 @@ def _stderr(line: str) -> None:
 
 
 def configure_dds(environ: MutableMapping[str, str] = os.environ,
-                  log: Callable[[str], None] = _stderr) -> MutableMapping[str, str]:
+                  log: Callable[[str], object] = _stderr) -> MutableMapping[str, str]:
     """Write :func:`discovery_choice`'s range and domain into ``environ``, log its line; return ``environ``."""
     choice = discovery_choice(environ)
     environ[RANGE_VARIABLE] = choice.discovery_range

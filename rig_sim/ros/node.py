@@ -32,6 +32,8 @@ from collections import deque
 
 import numpy as np
 import rclpy
+import rclpy.logging
+import rclpy.utilities
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.exceptions import InvalidHandle, InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
@@ -421,7 +423,7 @@ def main(args: list[str] | None = None) -> int:
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except RCLError:  # a wait set invalidated by a signal's shutdown (ros2/rclpy#1166)
-        if rclpy.ok():
+        if rclpy.utilities.ok():
             raise
     finally:
         signal.signal(signal.SIGINT, signal.SIG_IGN)  # a second Ctrl-C must not interrupt the shutdown
@@ -430,7 +432,7 @@ def main(args: list[str] | None = None) -> int:
             executor.shutdown(timeout_sec=1.0)
         if node is not None:
             node.close()
-        rclpy.try_shutdown()
+        rclpy.utilities.try_shutdown()
     return 0
 
 
