@@ -32,6 +32,8 @@ from collections import deque
 
 import numpy as np
 import rclpy
+import rclpy.logging
+import rclpy.utilities
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.exceptions import InvalidHandle, InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
@@ -40,11 +42,20 @@ from rclpy.parameter import Parameter
 from std_srvs.srv import Trigger
 
 from rig_sim import interface
-from rig_sim.errors import ConfigError, SpinrigError
-from rig_sim.presets import load_config
-from rig_sim.emulator.phases import NORMAL_STOPS, FrameBatch, PhaseError, RigRun, RigSetup, Timing, phase_at, release_time
+from rig_sim.emulator.phases import (
+    NORMAL_STOPS,
+    FrameBatch,
+    PhaseError,
+    RigRun,
+    RigSetup,
+    Timing,
+    phase_at,
+    release_time,
+)
 from rig_sim.emulator.settings import NodeSettings
+from rig_sim.errors import ConfigError, SpinrigError
 from rig_sim.interface import Level, Status, ns_from_s
+from rig_sim.presets import load_config
 from rig_sim.ros import wire
 from rig_sim.ros.dds import configure_dds
 from rig_sim.ros.parameters import NodeParameters, help_text, wants_help
@@ -339,7 +350,7 @@ class RigNode(Node):
                 for _, _, data in sensor:  # first: the sensor's timing is what it emulates
                     self._pub_attitude.publish(data)
                 for _, _, messages, theta_deg, spin_rps in truth:
-                    for publisher, data in zip(self._pub_truth, messages):
+                    for publisher, data in zip(self._pub_truth, messages, strict=True):
                         publisher.publish(data)
                     self._status = (theta_deg, spin_rps)
                 if t >= next_diagnostics_s:
@@ -412,7 +423,7 @@ def main(args: list[str] | None = None) -> int:
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except RCLError:  # a wait set invalidated by a signal's shutdown (ros2/rclpy#1166)
-        if rclpy.ok():
+        if rclpy.utilities.ok():
             raise
     finally:
         signal.signal(signal.SIGINT, signal.SIG_IGN)  # a second Ctrl-C must not interrupt the shutdown
@@ -421,7 +432,7 @@ def main(args: list[str] | None = None) -> int:
             executor.shutdown(timeout_sec=1.0)
         if node is not None:
             node.close()
-        rclpy.try_shutdown()
+        rclpy.utilities.try_shutdown()
     return 0
 
 
