@@ -3,10 +3,10 @@
 from __future__ import annotations
 
 import math
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict, dataclass
 from typing import Any, Callable
 
+from rig_sim.batch import BatchOptions, Runner, Task
 from rig_sim.config import RigConfig
 from rig_sim.liquid import RPS_TO_RAD_S, plate_flow_cstar, scale_cstar_to_spin
 from rig_sim.presets import (GLYCERIN, HYDRAZINE, PAPER_TABLE2, PAPER_TNUT_S, PRESETS, WATER, WATER_CSTAR,
@@ -116,22 +116,16 @@ def study_cases() -> dict[str, RigConfig]:
     return cases
 
 
-def run_cases(cases: dict[str, RigConfig], jobs: int,
-              on_done: Callable[[str, CaseSummary, int, int], None] | None = None) -> dict[str, CaseSummary]:
-    """Summaries of all cases, ``jobs`` processes at a time; on_done(name, summary, done, total)."""
-    out: dict[str, CaseSummary] = {}
-    with ProcessPoolExecutor(max_workers=jobs) as pool:
-        futures = {pool.submit(summarize, cfg): name for name, cfg in cases.items()}
-        try:
-            for future in as_completed(futures):
-                name = futures[future]
-                out[name] = future.result()
-                if on_done is not None:
-                    on_done(name, out[name], len(out), len(cases))
-        except BaseException:  # a failed case or Ctrl-C: do not wait for the queued ones
-            pool.shutdown(cancel_futures=True)
-            raise
-    return out
+def run_cases(cases: dict[str, RigConfig], options: BatchOptions,
+              on_done: Callable[[str, CaseSummary, int, int], None] | None = None,
+              note: Callable[[str], None] | None = None) -> dict[str, CaseSummary]:
+    """Summaries of all cases on the batch runner (rig_sim.batch); on_done(name, summary, done,
+    total). The first failure cancels the others and raises BatchError naming the case."""
+    tasks = {name: Task(summarize, (config,), {"case": name}) for name, config in cases.items()}
+    with Runner(options, len(tasks), note) as runner:
+        if note is not None:
+            note(f"{len(tasks)} simulations on {runner.describe()}")
+        return runner.run(tasks, on_done, stop_on_failure=True).results
 
 
 def closed_form_rows() -> list[Row]:

@@ -10,6 +10,7 @@ from typing import TYPE_CHECKING
 
 from rig_sim.config import RigConfig
 
+from rig_analysis.cli.batch import add_batch_options, batch_options, report_failures
 from rig_analysis.cli.common import JSON_HELP, emit, format_done, positive_int
 from rig_analysis.progress import ProgressLine, note
 from rig_analysis.text import format_interval
@@ -67,12 +68,12 @@ def register(add) -> None:
     values.add_argument("--range", metavar="START:STOP:COUNT", help="COUNT evenly spaced values")
     p.add_argument("--log", action="store_true", help="with --range: geometric spacing and a log x axis")
     p.add_argument("--out-dir", default="out/sweep", metavar="DIR", help="CSV and PNG go here (default %(default)s)")
-    _jobs(p, "parallel processes")
+    add_batch_options(p)
     _common(p)
 
     p = add("report", cmd_report, "PNG figures (Figs. 6-7, Table 2, calibration curve) and a Markdown summary")
     p.add_argument("--out-dir", default="out/report", metavar="DIR", help="default %(default)s")
-    _jobs(p, "parallel processes")
+    add_batch_options(p)
     p.add_argument("--duration", type=float, metavar="S", help="cap every run at S simulated seconds (quick look)")
     p.add_argument("--json", action="store_true", help=JSON_HELP)
 
@@ -207,16 +208,15 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         raise SweepError("--log goes with --range (geometric spacing); --values are used as listed")
     config = load_case(args.config, args.set, args.duration)
     values = parse_values(args.values) if args.values is not None else parse_range(args.range, args.log)
-    note(f"sweep {config.name}: {args.key} over {len(values)} values on {args.jobs} processes")
 
     def on_done(index: str, summary: CaseSummary, done: int, total: int) -> None:
         note(f"[{done}/{total}] {args.key} = {values[int(index)]}: {format_done(summary)}")
 
-    result = run_sweep(config, args.key, values, args.jobs, args.log, on_done)
+    result = run_sweep(config, args.key, values, batch_options(args), args.log, on_done, note)
     csv_path, png_path = write_outputs(result, Path(args.out_dir))
     emit({**result.to_dict(), "csv": str(csv_path), "png": str(png_path)},
          f"{format_sweep(result)}\nwritten {csv_path}, {png_path}", args.json)
-    return 0
+    return report_failures(result.failures, len(values))
 
 
 def format_sweep(result: SweepResult) -> str:
@@ -234,7 +234,7 @@ def format_sweep(result: SweepResult) -> str:
 def cmd_report(args: argparse.Namespace) -> int:
     from rig_analysis.studies.report import collect, summary_dict, write_report
 
-    data = collect(args.jobs, args.duration, note)
+    data = collect(batch_options(args), args.duration, note)
     path = write_report(data, Path(args.out_dir))
     emit(summary_dict(data, path), f"written {path} and its figures in {path.parent}", args.json)
     return 0

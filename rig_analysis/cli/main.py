@@ -3,15 +3,15 @@
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 from typing import TYPE_CHECKING, Callable, Sequence
 
 from rig_sim.errors import SpinrigError
 from rig_sim.presets import PRESET_DESCRIPTIONS, load_config
 
-from rig_analysis.cli import calibration as calibration_cli, recordings as recording_cli
-from rig_analysis.cli.common import JSON_HELP, emit, format_done, load_with_overrides, positive_int
+from rig_analysis.cli import calibration as calibration_cli, flight as flight_cli, recordings as recording_cli
+from rig_analysis.cli.batch import add_batch_options, batch_options
+from rig_analysis.cli.common import JSON_HELP, emit, format_done, load_with_overrides
 from rig_analysis.progress import ProgressLine, note
 
 if TYPE_CHECKING:
@@ -66,12 +66,11 @@ def cmd_study(args: argparse.Namespace) -> int:
     from rig_sim.study import closed_form_rows, run_cases, simulated_rows, study_cases
 
     cases = study_cases()
-    note(f"study paper: {len(cases)} simulations on {args.jobs} processes")
 
     def on_done(name: str, summary: CaseSummary, done: int, total: int) -> None:
         note(f"[{done}/{total}] {name}: {format_done(summary)}")
 
-    summaries = run_cases(cases, args.jobs, on_done)
+    summaries = run_cases(cases, batch_options(args), on_done, lambda text: note(f"study paper: {text}"))
     rows = closed_form_rows() + simulated_rows(summaries)
     emit({"rows": [r.to_dict() for r in rows], "cases": {name: s.to_dict() for name, s in summaries.items()}},
          format_rows(rows), args.json)
@@ -137,11 +136,12 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = add("study", cmd_study, "recompute every numerical result of the seed paper")
     p.add_argument("which", choices=["paper"])
-    p.add_argument("--jobs", type=positive_int, default=os.cpu_count() or 1, metavar="N", help="parallel processes")
+    add_batch_options(p)
     p.add_argument("--json", action="store_true", help=JSON_HELP)
 
     recording_cli.register(add)
     calibration_cli.register(add)
+    flight_cli.register(add)
 
     p = add("params", cmd_params, "print every configuration key with unit, range and description (Markdown)")
     p.add_argument("config", metavar="PRESET_OR_TOML", nargs="?", default="nominal")

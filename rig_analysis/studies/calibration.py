@@ -20,13 +20,13 @@ import dataclasses
 import itertools
 import json
 import math
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, NoReturn, Sequence
 
 from scipy.optimize import brentq
 
+from rig_sim.batch import BatchOptions, Task, run_tasks
 from rig_sim.config import RigConfig
 from rig_sim.errors import SpinrigError
 from rig_sim.liquid import EQ25_EXPONENT, scale_cstar_to_spin
@@ -445,8 +445,8 @@ def calibrate(config: RigConfig, measurements: Sequence[Measurement], cstar_rang
               on_run: Callable[[RunRecord], None] | None = None) -> Calibration:
     """Calibrate C* of ground ``config`` to the measurements (one search per measurement).
 
-    Several measurements are calibrated in ``jobs`` processes (progress and on_run then report
-    after each measurement, not per run). Each search starts from the configuration's C*, scaled
+    Several measurements are calibrated on ``jobs`` workers (rig_sim.batch; progress and on_run
+    then report after each measurement, not per run). Each search starts from the configuration's C*, scaled
     by Eq. (25) to the measurement's spin rate.
     """
     require_ground(config)
@@ -461,8 +461,10 @@ def calibrate(config: RigConfig, measurements: Sequence[Measurement], cstar_rang
         results = [calibrate_point(c, m, cstar_range, progress, on_run)
                    for c, m in zip(configs, measurements, strict=True)]
     else:
-        with ProcessPoolExecutor(max_workers=min(jobs, len(measurements))) as pool:
-            results = list(pool.map(calibrate_point, configs, measurements, itertools.repeat(cstar_range)))
+        tasks = {str(i): Task(calibrate_point, (c, m, cstar_range), {"spin_rps": c.run.spin_rps, "t_nut_s": m.t_nut_s})
+                 for i, (c, m) in enumerate(zip(configs, measurements, strict=True))}
+        done = run_tasks(tasks, BatchOptions(jobs=jobs), stop_on_failure=True).results
+        results = [done[str(i)] for i in range(len(tasks))]
         for run in (r for _, runs in results for r in runs):
             if on_run is not None:
                 on_run(run)

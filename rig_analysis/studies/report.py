@@ -9,7 +9,6 @@ Figures use matplotlib's object API (``Figure``, Agg canvas; no pyplot state).
 
 from __future__ import annotations
 
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable
@@ -17,6 +16,7 @@ from typing import Any, Callable
 import numpy as np
 from matplotlib.figure import Figure
 
+from rig_sim.batch import BatchOptions, Runner, Task
 from rig_sim.config import RigConfig
 from rig_sim.presets import PAPER_TABLE2, PAPER_TNUT_S, PRESETS
 from rig_sim.simulation import SimulationResult, simulate
@@ -92,9 +92,10 @@ class ReportData:
         return Calibration(first.config, first.points + second.points, first.runs + second.runs)
 
 
-def collect(jobs: int, duration_s: float | None = None, note: Callable[[str], None] | None = None) -> ReportData:
-    """Run every simulation of the report, ``jobs`` processes at a time (``duration_s`` > 0 caps each
-    run; the configuration refuses others). On a failure the queued runs are cancelled."""
+def collect(options: BatchOptions, duration_s: float | None = None,
+            note: Callable[[str], None] | None = None) -> ReportData:
+    """Run every simulation of the report on the batch runner (``duration_s`` > 0 caps each run;
+    the configuration refuses others). The first failure cancels the others and raises BatchError."""
 
     def prepared(name: str) -> RigConfig:
         config = PRESETS[name]
@@ -102,28 +103,28 @@ def collect(jobs: int, duration_s: float | None = None, note: Callable[[str], No
 
     say = note or (lambda _msg: None)
     nominal = prepared("nominal")  # checks duration_s before anything runs
-    with ProcessPoolExecutor(max_workers=jobs) as pool:
-        try:
-            chains = {e.label: pool.submit(experiment_chain, prepared(e.preset), e.measurement) for e in EXPERIMENTS}
-            cases = {n: pool.submit(summarize, prepared(n)) for n in CASES}
-            curve = {env: [pool.submit(summarize, with_cstar(prepared(preset), c)) for c in CSTAR_CURVE]
-                     for env, preset in CURVE_PRESETS.items()}
-            say(f"report: {len(chains)} calibrations and {len(cases) + 2 * len(CSTAR_CURVE)} simulations "
-                f"on {jobs} processes; Figs. 6 and 7 simulated meanwhile in this process")
-            ground, space = simulate(nominal), simulate(prepared("space"))
-            results = []
-            for e in EXPERIMENTS:
-                calibration, extrapolation = chains[e.label].result()
-                say(f"calibrated {e.label}: C* = {calibration.reference.cstar:.4g}, "
+    tasks = {f"chain {e.label}": Task(experiment_chain, (prepared(e.preset), e.measurement), {"experiment": e.label})
+             for e in EXPERIMENTS}
+    tasks |= {f"case {n}": Task(summarize, (prepared(n),), {"case": n}) for n in CASES}
+    tasks |= {f"curve {env} {c}": Task(summarize, (with_cstar(prepared(preset), c),), {"case": preset, "cstar": c})
+              for env, preset in CURVE_PRESETS.items() for c in CSTAR_CURVE}
+    with Runner(options, len(tasks), note) as runner:
+        say(f"report: {len(EXPERIMENTS)} calibrations and {len(CASES) + 2 * len(CSTAR_CURVE)} simulations "
+            f"on {runner.describe()}; Figs. 6 and 7 simulated meanwhile in this process")
+        pending = runner.submit(tasks)
+        ground, space = simulate(nominal), simulate(prepared("space"))
+
+        def on_done(key: str, result: Any, _done: int, _total: int) -> None:
+            if key.startswith("chain "):
+                calibration, extrapolation = result
+                say(f"calibrated {key.removeprefix('chain ')}: C* = {calibration.reference.cstar:.4g}, "
                     f"orbit T_nut = {extrapolation.t_nut_s:.1f} s")
-                results.append((e, calibration, extrapolation))
-            return ReportData(
-                ground, space, {n: f.result() for n, f in cases.items()},
-                {env: [f.result().t_nut_s for f in futures] for env, futures in curve.items()},
-                results, duration_s)
-        except BaseException:
-            pool.shutdown(cancel_futures=True)
-            raise
+
+        out = pending.wait(on_done, stop_on_failure=True).results
+    return ReportData(
+        ground, space, {n: out[f"case {n}"] for n in CASES},
+        {env: [out[f"curve {env} {c}"].t_nut_s for c in CSTAR_CURVE] for env in CURVE_PRESETS},
+        [(e, *out[f"chain {e.label}"]) for e in EXPERIMENTS], duration_s)
 
 
 # ---- figures -------------------------------------------------------------------------------

@@ -1,12 +1,12 @@
 """The simulations a calibration or an extrapolation makes: one record per run, and running a
-list of them in parallel processes. Each T_nut is the one ``spinrig simulate`` reports
+list of them on the batch runner (rig_sim.batch). Each T_nut is the one ``spinrig simulate`` reports
 (rig_sim.study.summarize) for the same configuration."""
 
 from __future__ import annotations
 
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 
+from rig_sim.batch import BatchOptions, Task, run_tasks
 from rig_sim.config import RigConfig
 from rig_sim.simulation import Progress
 from rig_sim.study import summarize
@@ -38,8 +38,11 @@ def simulate_run(config: RigConfig, role: str, progress: Progress | None = None)
 
 
 def run_all(cases: list[tuple[RigConfig, str]], jobs: int) -> list[RunRecord]:
-    """simulate_run for each (config, role), in order; in ``jobs`` processes when jobs > 1."""
-    if jobs <= 1 or len(cases) == 1:
-        return [simulate_run(c, role) for c, role in cases]
-    with ProcessPoolExecutor(max_workers=min(jobs, len(cases))) as pool:
-        return list(pool.map(simulate_run, *zip(*cases, strict=True)))
+    """simulate_run for each (config, role), in order, ``jobs`` workers at a time (rig_sim.batch);
+    a failed run stops the others and raises BatchError."""
+    tasks = {str(i): Task(simulate_run, (config, role), {"role": role, "environment": config.run.environment,
+                                                         "spin_rps": config.run.spin_rps,
+                                                         "cstar": config.friction.cstar_s})
+             for i, (config, role) in enumerate(cases)}
+    results = run_tasks(tasks, BatchOptions(jobs=jobs), stop_on_failure=True).results
+    return [results[str(i)] for i in range(len(cases))]

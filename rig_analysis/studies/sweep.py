@@ -1,5 +1,5 @@
-"""Parameter sweeps: one configuration key or alias over a list or a range of values, simulated in
-parallel processes (rig_sim.study.run_cases), written as CSV and a PNG plot.
+"""Parameter sweeps: one configuration key or alias over a list or a range of values, simulated on
+the batch runner (rig_sim.batch), written as CSV and a PNG plot.
 
 Aliases set several keys at once (``ALIASES``); they also work in ``--set`` of ``calibrate``,
 ``extrapolate`` and ``sweep`` (``load_case``).
@@ -19,11 +19,12 @@ from typing import Any, Callable, Sequence
 import numpy as np
 from matplotlib.figure import Figure
 
+from rig_sim.batch import BatchOptions, Failure, Runner, Task
 from rig_sim.config import RigConfig, Tank, parse_assignment
 from rig_sim.errors import SpinrigError
 from rig_sim.liquid import scale_cstar_to_spin
 from rig_sim.presets import load_config
-from rig_sim.study import CaseSummary, run_cases
+from rig_sim.study import CaseSummary, summarize
 
 from rig_analysis.studies.calibration import with_cstar
 
@@ -163,13 +164,17 @@ class SweepResult:
     base: RigConfig
     key: str
     values: list[Any]
+    """The values whose run succeeded, in the order given."""
     summaries: list[CaseSummary]
     """rig_sim.study.summarize() of each value, in the order of ``values``."""
     log: bool = False
+    failures: tuple[Failure, ...] = ()
+    """Runs that failed, with their value (``inputs``)."""
 
     def to_dict(self) -> dict[str, Any]:
         return {"name": self.base.name, "key": self.key, "values": self.values,
-                "points": [{"value": v, **s.to_dict()} for v, s in zip(self.values, self.summaries, strict=True)]}
+                "points": [{"value": v, **s.to_dict()} for v, s in zip(self.values, self.summaries, strict=True)],
+                "failures": [f.to_dict() for f in self.failures]}
 
 
 CSV_COLUMNS = ("t_nut_s", "c_deg", "t_nut_half_s", "t_nut_stderr_s", "exponential", "stop_reason", "simulated_s",
@@ -188,13 +193,20 @@ def sweep_configs(base: RigConfig, key: str, values: Sequence[Any]) -> list[RigC
     return [apply_settings(base, {key: v}) for v in values]
 
 
-def run_sweep(base: RigConfig, key: str, values: Sequence[Any], jobs: int, log: bool = False,
-              on_done: Callable[[str, CaseSummary, int, int], None] | None = None) -> SweepResult:
-    """Simulate ``base`` with ``key`` at each value, ``jobs`` processes at a time;
-    on_done(index as str, summary, done, total) after each."""
+def run_sweep(base: RigConfig, key: str, values: Sequence[Any], options: BatchOptions, log: bool = False,
+              on_done: Callable[[str, CaseSummary, int, int], None] | None = None,
+              note: Callable[[str], None] | None = None) -> SweepResult:
+    """Simulate ``base`` with ``key`` at each value on the batch runner; on_done(index as str,
+    summary, done, total) after each. A failed run is kept in ``failures``; the others go on."""
     configs = sweep_configs(base, key, values)
-    summaries = run_cases({str(i): c for i, c in enumerate(configs)}, jobs, on_done)
-    return SweepResult(base, key, list(values), [summaries[str(i)] for i in range(len(configs))], log)
+    tasks = {str(i): Task(summarize, (c,), {key: v}) for i, (c, v) in enumerate(zip(configs, values, strict=True))}
+    with Runner(options, len(tasks), note) as runner:
+        if note is not None:
+            note(f"sweep {base.name}: {key} over {len(values)} values on {runner.describe()}")
+        batch = runner.run(tasks, on_done)
+    done = [i for i in range(len(configs)) if str(i) in batch.results]
+    return SweepResult(base, key, [values[i] for i in done], [batch.results[str(i)] for i in done], log,
+                       batch.failures)
 
 
 def write_csv(result: SweepResult, path: Path) -> None:

@@ -1,0 +1,222 @@
+"""``spinrig predict | uq | sensitivity`` (issue: from the rig to your spacecraft; docs/flight.md).
+
+The study modules load inside the commands: ``spinrig --help`` and the other commands do not pay
+for SciPy, Numba, matplotlib or Dask.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+from rig_analysis.cli.batch import add_batch_options, batch_options, report_failures
+from rig_analysis.cli.common import JSON_HELP, emit
+from rig_analysis.progress import note
+from rig_analysis.text import format_interval
+
+if TYPE_CHECKING:
+    from rig_analysis.studies.predict import Prediction
+    from rig_analysis.studies.sensitivity import SensitivityResult
+    from rig_analysis.studies.transfer import RigCstar, Transfer
+    from rig_analysis.studies.uq import UQResult
+
+RULE_HELP = ("how C* goes from the rig to the flight: direct (same liquid, tanks and spin), eq25 (C* ~ spin^-k; "
+             "same liquid and tanks), plate_flow (ratio of Eq. 22 estimates; any liquid, tank, fill, spin)")
+
+
+def register(add) -> None:
+    """Add this module's subcommands with ``add(name, func, help) -> ArgumentParser``."""
+    p = add("predict", cmd_predict, "predict T_nut of a spacecraft in orbit, C* transferred from the rig by a rule")
+    p.add_argument("config", metavar="FLIGHT_PRESET_OR_TOML", help="the spacecraft in free space")
+    _cstar_source(p)
+    _case_options(p)
+
+    p = add("uq", cmd_uq, "Monte Carlo of T_nut over the [uncertainty] inputs and the C* interval")
+    p.add_argument("config", metavar="PRESET_OR_TOML")
+    p.add_argument("--samples", type=int, required=True, metavar="N", help="Latin hypercube samples")
+    p.add_argument("--seed", type=int, default=1, metavar="S", help="random seed of the design (default %(default)s)")
+    _cstar_source(p, required=False)
+    p.add_argument("--out-dir", default="out/uq", metavar="DIR", help="CSV and PNGs go here (default %(default)s)")
+    _case_options(p)
+
+    p = add("sensitivity", cmd_sensitivity, "d ln T_nut / d ln p for every numeric key, ranked, with a bar chart")
+    p.add_argument("config", metavar="PRESET_OR_TOML")
+    p.add_argument("--keys", metavar="K1,K2,...",
+                   help="keys, vector components KEY[i] or aliases (default: every numeric physical key)")
+    p.add_argument("--step", type=float, default=0.01, metavar="H", help="relative step (default %(default)s)")
+    p.add_argument("--out-dir", default="out/sensitivity", metavar="DIR", help="PNG goes here (default %(default)s)")
+    _case_options(p)
+
+
+def _cstar_source(p: argparse.ArgumentParser, required: bool = True) -> None:
+    source = p.add_mutually_exclusive_group(required=required)
+    source.add_argument("--from-calibration", metavar="FILE", help="the rig's C* and its interval (calibrate --out)")
+    source.add_argument("--cstar", metavar="C|LO..HI",
+                        help="C* (or the interval it lies in, taken as bounds): the rig's with --rig, else the "
+                             "flight's own")
+    p.add_argument("--rig", metavar="GROUND_PRESET_OR_TOML", help="the ground rig of --cstar")
+    p.add_argument("--rule", choices=("direct", "eq25", "plate_flow"), help=RULE_HELP)
+
+
+def _case_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a parameter or an alias of the case (repeatable)")
+    p.add_argument("--duration", type=float, metavar="S", help="longest simulated time per run [s]")
+    add_batch_options(p)
+    p.add_argument("--json", action="store_true", help=JSON_HELP)
+
+
+def parse_cstar(text: str) -> tuple[float, tuple[float, float] | None]:
+    """``C`` or ``LO..HI`` (centre: the midpoint)."""
+    from rig_analysis.studies.transfer import TransferError
+
+    lo, sep, hi = text.partition("..")
+    try:
+        values = (float(lo), float(hi)) if sep else (float(text),)
+    except ValueError:
+        raise TransferError(f"--cstar {text!r} must be a number (5.5e-3) or an interval LO..HI") from None
+    if not all(math.isfinite(v) and v > 0.0 for v in values) or (sep and not values[0] < values[1]):
+        raise TransferError(f"--cstar {text!r} must be positive (and LO < HI)")
+    return (values[0], None) if not sep else (0.5 * (values[0] + values[1]), values)
+
+
+def rig_source(args: argparse.Namespace) -> tuple[RigCstar | None, tuple[float, tuple[float, float] | None] | None]:
+    """(the rig's C*, or None; the flight's own --cstar without --rig, or None)."""
+    from rig_analysis.studies.calibration import load_calibration
+    from rig_analysis.studies.sweep import load_case
+    from rig_analysis.studies.transfer import RigCstar, TransferError
+
+    if args.rig is not None and args.cstar is None:
+        raise TransferError("--rig names the rig of --cstar; with --from-calibration the calibration records its rig")
+    if args.from_calibration:
+        if args.rule is None:
+            raise TransferError(f"--from-calibration needs --rule: {RULE_HELP}")
+        return RigCstar.from_calibration(load_calibration(args.from_calibration),
+                                         f"calibration {args.from_calibration}"), None
+    if args.cstar is None:
+        return None, None
+    cstar, interval = parse_cstar(args.cstar)
+    if args.rig is None:
+        return None, (cstar, interval)
+    if args.rule is None:
+        raise TransferError(f"--rig needs --rule: {RULE_HELP}")
+    return RigCstar.given(load_case(args.rig), cstar, interval), None
+
+
+# ---- predict -------------------------------------------------------------------------------
+
+
+def cmd_predict(args: argparse.Namespace) -> int:
+    from rig_analysis.cli.calibration import format_run
+    from rig_analysis.studies.calibration import with_cstar
+    from rig_analysis.studies.predict import predict
+    from rig_analysis.studies.uncertainty import load_case_with_uncertainty
+
+    flight, _ = load_case_with_uncertainty(args.config, args.set, args.duration)  # [uncertainty] is for uq
+    rig, own = rig_source(args)
+    if own is not None:
+        flight = with_cstar(flight, own[0])
+    result = predict(flight, rig, args.rule, batch_options(args), lambda run: note(f"run: {format_run(run)}"), note,
+                     own[1] if own else None)
+    emit(result.to_dict(), format_prediction(result), args.json)
+    return 0
+
+
+def format_transfer(t: Transfer, source: str | None) -> list[str]:
+    """Rule, rig C*, flight C*, omega_p, assumptions, caveat."""
+    lines = []
+    if source is not None:
+        lines.append(f"rig C*          {format_interval(t.rig_cstar, t.rig_cstar_interval, '.4e')}  ({source})")
+    lines += [f"rule            {t.rule}: {t.formula}",
+              f"flight C*       {format_interval(t.cstar, t.cstar_interval, '.4e')}"
+              + (f"  (x {t.factor:.4g})" if source is not None else "")]
+    lines += [f"assumption      {a}" for a in t.assumptions]
+    lines.append(f"caveat          {t.caveat}")
+    return lines
+
+
+def format_prediction(p: Prediction) -> str:
+    f = p.flight
+    radius, fill = f.tanks[0].radius_m, f.tanks[0].fill_height_m
+    lines = [f"flight          {f.name}: {f.run.environment}, {f.liquid.name}, {f.run.spin_rps:g} rps, "
+             f"{len(f.tanks)} tanks R = {radius:g} m, H/R = {fill / radius:.4g}, "
+             f"I = {', '.join(f'{i:g}' for i in f.main_body.inertia_kgm2)} kg m^2",
+             *format_transfer(p.transfer, p.rig_source),
+             f"T_nut in orbit  {format_interval(p.t_nut_s, p.t_nut_interval_s, '.1f')} s"
+             + ("  (interval: the C* interval's ends; spinrig uq adds the other inputs)" if p.t_nut_interval_s else ""),
+             f"runs            {len(p.runs)} simulations"]
+    return "\n".join(lines)
+
+
+# ---- uq ------------------------------------------------------------------------------------
+
+
+def cmd_uq(args: argparse.Namespace) -> int:
+    from rig_analysis.studies.uncertainty import load_case_with_uncertainty
+    from rig_analysis.studies.uq import run_uq, write_outputs
+
+    config, inputs = load_case_with_uncertainty(args.config, args.set, args.duration)
+    rig, own = rig_source(args)
+    result = run_uq(config, inputs, args.samples, args.seed, rig, args.rule, own, batch_options(args), note)
+    paths = write_outputs(result, Path(args.out_dir))
+    text = format_uq(result) + "\nwritten         " + ", ".join(str(p) for p in paths.values())
+    emit({**result.to_dict(), "files": {k: str(v) for k, v in paths.items()}}, text, args.json)
+    return report_failures(result.failures, len(result.samples))
+
+
+def format_uq(r: UQResult) -> str:
+    run = r.config.run
+    ok = len(r.t_nut_s)
+    lines = [f"uq              {r.config.name} ({run.environment}, {r.config.liquid.name}, {run.spin_rps:g} rps): "
+             f"{len(r.samples)} samples (Latin hypercube, seed {r.seed}), {len(r.failures)} failed"]
+    if r.transfer is not None:
+        lines += format_transfer(r.transfer, r.rig_source)
+    if ok:
+        lo, hi = r.band_s
+        lines.append(f"T_nut           median {r.median_s:.1f} s, 90 % band {lo:.1f} .. {hi:.1f} s (5-95 %)")
+    if r.point_t_nut_s is not None:
+        lines.append(f"point           T_nut = {r.point_t_nut_s:.1f} s with every input at its median")
+    shares, r2 = r.shares()
+    if shares:
+        lines.append(f"inputs          share of the variance of ln T_nut (SRC^2; linear model R^2 = {r2:.3f}); "
+                     "T_nut at the input's 5 % / 95 %:")
+        swings = {w.key: w for w in r.swings}
+        width = max(len(i.key) for i in r.inputs)
+        for i in sorted(r.inputs, key=lambda i: -shares[i.key]):
+            w = swings[i.key]
+            ends = " / ".join("failed" if t is None else f"{t:.1f} s" for t in (w.t_nut_low_s, w.t_nut_high_s))
+            lines.append(f"  {i.key:<{width}}  {shares[i.key]:6.3f}   {ends}   {i.distribution.describe()}")
+    return "\n".join(lines)
+
+
+# ---- sensitivity ---------------------------------------------------------------------------
+
+
+def cmd_sensitivity(args: argparse.Namespace) -> int:
+    from rig_analysis.studies.sensitivity import plot_sensitivity, sensitivity
+    from rig_analysis.studies.uncertainty import load_case_with_uncertainty
+
+    config, _ = load_case_with_uncertainty(args.config, args.set, args.duration)  # [uncertainty] is for uq
+    keys = [k.strip() for k in args.keys.split(",") if k.strip()] if args.keys is not None else None
+    result = sensitivity(config, keys, args.step, batch_options(args), note)
+    out_dir = Path(args.out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    png = out_dir / f"sensitivity_{config.name}.png"
+    plot_sensitivity(result, png)
+    emit({**result.to_dict(), "png": str(png)}, f"{format_sensitivity(result)}\nwritten {png}", args.json)
+    return report_failures(result.failures, 2 * len(result.elasticities) + 1)
+
+
+def format_sensitivity(r: SensitivityResult) -> str:
+    """Markdown table, largest |d ln T_nut / d ln p| first."""
+    lines = [f"{r.config.name} ({r.config.run.environment}): T_nut = {r.t_nut_s:.1f} s; steps +-{100 * r.step:g} %",
+             "| key | value | d ln T_nut / d ln p | T_nut at -h / +h [s] |", "|---|---|---|---|"]
+    for e in r.elasticities:
+        value = "failed" if e.elasticity is None else f"{e.elasticity:+.4f}"
+        ends = " / ".join("failed" if t is None else f"{t:.1f}" for t in (e.t_nut_minus_s, e.t_nut_plus_s))
+        lines.append(f"| {e.key} | {e.value:.6g} | {value} | {ends} |")
+    if r.skipped:
+        lines.append("left out (value 0): " + ", ".join(k for k, _ in r.skipped))
+    return "\n".join(lines)

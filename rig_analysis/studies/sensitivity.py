@@ -1,0 +1,190 @@
+"""Sensitivities of T_nut (``spinrig sensitivity``): d ln T_nut / d ln p for every numeric
+physical key of a configuration, or for a named list, by central differences on the batch
+runner, ranked by size, with a bar chart.
+
+Each key is run at p (1 - h) and p (1 + h); the elasticity is
+(ln T_nut(+) - ln T_nut(-)) / (ln(1 + h) - ln(1 - h)). Keys whose value is 0 (a relative change is
+none) and the run, solver and sensor settings (rig_sim.presets.NOT_PHYSICAL) are left out of the
+default list. Named keys may be vector components (``KEY[i]``) and aliases.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable, Sequence
+
+from rig_sim.batch import BatchOptions, Failure, Runner, Task
+from rig_sim.config import RigConfig
+from rig_sim.presets import NOT_PHYSICAL
+
+from rig_analysis.studies.runs import RunRecord, simulate_run
+from rig_analysis.studies.transfer import tank_geometry
+from rig_analysis.studies.uncertainty import COMPONENT, CSTAR_RATIO, UncertaintyError, apply_values, check_key
+
+DEFAULT_STEP = 0.01
+"""Relative step h: T_nut changes by ~1 % for an elasticity of 1, far above the ~1e-5 the fit
+moves when the run ends one sample earlier or later."""
+MAX_STEP = 0.5
+
+
+def _fill_ratio(config: RigConfig) -> float:
+    radius, fill = tank_geometry(config)
+    return fill / radius
+
+
+ALIAS_VALUES: dict[str, Callable[[RigConfig], float]] = {
+    "friction.cstar": lambda c: c.friction.cstar_s,
+    "friction.n": lambda c: c.friction.n_s,
+    "tank.fill_height_m": lambda c: tank_geometry(c)[1],
+    "tank.fill_ratio": _fill_ratio,
+    "tank.radius_m": lambda c: tank_geometry(c)[0],
+    "tank.offset_m": lambda c: math.hypot(*c.tanks[0].center_m[:2]),
+    "run.spin_rps_eq25": lambda c: c.run.spin_rps,
+    CSTAR_RATIO: lambda c: c.friction.cstar_a / c.friction.cstar_s,
+}
+"""The present value of each alias (and of C*_a/C*_s)."""
+
+
+@dataclass(frozen=True)
+class Elasticity:
+    """d ln T_nut / d ln p of one key."""
+
+    key: str
+    value: float
+    """p [the key's unit]."""
+    elasticity: float | None
+    """None if one of its runs failed."""
+    t_nut_minus_s: float | None
+    t_nut_plus_s: float | None
+
+
+@dataclass(frozen=True)
+class SensitivityResult:
+    """The elasticities of one configuration, largest |d ln T_nut / d ln p| first."""
+
+    config: RigConfig
+    step: float
+    t_nut_s: float
+    elasticities: tuple[Elasticity, ...]
+    skipped: tuple[tuple[str, str], ...]
+    """(key, why) of numeric keys left out of the default list."""
+    failures: tuple[Failure, ...]
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"name": self.config.name, "environment": self.config.run.environment, "step": self.step,
+                "t_nut_s": self.t_nut_s,
+                "elasticities": [{"key": e.key, "value": e.value, "elasticity": e.elasticity,
+                                  "t_nut_minus_s": e.t_nut_minus_s, "t_nut_plus_s": e.t_nut_plus_s}
+                                 for e in self.elasticities],
+                "skipped": [{"key": k, "reason": r} for k, r in self.skipped],
+                "failures": [f.to_dict() for f in self.failures]}
+
+
+def value_of(config: RigConfig, key: str) -> float:
+    """The present value of a key, vector component or alias."""
+    if key in ALIAS_VALUES:
+        return float(ALIAS_VALUES[key](config))
+    component = COMPONENT.match(key)
+    flat = config.flat()
+    if component:
+        return float(flat[component["key"]][int(component["index"])])
+    if key not in flat:
+        raise UncertaintyError(f"{key}: no present value known for this alias; name the configuration keys it sets")
+    return float(flat[key])
+
+
+def default_keys(config: RigConfig) -> tuple[list[str], list[tuple[str, str]]]:
+    """(every numeric physical key and vector component with a non-zero value, (key, why) of the
+    numeric ones left out)."""
+    keys, skipped = [], []
+    for key, value in config.flat().items():
+        if isinstance(value, str) or (isinstance(value, int) and not isinstance(value, float)):
+            continue
+        names = [f"{key}[{i}]" for i in range(len(value))] if isinstance(value, tuple) else [key]
+        values = value if isinstance(value, tuple) else (value,)
+        for name, v in zip(names, values, strict=True):
+            if key.startswith(NOT_PHYSICAL):
+                continue
+            if v == 0.0:
+                skipped.append((name, "0: no relative change"))
+            else:
+                keys.append(name)
+    return keys, skipped
+
+
+def sensitivity(config: RigConfig, keys: Sequence[str] | None = None, step: float = DEFAULT_STEP,
+                options: BatchOptions = BatchOptions(), note: Callable[[str], None] | None = None,
+                ) -> SensitivityResult:
+    """Elasticities of T_nut to ``keys`` (default_keys if None), see the module docstring."""
+    if not 0.0 < step <= MAX_STEP:
+        raise UncertaintyError(f"--step {step:g} must lie in (0, {MAX_STEP:g}]")
+    skipped: list[tuple[str, str]] = []
+    if keys is None:
+        keys, skipped = default_keys(config)
+    if not keys:
+        raise UncertaintyError("no keys to vary")
+    tasks: dict[str, Task] = {"base": Task(simulate_run, (config, "base"), {})}
+    values = {}
+    for key in keys:
+        check_key(key, config)
+        values[key] = value_of(config, key)
+        if values[key] == 0.0:
+            raise UncertaintyError(f"{key} = 0: d ln T_nut / d ln p needs a non-zero value")
+        for sign, name in ((-1.0, "minus"), (1.0, "plus")):
+            v = values[key] * (1.0 + sign * step)
+            tasks[f"{key} {name}"] = Task(simulate_run, (apply_values(config, {key: v}), name), {key: v})
+    with Runner(options, len(tasks), note) as runner:
+        if note is not None:
+            note(f"sensitivity {config.name}: {len(keys)} keys at +-{100 * step:g} %, {len(tasks)} runs on "
+                 f"{runner.describe()}")
+        batch = runner.run(tasks, _progress(note, len(tasks)))
+    runs: dict[str, RunRecord] = batch.results
+    if "base" not in runs:
+        raise UncertaintyError(f"the base run failed: {batch.failures[0].error}")
+    base = runs["base"].t_nut_s
+    if not base > 0.0:
+        raise UncertaintyError(f"T_nut = {base:.4g} s of {config.name!r}: the nutation decays, ln T_nut is undefined")
+    out = []
+    for key in keys:
+        minus, plus = runs.get(f"{key} minus"), runs.get(f"{key} plus")
+        ok = minus is not None and plus is not None and minus.t_nut_s > 0.0 and plus.t_nut_s > 0.0
+        e = math.log(plus.t_nut_s / minus.t_nut_s) / math.log((1.0 + step) / (1.0 - step)) if ok else None
+        out.append(Elasticity(key, values[key], e, minus.t_nut_s if minus else None, plus.t_nut_s if plus else None))
+    out.sort(key=lambda e: -abs(e.elasticity) if e.elasticity is not None else 0.0)
+    return SensitivityResult(config, step, base, tuple(out), tuple(skipped), batch.failures)
+
+
+def _progress(note: Callable[[str], None] | None, total: int) -> Callable[[str, Any, int, int], None] | None:
+    if note is None:
+        return None
+    step = max(1, total // 10)
+
+    def on_done(_key: str, _run: Any, done: int, _total: int) -> None:
+        if done % step == 0 or done == total:
+            note(f"[{done}/{total}] runs done")
+
+    return on_done
+
+
+def plot_sensitivity(result: SensitivityResult, path: Path) -> None:
+    """Horizontal bars of d ln T_nut / d ln p, largest on top."""
+    from matplotlib.figure import Figure
+
+    from rig_analysis.studies.sweep import DPI
+
+    rows = [e for e in result.elasticities if e.elasticity is not None]
+    fig = Figure(figsize=(7.0, 1.2 + 0.32 * max(1, len(rows))))
+    ax = fig.subplots()
+    y = range(len(rows))
+    values = [e.elasticity for e in reversed(rows)]
+    ax.barh(y, values, color=["tab:red" if v > 0 else "tab:blue" for v in values])
+    ax.set_yticks(y, [e.key for e in reversed(rows)], fontsize=8)
+    ax.axvline(0.0, color="k", lw=0.8)
+    ax.set_xlabel("d ln T_nut / d ln p  (1: T_nut grows 1 % per 1 % of p)")
+    ax.set_title(f"{result.config.name} ({result.config.run.environment}): T_nut = {result.t_nut_s:.1f} s, "
+                 f"steps +-{100 * result.step:g} %", fontsize=9)
+    ax.grid(True, axis="x", alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=DPI)
