@@ -36,8 +36,9 @@ if TYPE_CHECKING:
 
 LOCALHOST = "127.0.0.1"
 """Every server a local cluster starts binds here, never another interface."""
-DASHBOARD_ADDRESS = f"{LOCALHOST}:0"
-"""The dashboard, when asked for: on 127.0.0.1, a free port (printed by the command)."""
+HTTP_ADDRESS = f"{LOCALHOST}:0"
+"""The scheduler's HTTP server (always started by Dask: health and metrics routes, and the
+dashboard when asked for): on 127.0.0.1, a free port (the command prints the dashboard's)."""
 CONNECT_TIMEOUT_S = 5.0
 """How long to try an existing scheduler (--scheduler) before giving up: a reachable one answers in
 well under a second, even on a loaded machine."""
@@ -241,7 +242,8 @@ def run_tasks(tasks: Mapping[str, Task], options: BatchOptions, on_done: OnDone 
 def cluster_kwargs(n_workers: int, dashboard: bool) -> dict[str, Any]:
     """Arguments of the local cluster: ``n_workers`` processes of one thread, all on 127.0.0.1."""
     return {"n_workers": n_workers, "threads_per_worker": 1, "processes": True, "host": LOCALHOST,
-            "dashboard_address": DASHBOARD_ADDRESS if dashboard else None, "silence_logs": CLUSTER_LOG_LEVEL}
+            "dashboard_address": HTTP_ADDRESS, "scheduler_kwargs": {"dashboard": dashboard},
+            "silence_logs": CLUSTER_LOG_LEVEL}
 
 
 def local_cluster(n_workers: int, dashboard: bool = False):
