@@ -21,7 +21,8 @@ GLYCERIN_CSTAR = 5.5e-3
 WATER_CSTAR = 2.0e-3
 """C* identified from the water experiments (Sec. IV.A, V)."""
 HYDRAZINE_CSTAR = 3.00e-3
-"""Plate-flow estimate of Eq. (22)-(24) for hydrazine; no experiment calibrates it."""
+"""Plate-flow estimate of Eq. (22)-(24) for hydrazine; no experiment calibrates it, and plate flow
+overestimates C* (Sec. V: 13x for glycerin, 1.3x for water)."""
 
 TANK_Y_M = 0.155
 TANK_Y_INSIDE_M = 0.110
@@ -81,7 +82,8 @@ PRESET_DESCRIPTIONS: dict[str, str] = {
     "cm_above": "main body c.m. 2 cm above the bearing (Sec. IV.D)",
     "cm_below": "main body c.m. 2 cm below the bearing (Sec. IV.D)",
     "water_3rps": "water at 3 rps, C* = 1.63e-3 by Eq. (25) (Sec. V)",
-    "hydrazine": "hydrazine in free space, plate-flow C* = 3.0e-3 (Eq. 24); no paper T_nut",
+    "hydrazine": "hydrazine in free space, plate-flow C* = 3.0e-3 (Eq. 24), which overestimates C* (Sec. V: 13x "
+                 "for glycerin, 1.3x for water); no paper T_nut",
 }
 
 PAPER_TNUT_S: dict[str, float] = {

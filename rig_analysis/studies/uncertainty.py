@@ -155,7 +155,7 @@ def parse_distribution(key: str, spec: Any) -> Distribution:
             raise UncertaintyError(f"{where}: median = {values['median']:g} must be > 0 (a log-normal is positive)")
         if not values["sigma"] > 0.0:
             raise UncertaintyError(f"{where}: sigma = {values['sigma']:g} must be > 0 (the standard deviation of ln X)")
-        if low < 0.0:
+        if "min" in values and low < 0.0:
             raise UncertaintyError(f"{where}: min = {low:g} must be >= 0 (a log-normal is positive)")
     a, b = values[required[0]], values[required[1]]
     distribution = Distribution(kind, a, b) if kind == "uniform" else Distribution(kind, a, b, low, high)
