@@ -4,7 +4,7 @@
 
 Wall time of one calibration of the nominal rig to the paper's 309.9 s (without and with a
 +-5 % interval, whose ends cost one search each), of its extrapolation to orbit (3 runs on
-2 processes), and of a 20-point C* sweep on 2 processes.
+2 workers), and of a 20-point C* sweep on 2 workers (rig_sim.batch).
 """
 
 from __future__ import annotations
@@ -15,6 +15,7 @@ import time
 from rig_analysis.studies.calibration import Measurement, calibrate
 from rig_analysis.studies.extrapolation import extrapolate
 from rig_analysis.studies.sweep import parse_range, run_sweep
+from rig_sim.batch import BatchOptions
 from rig_sim.presets import PRESETS
 from rig_sim.simulation import simulate
 
@@ -40,11 +41,11 @@ def main() -> None:
     with_interval = timed(f"calibrate nominal to {MEASURED_S} s +- 5 %",
                           lambda: calibrate(nominal, [Measurement(MEASURED_S, sigma_s=0.05 * MEASURED_S)]))
     print(f"  {len(with_interval.runs)} runs, C* interval {with_interval.reference.cstar_interval}")
-    orbit = timed(f"extrapolate to free space ({JOBS} processes)", lambda: extrapolate(with_interval, jobs=JOBS))
+    orbit = timed(f"extrapolate to free space ({JOBS} workers)", lambda: extrapolate(with_interval, jobs=JOBS))
     print(f"  {len(orbit.runs)} runs, T_nut = {orbit.t_nut_s:.1f} s {orbit.t_nut_interval_s}")
     values = parse_range(SWEEP_RANGE, log=True)
-    sweep = timed(f"sweep friction.cstar over {len(values)} values ({JOBS} processes)",
-                  lambda: run_sweep(nominal, "friction.cstar", values, JOBS, log=True))
+    sweep = timed(f"sweep friction.cstar over {len(values)} values ({JOBS} workers)",
+                  lambda: run_sweep(nominal, "friction.cstar", values, BatchOptions(jobs=JOBS), log=True))
     simulated = sum(s.simulated_s for s in sweep.summaries)
     print(f"  {simulated:.0f} s simulated in total")
 

@@ -329,10 +329,11 @@ def plot_tornado(result: UQResult, path: Path) -> None:
         ax.text(w.t_nut_high_s, row, f" {w.high_value:.4g} ", va="center", fontsize=7,
                 ha="left" if w.t_nut_low_s <= w.t_nut_high_s else "right")
     ax.set_yticks(range(len(swings)), [w.key for w in reversed(swings)], fontsize=8)
+    ax.use_sticky_edges = False  # bars stick to their ends otherwise, leaving no room for the labels
     ax.margins(x=TORNADO_MARGIN)
     if result.point_t_nut_s is not None:
         ax.axvline(result.point_t_nut_s, color="k", lw=1)
-    ax.set_xlabel("T_nut [s] with one input at its 5 % and 95 % quantiles (values at the bar ends)")
+    ax.set_xlabel("T_nut [s], one input at its 5 % / 95 % quantile (its values at the bar ends)")
     ax.set_title(f"{result.config.name}: tornado")
     ax.grid(True, axis="x", alpha=0.3)
     fig.tight_layout()
