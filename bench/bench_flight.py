@@ -1,14 +1,14 @@
 """Many-run benchmark: prints figures, asserts nothing (these machines are shared and noisy).
 
-    python bench/bench_flight.py [--samples 500]
+    python bench/bench_flight.py [--samples 500] [--duration S] [--only throughput|uq|process]
 
 1. Runs per minute of the free-space nominal case (to theta_nut = 15 deg, ~2090 s simulated, the
    default duration policy) in this process, and on a local 2-worker Dask cluster (steady, then
    end to end with the cluster's start and close); the cost of starting a cluster and of a
    fresh worker's first run.
 2. A Monte Carlo (``spinrig uq``) of the free-space nominal case: C* of the rig (5.2e-3..5.8e-3,
-   direct rule) and five [uncertainty] inputs, every run to 15 deg as ``spinrig simulate`` does,
-   so its T_nut are the ones a user gets.
+   direct rule) and five [uncertainty] inputs, every run to 15 deg as ``spinrig simulate`` does
+   (or ``--duration S``).
 3. The whole-process time of ``spinrig simulate nominal --duration 900 --json`` (warm: median of
    a few), the part that is imports, and the first run after a fresh install (Numba's cache in
    an empty directory, so the right-hand side is compiled).
@@ -33,6 +33,7 @@ from rig_sim.study import summarize
 
 RUNS = 24
 """Runs of the throughput measurement (12 per worker)."""
+ROUNDS = 3
 WARM_REPEATS = 5
 UQ_INPUTS = (
     UncertainInput("tank.fill_ratio", Distribution("normal", 1.0, 0.03, 0.9, 1.1)),
@@ -56,21 +57,24 @@ def throughput() -> None:
     space = PRESETS["space"]
     summarize(space.replace({"run.duration_s": 30.0}))  # this process warm, like the workers
     tasks = {str(i): Task(summarize, (space,), {}) for i in range(RUNS)}
-    (_, serial) = timed(f"{RUNS} runs of space nominal in this process", lambda: [summarize(space) for _ in range(RUNS)])
     (cluster, start) = timed("start a 2-worker local cluster (forkserver starts, preloads)", lambda: local_cluster(2))
+    serial, steady = [], []
     with cluster:
         options = BatchOptions(scheduler=cluster.scheduler_address)
         first, _ = timed("  first run on each fresh worker (2 runs, one per worker)",
                          lambda: _run(options, {str(i): Task(summarize, (space,), {}) for i in range(2)}))
         print(f"    worker wall per first run: {', '.join(f'{s.wall_s:.2f} s' for s in first.values())}")
-        (_, steady) = timed(f"  {RUNS} runs on the 2 workers (steady)", lambda: _run(options, tasks))
+        for _ in range(ROUNDS):  # interleaved, so that the load of other users hits both alike
+            serial.append(timed(f"  {RUNS} runs of space nominal in this process",
+                                lambda: [summarize(space) for _ in range(RUNS)])[1])
+            steady.append(timed(f"  {RUNS} runs on the 2 workers", lambda: _run(options, tasks))[1])
     (second, again) = timed("start a second 2-worker cluster in the same process", lambda: local_cluster(2))
     second.close()
     (_, end_to_end) = timed(f"{RUNS} runs on a new 2-worker cluster, start to close",
                             lambda: _run(BatchOptions(jobs=2), tasks))
-    per_min = 60.0 * RUNS
-    print(f"runs/min: one process {per_min / serial:.1f}; 2 workers steady {per_min / steady:.1f} "
-          f"({serial / steady:.2f}x), end to end {per_min / end_to_end:.1f} ({serial / end_to_end:.2f}x)")
+    per_min, one, two = 60.0 * RUNS, min(serial), min(steady)
+    print(f"runs/min (best of {ROUNDS}): one process {per_min / one:.1f}; 2 workers {per_min / two:.1f} "
+          f"({one / two:.2f}x); a new cluster end to end {per_min / end_to_end:.1f} ({one / end_to_end:.2f}x)")
     print(f"cluster start: first {start:.2f} s, second {again:.2f} s")
 
 
@@ -79,10 +83,12 @@ def _run(options: BatchOptions, tasks: dict[str, Task]) -> dict:
         return runner.run(tasks, stop_on_failure=True).results
 
 
-def monte_carlo(samples: int) -> None:
+def monte_carlo(samples: int, duration_s: float | None) -> None:
     rig = RigCstar.given(PRESETS["nominal"], RIG_CSTAR[0], RIG_CSTAR[1])
-    result, elapsed = timed(f"uq of space nominal, {samples} samples, {len(UQ_INPUTS) + 1} inputs, 2 workers",
-                            lambda: run_uq(PRESETS["space"], UQ_INPUTS, samples, rig=rig, rule="direct",
+    space = PRESETS["space"] if duration_s is None else PRESETS["space"].replace({"run.duration_s": duration_s})
+    runs_to = "to 15 deg" if duration_s is None else f"{duration_s:g} s"
+    result, elapsed = timed(f"uq of space nominal, {samples} samples, {len(UQ_INPUTS) + 1} inputs, runs {runs_to}",
+                            lambda: run_uq(space, UQ_INPUTS, samples, rig=rig, rule="direct",
                                            options=BatchOptions(jobs=2)))
     runs = samples + 2 * (len(UQ_INPUTS) + 1) + 1
     lo, hi = result.band_s
@@ -117,11 +123,15 @@ def whole_process() -> None:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--samples", type=int, default=500)
+    parser.add_argument("--duration", type=float, help="cap the Monte Carlo's runs at S simulated seconds")
+    parser.add_argument("--only", choices=("throughput", "uq", "process"), help="one part only")
     args = parser.parse_args()
     print(f"{os.cpu_count()} cores, load average {os.getloadavg()[0]:.1f}")
-    throughput()
-    monte_carlo(args.samples)
-    whole_process()
+    for part, run in (("throughput", throughput), ("uq", lambda: monte_carlo(args.samples, args.duration)),
+                      ("process", whole_process)):
+        if args.only in (None, part):
+            run()
+            print(f"  (load average {os.getloadavg()[0]:.1f})")
 
 
 if __name__ == "__main__":

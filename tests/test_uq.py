@@ -85,6 +85,7 @@ def test_a_bad_uncertainty_section_exits_2(tmp_path, capsys, uncertainty, messag
     (["--samples", "0"], "--samples 0 must be an integer >= 1"),
     (["--samples", "-3"], "--samples -3 must be an integer >= 1"),
     (["--samples", "4", "--cstar", "5e-3..6e-3"], r"\[uncertainty\] friction.cstar: C\* comes from --cstar"),
+    (["--samples", "4", "--rule", "direct"], "--rule direct transfers C\\* from a rig"),
 ])
 def test_bad_monte_carlo_requests_exit_2(tmp_path, capsys, argv, message):
     path = write(tmp_path, 'friction.cstar = { dist = "uniform", min = 5e-3, max = 6e-3 }')
@@ -144,7 +145,7 @@ def test_a_failed_sample_is_reported_with_its_inputs_and_the_others_kept(tmp_pat
     assert failed and all(f["inputs"]["run.initial_nutation_deg"] > 58.0 for f in failed)
     assert all("needs a transverse rate above the spin rate" in f["error"] for f in failed)
     assert out["median_t_nut_s"] is not None and out["failed"] == len(out["failures"])
-    assert f"{out['failed']} of 4 runs failed (listed above)" in captured.err
+    assert f"{out['failed']} of 7 runs failed (listed above)" in captured.err  # 4 samples, 2 tornado, the point
 
 
 # ---- sensitivities -------------------------------------------------------------------------

@@ -90,6 +90,9 @@ def rig_source(args: argparse.Namespace) -> tuple[RigCstar | None, tuple[float, 
 
     if args.rig is not None and args.cstar is None:
         raise TransferError("--rig names the rig of --cstar; with --from-calibration the calibration records its rig")
+    if args.rule is not None and args.from_calibration is None and args.rig is None:
+        raise TransferError(f"--rule {args.rule} transfers C* from a rig: give --from-calibration, or --rig with "
+                            "--cstar")
     if args.from_calibration:
         if args.rule is None:
             raise TransferError(f"--from-calibration needs --rule: {RULE_HELP}")
@@ -163,7 +166,7 @@ def cmd_uq(args: argparse.Namespace) -> int:
     paths = write_outputs(result, Path(args.out_dir))
     text = format_uq(result) + "\nwritten         " + ", ".join(str(p) for p in paths.values())
     emit({**result.to_dict(), "files": {k: str(v) for k, v in paths.items()}}, text, args.json)
-    return report_failures(result.failures, len(result.samples))
+    return report_failures(result.failures, len(result.samples) + 2 * len(result.inputs) + 1)
 
 
 def format_uq(r: UQResult) -> str:
