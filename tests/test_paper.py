@@ -2,6 +2,7 @@
 
 import pytest
 
+from rig_sim.batch import BatchOptions
 from rig_sim.presets import PAPER_TNUT_S
 from rig_sim.study import run_cases, simulated_rows, study_cases
 
@@ -10,7 +11,7 @@ pytestmark = pytest.mark.slow
 
 @pytest.fixture(scope="module")
 def summaries():
-    return run_cases(study_cases(), jobs=2)
+    return run_cases(study_cases(), BatchOptions(jobs=2))
 
 
 @pytest.mark.parametrize("case", list(PAPER_TNUT_S))
