@@ -194,9 +194,11 @@ class Runner:
         return self.options.scheduler is None and self.workers == 1
 
     def __enter__(self) -> Runner:
+        if self.options.dashboard and self.options.scheduler is not None:
+            raise BatchError("--dashboard starts the local cluster's dashboard; the cluster at --scheduler has its "
+                             "own (its scheduler's dashboard address)")
         if self.options.dashboard and self.in_process:
-            raise BatchError("--dashboard shows a Dask cluster: give --jobs 2 or more (and more than one run), "
-                             "or --scheduler")
+            raise BatchError("--dashboard shows a local Dask cluster: give --jobs 2 or more (with more than one run)")
         try:
             if self.options.scheduler is not None:
                 self.client = self._stack.enter_context(connect(self.options.scheduler))

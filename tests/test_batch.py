@@ -95,6 +95,16 @@ def test_the_same_seed_gives_the_same_samples_on_1_and_2_workers(clusters):
     assert [s.values for s in other_seed.samples] != [s.values for s in one.samples]
 
 
+def test_jobs_are_capped_by_the_number_of_runs():
+    assert Runner(BatchOptions(jobs=8), 3).workers == 3
+    one = Runner(BatchOptions(jobs=4), 1)
+    assert one.workers == 1 and one.in_process
+    with pytest.raises(BatchError, match="--dashboard shows a local Dask cluster"):
+        Runner(BatchOptions(jobs=4, dashboard=True), 1).__enter__()
+    with pytest.raises(BatchError, match="the cluster at --scheduler has its own"):
+        Runner(BatchOptions(scheduler="tcp://127.0.0.1:9", dashboard=True), 3).__enter__()
+
+
 def test_an_unreachable_scheduler_exits_2(capsys):
     assert main(["uq", "space", "--samples", "2", "--duration", "300", "--scheduler", "tcp://127.0.0.1:9"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
