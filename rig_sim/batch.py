@@ -209,9 +209,10 @@ class Runner:
                 self.client = self._stack.enter_context(connect(self.options.scheduler))
                 self.workers = len(self.client.scheduler_info()["workers"])
             elif not self.in_process:
-                cluster = self._stack.enter_context(local_cluster(self.workers, self.options.dashboard))
+                cluster = local_cluster(self.workers, self.options.dashboard)
+                self._stack.callback(cluster.close)
                 self.client = self._stack.enter_context(_client(cluster))
-                self.dashboard_link = cluster.dashboard_link if self.options.dashboard else None
+                self.dashboard_link = str(cluster.dashboard_link) if self.options.dashboard else None
         except BaseException:
             self._stack.close()
             raise
@@ -256,7 +257,7 @@ def cluster_kwargs(n_workers: int, dashboard: bool) -> dict[str, Any]:
 def local_cluster(n_workers: int, dashboard: bool = False):
     """A Dask LocalCluster on 127.0.0.1 whose workers start warm (forked from the preloaded
     forkserver); a context manager. Tests and benchmarks use it as a scheduler too."""
-    import dask
+    import dask.config
     from distributed import LocalCluster
     from distributed.utils import get_mp_context
 

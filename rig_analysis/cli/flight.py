@@ -72,14 +72,14 @@ def parse_cstar(text: str) -> tuple[float, tuple[float, float] | None]:
     """``C`` or ``LO..HI`` (centre: the midpoint)."""
     from rig_analysis.studies.transfer import TransferError
 
-    lo, sep, hi = text.partition("..")
+    lo_text, sep, hi_text = text.partition("..")
     try:
-        values = (float(lo), float(hi)) if sep else (float(text),)
+        lo, hi = (float(lo_text), float(hi_text)) if sep else (float(text), float(text))
     except ValueError:
         raise TransferError(f"--cstar {text!r} must be a number (5.5e-3) or an interval LO..HI") from None
-    if not all(math.isfinite(v) and v > 0.0 for v in values) or (sep and not values[0] < values[1]):
+    if not all(math.isfinite(v) and v > 0.0 for v in (lo, hi)) or (sep and not lo < hi):
         raise TransferError(f"--cstar {text!r} must be positive (and LO < HI)")
-    return (values[0], None) if not sep else (0.5 * (values[0] + values[1]), values)
+    return (0.5 * (lo + hi), (lo, hi)) if sep else (lo, None)
 
 
 def rig_source(args: argparse.Namespace) -> tuple[RigCstar | None, tuple[float, tuple[float, float] | None] | None]:
@@ -130,7 +130,7 @@ def cmd_predict(args: argparse.Namespace) -> int:
 def format_transfer(t: Transfer, source: str | None) -> list[str]:
     """Rule, rig C*, flight C*, omega_p, assumptions, caveat."""
     lines = []
-    if source is not None:
+    if source is not None and t.rig_cstar is not None:
         lines.append(f"rig C*          {format_interval(t.rig_cstar, t.rig_cstar_interval, '.4e')}  ({source})")
     lines += [f"rule            {t.rule}: {t.formula}",
               f"flight C*       {format_interval(t.cstar, t.cstar_interval, '.4e')}"

@@ -149,8 +149,9 @@ def sensitivity(config: RigConfig, keys: Sequence[str] | None = None, step: floa
     out = []
     for key in keys:
         minus, plus = runs.get(f"{key} minus"), runs.get(f"{key} plus")
-        ok = minus is not None and plus is not None and minus.t_nut_s > 0.0 and plus.t_nut_s > 0.0
-        e = math.log(plus.t_nut_s / minus.t_nut_s) / math.log((1.0 + step) / (1.0 - step)) if ok else None
+        e = None
+        if minus is not None and plus is not None and minus.t_nut_s > 0.0 and plus.t_nut_s > 0.0:
+            e = math.log(plus.t_nut_s / minus.t_nut_s) / math.log((1.0 + step) / (1.0 - step))
         out.append(Elasticity(key, values[key], e, minus.t_nut_s if minus else None, plus.t_nut_s if plus else None))
     out.sort(key=lambda e: -abs(e.elasticity) if e.elasticity is not None else 0.0)
     return SensitivityResult(config, step, base, tuple(out), tuple(skipped), batch.failures)
@@ -174,13 +175,13 @@ def plot_sensitivity(result: SensitivityResult, path: Path) -> None:
 
     from rig_analysis.studies.sweep import DPI
 
-    rows = [e for e in result.elasticities if e.elasticity is not None]
+    rows = [(e.key, e.elasticity) for e in result.elasticities if e.elasticity is not None]
     fig = Figure(figsize=(7.0, 1.2 + 0.32 * max(1, len(rows))))
     ax = fig.subplots()
     y = range(len(rows))
-    values = [e.elasticity for e in reversed(rows)]
+    values = [value for _, value in reversed(rows)]
     ax.barh(y, values, color=["tab:red" if v > 0 else "tab:blue" for v in values])
-    ax.set_yticks(y, [e.key for e in reversed(rows)], fontsize=8)
+    ax.set_yticks(y, [key for key, _ in reversed(rows)], fontsize=8)
     ax.axvline(0.0, color="k", lw=0.8)
     ax.set_xlabel("d ln T_nut / d ln p  (1: T_nut grows 1 % per 1 % of p)")
     ax.set_title(f"{result.config.name} ({result.config.run.environment}): T_nut = {result.t_nut_s:.1f} s, "

@@ -163,7 +163,7 @@ def plate_flow_estimate(config: RigConfig, omega_p_rad_s: float) -> float:
 
 
 def transfer(rig: RigCstar | None, flight: RigConfig, rule: str | None,
-             omega_p: tuple[float | None, float] | None = None,
+             omega_p: tuple[float, float] | None = None,
              given_interval: tuple[float, float] | None = None) -> Transfer:
     """The flight C* by ``rule`` from the rig's (rig None: the flight's own C*, rule None, with
     ``given_interval`` if known).
@@ -179,7 +179,7 @@ def transfer(rig: RigCstar | None, flight: RigConfig, rule: str | None,
                         (None, omega_p[1] if omega_p else omega_p_hz(flight)),
                         (f"C* = {f.cstar_s:.4g} given for the flight configuration itself (no rig, no rule); "
                          f"N_a = {f.n_a:g}, N_s = {f.n_s:g}, C*_a/C*_s = {f.cstar_a / f.cstar_s:g} as configured",))
-    if rule not in RULES:
+    if rule is None or rule not in RULES:
         raise TransferError(f"--rule {rule!r} must be one of {', '.join(RULES)} ({'; '.join(RULES.values())})")
     rig_config = rig.config
     w_rig, w_flight = omega_p or (omega_p_hz(rig_config), omega_p_hz(flight))

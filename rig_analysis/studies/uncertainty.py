@@ -260,5 +260,5 @@ def interval_distribution(center: float, interval: tuple[float, float], sigma_s:
     lo, hi = interval
     if sigma_s is None and confidence is None:
         return Distribution("uniform", lo, hi)
-    z = 1.0 if sigma_s is not None else STANDARD.inv_cdf(0.5 + 0.5 * confidence)
+    z = 1.0 if confidence is None else STANDARD.inv_cdf(0.5 + 0.5 * confidence)
     return Distribution("lognormal", center, math.log(hi / lo) / (2.0 * z))

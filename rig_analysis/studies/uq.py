@@ -186,7 +186,11 @@ class FlightCase:
     def configure(self, values: Mapping[str, float]) -> RigConfig:
         config = apply_values(self.base, {k: v for k, v in values.items() if k not in (RIG_CSTAR, CSTAR_RATIO)})
         if self.rig is not None:
-            omega = (self.omega_p_rig_hz, omega_p_hz(config)) if self.rule == "plate_flow" else None
+            if self.rule is None:
+                raise UncertaintyError("a C* from the rig needs a transfer rule")
+            omega = None
+            if self.rule == "plate_flow" and self.omega_p_rig_hz is not None:
+                omega = (self.omega_p_rig_hz, omega_p_hz(config))
             factor = rule_factor(self.rule, self.rig, config, omega)
             config = with_cstar(config, factor * values.get(RIG_CSTAR, self.rig.cstar))
         if CSTAR_RATIO in values:
@@ -324,17 +328,15 @@ def plot_tornado(result: UQResult, path: Path) -> None:
 
     from rig_analysis.studies.sweep import DPI
 
-    swings = [w for w in result.swings if w.t_nut_low_s is not None and w.t_nut_high_s is not None]
+    swings = [(w, w.t_nut_low_s, w.t_nut_high_s) for w in result.swings
+              if w.t_nut_low_s is not None and w.t_nut_high_s is not None]
     fig = Figure(figsize=(7.0, 1.2 + 0.5 * max(1, len(swings))))
     ax = fig.subplots()
-    for row, w in enumerate(reversed(swings)):
-        left = min(w.t_nut_low_s, w.t_nut_high_s)
-        ax.barh(row, w.width_s, left=left, color="tab:blue", alpha=0.7)
-        ax.text(w.t_nut_low_s, row, f" {w.low_value:.4g} ", va="center", fontsize=7,
-                ha="right" if w.t_nut_low_s <= w.t_nut_high_s else "left")
-        ax.text(w.t_nut_high_s, row, f" {w.high_value:.4g} ", va="center", fontsize=7,
-                ha="left" if w.t_nut_low_s <= w.t_nut_high_s else "right")
-    ax.set_yticks(range(len(swings)), [w.key for w in reversed(swings)], fontsize=8)
+    for row, (w, low, high) in enumerate(reversed(swings)):
+        ax.barh(row, w.width_s, left=min(low, high), color="tab:blue", alpha=0.7)
+        ax.text(low, row, f" {w.low_value:.4g} ", va="center", fontsize=7, ha="right" if low <= high else "left")
+        ax.text(high, row, f" {w.high_value:.4g} ", va="center", fontsize=7, ha="left" if low <= high else "right")
+    ax.set_yticks(range(len(swings)), [w.key for w, _, _ in reversed(swings)], fontsize=8)
     ax.use_sticky_edges = False  # bars stick to their ends otherwise, leaving no room for the labels
     ax.margins(x=TORNADO_MARGIN)
     if result.point_t_nut_s is not None:
