@@ -12,7 +12,6 @@ import pytest
 
 from rig_analysis.cli.main import main
 from rig_analysis.studies.sensitivity import sensitivity
-from rig_analysis.studies.sweep import apply_settings
 from rig_analysis.studies.uncertainty import (
     Distribution,
     UncertainInput,
@@ -21,6 +20,7 @@ from rig_analysis.studies.uncertainty import (
     parse_distribution,
 )
 from rig_analysis.studies.uq import latin_hypercube, run_uq
+from rig_sim.aliases import apply_overrides
 from rig_sim.presets import PRESETS
 from rig_sim.study import summarize
 
@@ -106,7 +106,7 @@ def test_one_uncertain_input_gives_the_band_of_its_quantiles():
     """T_nut is monotone in C*: the Monte Carlo's 5 %, 50 % and 95 % T_nut are T_nut at C*'s."""
     cstar = Distribution("uniform", 4.5e-3, 6.5e-3)
     result = run_uq(SPACE, (UncertainInput("friction.cstar", cstar),), 20, seed=3)
-    direct = {q: summarize(apply_settings(SPACE, {"friction.cstar": cstar.ppf(q)})).t_nut_s for q in (0.05, 0.5, 0.95)}
+    direct = {q: summarize(apply_overrides(SPACE, {"friction.cstar": cstar.ppf(q)})).t_nut_s for q in (0.05, 0.5, 0.95)}
     assert result.band_s == pytest.approx((direct[0.95], direct[0.05]), rel=0.01)  # more friction, faster growth
     assert result.median_s == pytest.approx(direct[0.5], rel=0.01)
     shares, r2 = result.shares()
@@ -164,7 +164,7 @@ def test_sensitivities_agree_with_finite_differences_of_simulate():
     step = 0.03
     for e in result.elasticities:
         value = {"friction.cstar": 5.5e-3, "tank.fill_ratio": 1.0, "run.spin_rps": 2.0}[e.key]
-        moved = summarize(apply_settings(SPACE, {e.key: value * (1 + step)})).t_nut_s
+        moved = summarize(apply_overrides(SPACE, {e.key: value * (1 + step)})).t_nut_s
         assert e.elasticity == pytest.approx(math.log(moved / base) / math.log(1 + step), rel=0.05), e.key
     assert [e.key for e in result.elasticities] == ["tank.fill_ratio", "run.spin_rps", "friction.cstar"]
 
