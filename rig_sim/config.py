@@ -261,9 +261,10 @@ class Solver(Section):
 
 @dataclass(frozen=True)
 class Sensor(Section):
-    """The rig's visual attitude sensor (rig_sim.emulator.sensor). Errors are small rotations about the axes
-    of the inertial (sensor) frame: measured = exp(error) * true, error = white + bias + drift. The
-    rig node may change these while running; a change takes effect at the next ~/reset."""
+    """The rig's visual attitude sensor (rig_sim.emulator.sensor): a camera sees a marker on the main
+    body. Errors are small rotations about the camera's axes: measured = exp(error) * true, error =
+    white + bias + drift. The rig node may change these while running; a change takes effect at the
+    next ~/reset."""
 
     rate_hz: float = param(100.0, "Hz", "frame rate", gt=0.0, le=1000.0, runtime=True)
     noise_deg: Vector3 = param((0.02, 0.02, 0.05), "deg", "white noise standard deviation about X, Y, Z", ge=0.0,
@@ -278,9 +279,31 @@ class Sensor(Section):
     )
     latency_s: float = param(0.02, "s", "exposure to publication delay (the stamp is the exposure time)", ge=0.0,
                              runtime=True)
-    dropout_prob: float = param(0.01, "1", "probability that a frame is lost", ge=0.0, lt=1.0, runtime=True)
+    dropout_prob: float = param(0.01, "1", "probability that a frame is lost (independently, outside bursts)",
+                                ge=0.0, lt=1.0, runtime=True)
+    dropout_burst_prob: float = param(
+        0.0, "1", "probability per frame that a burst of lost frames starts (Gilbert-Elliott; 0: independent "
+        "dropouts only)", ge=0.0, lt=1.0, runtime=True)
+    dropout_burst_frames: float = param(10.0, "frames", "mean length of a dropout burst (geometric)", ge=1.0,
+                                        le=1e6, runtime=True)
+    stamp_jitter_s: float = param(
+        0.0, "s", "standard deviation of each stamp's error about the exposure time (white, Gaussian; above "
+        "~0.3 / rate_hz stamps come out of order)", ge=0.0, le=1.0, runtime=True)
+    marker_rotation_deg: Vector3 = param(
+        (0.0, 0.0, 0.0), "deg", "mount misalignment: the marker frame's rotation from the main body frame, as a "
+        "rotation vector (body X, Y, Z)", ge=-180.0, le=180.0, runtime=True)
+    camera_rotation_deg: Vector3 = param(
+        (0.0, 0.0, 0.0), "deg", "the camera frame's rotation from rig_world, as a rotation vector (rig_world X, Y, "
+        "Z); the attitude is published in rig_camera when non-zero", ge=-180.0, le=180.0, runtime=True)
     seed: int = param(0, "", "random seed: the same seed gives the same measurements, bit for bit", ge=0,
                       runtime=True)
+
+    @property
+    def loss_fraction(self) -> float:
+        """Expected fraction of frames lost: the bursts' stationary share plus independent dropouts
+        in the rest."""
+        in_burst = self.dropout_burst_prob / (self.dropout_burst_prob + 1.0 / self.dropout_burst_frames)
+        return in_burst + (1.0 - in_burst) * self.dropout_prob
 
 
 SECTIONS: dict[str, type[Section]] = {

@@ -173,6 +173,8 @@ def namespaces(absolute_names: Iterable[str], topics: Sequence[Topic] = RIG_TOPI
 # ---- frames, joints and status ---------------------------------------------------------------
 
 WORLD_FRAME = "rig_world"
+CAMERA_FRAME = "rig_camera"
+"""Frame of the measured attitude when the sensor's camera is rotated from rig_world (``sensor.camera_rotation_deg``)."""
 THETA_NUT_JOINT = "theta_nut"
 MAIN_BODY_JOINTS = ("phi", "psi", "lambda", THETA_NUT_JOINT)
 """The paper's main-body Euler angles (lambda continuous) and theta_nut (Eq. 17) [rad]."""
@@ -334,10 +336,11 @@ def _pose(q: Sequence[float]) -> Any:
                                         orientation=_T["geometry_msgs/msg/Quaternion"](x=x, y=y, z=z, w=w))
 
 
-def pose_covariance_message(stamp_ns: int, q: Sequence[float], covariance: Sequence[float]) -> bytes:
+def pose_covariance_message(stamp_ns: int, q: Sequence[float], covariance: Sequence[float],
+                            frame_id: str = WORLD_FRAME) -> bytes:
     """PoseWithCovarianceStamped: orientation q (w, x, y, z), position 0, covariance (36,)."""
     pose = _T["geometry_msgs/msg/PoseWithCovariance"](pose=_pose(q), covariance=np.asarray(covariance, dtype=float))
-    msg = _T[POSE_COVARIANCE_STAMPED](header=_header(stamp_ns, WORLD_FRAME), pose=pose)
+    msg = _T[POSE_COVARIANCE_STAMPED](header=_header(stamp_ns, frame_id), pose=pose)
     return _serialize(msg, POSE_COVARIANCE_STAMPED)
 
 
@@ -388,9 +391,10 @@ def diagnostics_message(stamp_ns: int, statuses: Sequence[Status]) -> bytes:
 _IDENTITY = (1.0, 0.0, 0.0, 0.0)
 
 
-def pose_covariance_messages(stamp_ns: np.ndarray, quaternion: np.ndarray, covariance: Sequence[float]) -> list[bytes]:
+def pose_covariance_messages(stamp_ns: np.ndarray, quaternion: np.ndarray, covariance: Sequence[float],
+                             frame_id: str = WORLD_FRAME) -> list[bytes]:
     """:func:`pose_covariance_message` of each stamp [ns] and row of ``quaternion`` (N, 4), one covariance."""
-    template = pose_covariance_message(0, _IDENTITY, np.zeros(36))
+    template = pose_covariance_message(0, _IDENTITY, np.zeros(36), frame_id)
     return cdr.encode_pose_covariance(template, stamp_ns, quaternion, covariance)
 
 

@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 from rig_sim.config import Sensor
-from rig_sim.emulator.sensor import VisualSensor, quat_conjugate, quat_multiply, quat_to_rotvec, rotvec_to_quat
+from rig_sim.emulator.sensor import VisualSensor
+from rig_sim.quaternion import quat_conjugate, quat_multiply, quat_to_rotvec, rotvec_to_quat
 
 QUIET = dict(noise_deg=(0.0, 0.0, 0.0), bias_deg=(0.0, 0.0, 0.0), drift_sigma_deg=0.0, quantization_deg=0.0,
              dropout_prob=0.0)

@@ -32,7 +32,8 @@ from rig_sim.equilibrium import Equilibrium
 from rig_sim.errors import SimulationError, SpinrigError
 from rig_sim.liquid import RPS_TO_RAD_S
 from rig_sim.model import RigModel, rigid_state
-from rig_sim.emulator.sensor import Measurements, VisualSensor, quat_multiply
+from rig_sim.quaternion import quat_multiply
+from rig_sim.emulator.sensor import Measurements, VisualSensor
 from rig_sim.simulation import Integrator, load_solver, nutation_angle, prepare, series_from_states
 
 CHUNK_S = 1.0

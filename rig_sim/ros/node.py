@@ -13,7 +13,7 @@ Topics (names, types, QoS and frames: :mod:`rig_sim.interface`; relative to the 
 ``rig/attitude`` (the measurement, sent latency_s after its exposure), ``rig/truth/attitude``,
 ``rig/truth/state`` (phi, psi, lambda, theta_nut, each tank's q_x, q_y, q_z [rad]),
 ``rig/truth/angular_momentum`` [N m s], ``rig/config`` (TOML, latched), ``/diagnostics``,
-``/clock``. Stamps are exposure times: sim time from 0 at node start when time_scale != 1 (the
+``/clock``. Stamps are exposure times (the attitude's plus the sensor's ``stamp_jitter_s``): sim time from 0 at node start when time_scale != 1 (the
 node then publishes /clock), else the node's clock at start plus sim time.
 """
 
@@ -310,7 +310,9 @@ class RigNode(Node):
                  zip(t_s, messages, np.degrees(batch.theta_nut_rad).tolist(), batch.spin_rps.tolist(), strict=True)]
         valid = m.valid
         covariance = interface.attitude_covariance(self._run.sensor.variance_rad2)
-        attitude = interface.pose_covariance_messages(stamp_ns[valid], m.quat[valid], covariance)
+        frame_id = interface.WORLD_FRAME if self._run.sensor.camera_aligned else interface.CAMERA_FRAME
+        attitude = interface.pose_covariance_messages(self._origin_ns + ns_from_s(m.stamp_s[valid]), m.quat[valid],
+                                                      covariance, frame_id)
         sensor = list(zip(m.publish_s[valid].tolist(), batch.t_s[valid].tolist(), attitude, strict=True))
         return truth, sensor
 
