@@ -3,7 +3,9 @@
 Between energy-dissipating events the body's spin axis traces a cone about the angular momentum.
 The axis is not assumed to be the sensor's Z: :mod:`rig_analysis.spin_axis` finds it in the
 marker frame from the motion (the mean rotation axis; with products of inertia the principal
-axis), from every sample up to the end of the window at hand. Over each window of ``window_s``
+axis), window by window over the first AXIS_SPAN_S of turning data, then holds it (it is fixed in
+the body): window k's axis depends only on the samples up to its end, and a gap later on changes
+no other window. Over each window of ``window_s``
 that axis, turned into the sensor frame by the measured attitude, is projected on the tangent
 plane of its mean direction and fitted, as a complex signal s(t), by
 
@@ -27,7 +29,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rig_analysis.spin_axis import SpinAxis
+from rig_analysis.spin_axis import SpinAxis, block_turn
 from rig_sim.quaternion import rotate
 
 DEFAULT_WINDOW_S = 4.0
@@ -47,6 +49,9 @@ SPECTRUM_LENGTH = 4096
 REFINE_ITERATIONS = 40
 """Golden-section steps refining the coning rate (brackets shrink to ~1e-9 of their width)."""
 GOLDEN = (math.sqrt(5.0) - 1.0) / 2.0
+AXIS_SPAN_S = 20.0
+"""Turning data the spin axis is estimated from [s]: ~8000 quarter-turn pairs at 100 Hz, which pin
+it to ~0.003 deg with the default sensor (the wobble that leaves is 1/30 of the smallest cone)."""
 BODY_Z = np.array([0.0, 0.0, 1.0])
 
 
@@ -180,9 +185,9 @@ class NutationEstimator:
     """Streaming estimator: feed attitude samples in time order, collect one sample per window.
 
     Windows are contiguous and non-overlapping, ``[t0 + k W, t0 + (k+1) W)``, so their estimates
-    have independent noise. Window k's spin axis is estimated from the samples of windows 0..k, so
-    the estimates do not depend on how the samples are batched. The live node and offline replay
-    both use this class.
+    have independent noise. Window k's spin axis comes from the samples of windows 0..k (the
+    first AXIS_SPAN_S of them), so the estimates do not depend on how the samples are batched.
+    The live node and offline replay both use this class.
     """
 
     def __init__(self, window_s: float = DEFAULT_WINDOW_S, t0_s: float = 0.0) -> None:
@@ -191,7 +196,8 @@ class NutationEstimator:
         self.window_s = window_s
         self.t0_s = t0_s
         self.spin_axis = SpinAxis()
-        """The spin axis in the marker frame, from the windows closed so far."""
+        """The spin axis in the marker frame, from the first AXIS_SPAN_S of turning data."""
+        self._axis_span_s = 0.0
         self._t = np.empty(0)
         self._q = np.empty((0, 4))
         self._index = 0
@@ -230,14 +236,17 @@ class NutationEstimator:
         self._index += 1
         if len(self._t):  # skip empty windows after a gap in one step
             self._index = max(self._index, int((self._t[0] - self.t0_s) // self.window_s))
-        rate = self.spin_axis.add(t_win, q_win)
-        axis = self.spin_axis.axis
+        turn = block_turn(t_win, q_win)
+        if turn.pairs and self._axis_span_s < AXIS_SPAN_S:
+            self.spin_axis.add(turn)
+            self._axis_span_s += float(t_win[-1] - t_win[0])
+        axis = self.spin_axis.axis()
         if len(t_win) < MIN_SAMPLES or axis is None:
             return None
         period = float(np.median(np.diff(t_win)))
         if len(t_win) < MIN_FILL * self.window_s / period:
             return None
-        return fit_window(t_win, spin_axis(q_win, axis), rate)
+        return fit_window(t_win, spin_axis(q_win, axis), turn.rate_rad_s)
 
 
 def estimate_series(t_s: np.ndarray, quaternions: np.ndarray, window_s: float = DEFAULT_WINDOW_S,

@@ -4,7 +4,8 @@ Pure Python (no ROS): the analysis node feeds it the CDR bytes it receives, ``sp
 feeds it the bytes of a recording in log-time order, in the same kind of batches, so both reach
 the same fit. Bad input never raises: non-finite or zero quaternions, duplicate and out-of-order
 stamps and undecodable messages are dropped and counted. A new release (after the rig's
-``~/reset``) starts a new segment: the windows and the fit start again.
+``~/reset``) starts a new segment: the windows and the fit start again. Without a release from the
+rig's diagnostics, the release is detected from the attitude (:mod:`rig_analysis.release`).
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ from typing import TYPE_CHECKING, Any, Sequence
 import numpy as np
 
 from rig_analysis.nutation import DEFAULT_WINDOW_S, NutationEstimator, NutationSample
+from rig_analysis.release import Release, ReleaseDetector
 from rig_analysis.text import summary_markdown
 from rig_analysis.tnut import DEFAULT_TARGET_REL, TnutEstimate, estimate_tnut
 from rig_sim.config import RigConfig
@@ -110,7 +112,12 @@ class AnalysisSession:
     rerun: RerunLog | None = None
     config: RigConfig | None = None
     release_s: float | None = None
-    """Release time of the current segment (stamp seconds), from the rig's diagnostics."""
+    """Release time of the current segment (stamp seconds), from the rig's diagnostics, else
+    detected from the attitude."""
+    detect_release: bool = True
+    """Without a release from the rig's diagnostics, detect it from the attitude."""
+    detected_release: Release | None = None
+    """The release found in the attitude, if that is where ``release_s`` came from."""
     samples: list[NutationSample] = field(default_factory=list)
     counts: InputCounts = field(default_factory=InputCounts)
     fit: TnutEstimate | None = None
@@ -119,6 +126,7 @@ class AnalysisSession:
     truth_t: list[np.ndarray] = field(default_factory=list)
     truth_theta: list[np.ndarray] = field(default_factory=list)
     _estimator: NutationEstimator | None = None
+    _detector: ReleaseDetector | None = None
     _last_stamp: float = -math.inf
     _recent_t: np.ndarray = field(default_factory=lambda: np.empty(0))
     _recent_q: np.ndarray = field(default_factory=lambda: np.empty((0, 4)))
@@ -153,8 +161,15 @@ class AnalysisSession:
             return
         if not math.isfinite(release) or release == self.release_s:
             return
+        self._detector = None  # the rig says when it releases
+        self._start_segment(release, new=self.detected_release is None)
+        self.detected_release = None
+
+    def _start_segment(self, release: float, new: bool = True) -> None:
+        """Start the windows and the fit again at ``release``; ``new``: count a segment (else the
+        release replaces a detected one)."""
         self.release_s = release
-        self.segments += 1
+        self.segments += new
         self.samples, self.fit = [], None
         self.truth_t, self.truth_theta = [], []
         # windows of the new segment start at the release, whatever arrived before this message
@@ -199,11 +214,17 @@ class AnalysisSession:
             return []
         if self._estimator is None:
             self._estimator = NutationEstimator(self.window_s, float(t[0]))
+            if self.detect_release and self.release_s is None:
+                self._detector = ReleaseDetector()
         recent = self._recent_t >= t[-1] - HISTORY_S
         self._recent_t = np.concatenate([self._recent_t[recent], t])
         self._recent_q = np.concatenate([self._recent_q[recent], q])
         if self.rerun is not None:
             self.rerun.log_attitude(t, q)
+        if self._detector is not None and (found := self._detector.add(t, q)) is not None:
+            self._detector, self.detected_release = None, found
+            self._start_segment(found.t_s)  # from the history, this batch included
+            return list(self.samples)
         return self._take(self._estimator.add(t, q))
 
     def _on_attitude_each(self, blobs: Sequence[bytes]) -> list[NutationSample]:
@@ -243,6 +264,9 @@ class AnalysisSession:
 
     def finish(self) -> TnutEstimate | None:
         """End of data: close the last partial window and fit once more."""
+        if self._detector is not None and (found := self._detector.finish()) is not None:
+            self._detector, self.detected_release = None, found
+            self._start_segment(found.t_s)
         if self._estimator is not None:
             self._take(self._estimator.flush())
         return self.fit
@@ -290,7 +314,7 @@ class AnalysisSession:
             n_windows=len(self.samples),
             inputs=replace(self.counts),
             missing_fraction=self.missing_fraction,
-            sensor_dropout_prob=self.config.sensor.dropout_prob if self.config is not None else None,
+            sensor_dropout_prob=self.config.sensor.loss_fraction if self.config is not None else None,
         )
 
     @property

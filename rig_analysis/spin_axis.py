@@ -10,14 +10,16 @@ out and the mean rate lies along the axis the body spins about: the symmetry axi
 products of inertia the principal axis. A constant sensor error (bias, a tilted camera) cancels
 in q_i^-1 (x) q_j exactly; white noise adds scatter of about sigma / (a quarter turn) per pair.
 
-:class:`SpinAxis` sums the rotation vectors of pairs a quarter turn apart (a direction error of
-noise / angle, with no angle wrap: a quarter turn is far from pi), block by block; its estimate
-after block k depends only on the samples of blocks 0..k.
+:func:`block_turn` takes the pairs a quarter turn apart in one block of samples (a direction
+error of noise / angle, and no angle wrap: a quarter turn is far from pi); :class:`SpinAxis` sums
+their rotation vectors over the blocks it is given, so its estimate depends only on those blocks,
+never on how the samples were batched.
 """
 
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -63,6 +65,33 @@ def relative_rotations(t_s: np.ndarray, q: np.ndarray, span_s: float) -> tuple[n
     return quat_to_rotvec(quat_multiply(quat_conjugate(q[i]), q[j])), t_s[j] - t_s[i]
 
 
+@dataclass(frozen=True)
+class BlockTurn:
+    """What one block of samples says about the spin axis."""
+
+    rotvec_sum: np.ndarray
+    """(3,) sum of the accepted pairs' rotation vectors, marker frame [rad]."""
+    pairs: int
+    rate_rad_s: float
+    """The block's turn rate (:func:`turn_rate`) [rad/s]."""
+
+
+def block_turn(t_s: np.ndarray, q: np.ndarray) -> BlockTurn:
+    """The quarter-turn pairs of one block of samples (stamps [s] ascending, unit quaternions (N, 4));
+    no pairs if the block turns less than MIN_BLOCK_TURN_RAD or too few pairs pass the rate check."""
+    rate = turn_rate(t_s, q)
+    duration = float(t_s[-1] - t_s[0]) if len(t_s) else 0.0
+    none = BlockTurn(np.zeros(3), 0, rate)
+    if rate * duration < MIN_BLOCK_TURN_RAD:
+        return none
+    span = min(SPAN_TURNS * 2.0 * math.pi / rate, MAX_SPAN_FRACTION * duration)
+    rotvec, dt = relative_rotations(t_s, q, span)
+    keep = np.abs(np.linalg.norm(rotvec, axis=1) / dt / rate - 1.0) <= RATE_TOLERANCE
+    if keep.sum() < MIN_PAIRS:
+        return none
+    return BlockTurn(rotvec[keep].sum(axis=0), int(keep.sum()), rate)
+
+
 class SpinAxis:
     """Running estimate of the spin axis in the marker frame (see the module docstring)."""
 
@@ -71,25 +100,14 @@ class SpinAxis:
         self.pairs = 0
         """Pairs accepted so far."""
 
-    def add(self, t_s: np.ndarray, q: np.ndarray) -> float:
-        """Add one block of samples (stamps [s] ascending, unit quaternions (N, 4)); returns the
-        block's turn rate [rad/s] (:func:`turn_rate`)."""
-        rate = turn_rate(t_s, q)
-        span_block = float(t_s[-1] - t_s[0]) if len(t_s) else 0.0
-        if rate * span_block < MIN_BLOCK_TURN_RAD:
-            return rate
-        span = min(SPAN_TURNS * 2.0 * math.pi / rate, MAX_SPAN_FRACTION * span_block)
-        rotvec, dt = relative_rotations(t_s, q, span)
-        pair_rate = np.linalg.norm(rotvec, axis=1) / dt
-        keep = np.abs(pair_rate / rate - 1.0) <= RATE_TOLERANCE
-        if keep.sum() >= MIN_PAIRS:
-            self._sum += rotvec[keep].sum(axis=0)
-            self.pairs += int(keep.sum())
-        return rate
+    def add(self, block: BlockTurn) -> None:
+        self._sum = self._sum + block.rotvec_sum
+        self.pairs += block.pairs
 
-    @property
-    def axis(self) -> np.ndarray | None:
+    def axis(self, block: BlockTurn | None = None) -> np.ndarray | None:
         """Unit spin axis (3,) in the marker frame, along the mean rate (right-handed about the
-        spin); None before any block counted."""
-        norm = float(np.linalg.norm(self._sum))
-        return self._sum / norm if self.pairs and norm > 0.0 else None
+        spin), from the blocks added and ``block``; None before any pair."""
+        total = self._sum + block.rotvec_sum if block is not None else self._sum
+        norm = float(np.linalg.norm(total))
+        pairs = self.pairs + (block.pairs if block is not None else 0)
+        return total / norm if pairs and norm > 0.0 else None

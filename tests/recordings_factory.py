@@ -10,6 +10,7 @@ import numpy as np
 from rig_analysis.recording.mcap import Ros2McapWriter
 from rig_sim import interface
 from rig_sim.config import RigConfig
+from rig_sim.emulator.phases import FrameBatch, RigRun, RigSetup, Timing, release_time
 from rig_sim.emulator.sensor import VisualSensor
 from rig_sim.interface import Level, Status, ns_from_s
 from rig_sim.simulation import SimulationResult, simulate
@@ -29,6 +30,18 @@ def rig_status(config: RigConfig, release_s: float, namespace: str = "/") -> Sta
 
 def simulate_for_sensor(config: RigConfig, duration_s: float) -> SimulationResult:
     return simulate(config.replace({"run.sample_period_s": 1.0 / config.sensor.rate_hz, "run.duration_s": duration_s}))
+
+
+def rig_run_frames(config: RigConfig, duration_s: float, spin_up_s: float = 5.0,
+                   release_delay_s: float = 10.0) -> tuple[FrameBatch, float | None]:
+    """Every frame the rig node would produce from node start (sim time 0: spin-up, then the
+    automatic release, none if ``release_delay_s`` < 0) to ``duration_s``, truth and measurements;
+    and the release time [s]."""
+    run = RigRun(RigSetup.build(config), Timing(spin_up_s, release_delay_s))
+    batches = []
+    while run.next_frame_s <= duration_s:
+        batches.append(run.produce())
+    return FrameBatch.concat(batches), release_time(run.schedule, duration_s)
 
 
 def write_rig_recording(path, result: SimulationResult, attitude_hook=None, truth: bool = True,
