@@ -174,7 +174,8 @@ def namespaces(absolute_names: Iterable[str], topics: Sequence[Topic] = RIG_TOPI
 
 WORLD_FRAME = "rig_world"
 CAMERA_FRAME = "rig_camera"
-"""Frame of the measured attitude when the sensor's camera is rotated from rig_world (``sensor.camera_rotation_deg``)."""
+"""Frame of the measured attitude when the sensor's camera is turned from rig_world
+(``sensor.camera_rotation_deg``)."""
 THETA_NUT_JOINT = "theta_nut"
 MAIN_BODY_JOINTS = ("phi", "psi", "lambda", THETA_NUT_JOINT)
 """The paper's main-body Euler angles (lambda continuous) and theta_nut (Eq. 17) [rad]."""

@@ -1,14 +1,21 @@
 """Visual sensor model (rig_sim.emulator.sensor): error statistics, drift, quantization, latency, dropouts,
-and the same measurements bit for bit for the same seed, however the frames are requested."""
+mount and camera rotations, stamp jitter, dropout bursts, and the same measurements bit for bit for
+the same seed, however the frames are requested."""
 
 import math
+import tomllib
+from pathlib import Path
 
 import numpy as np
 import pytest
 
-from rig_sim.config import Sensor
+from rig_analysis.recording.mcap import read_recording
+from rig_sim import interface
+from rig_sim.config import RigConfig, Sensor
 from rig_sim.emulator.sensor import VisualSensor
-from rig_sim.quaternion import quat_conjugate, quat_multiply, quat_to_rotvec, rotvec_to_quat
+from rig_sim.quaternion import quat_conjugate, quat_multiply, quat_to_rotvec, rotate, rotvec_to_quat
+
+RECORDINGS = Path(__file__).resolve().parents[1] / "recordings"
 
 QUIET = dict(noise_deg=(0.0, 0.0, 0.0), bias_deg=(0.0, 0.0, 0.0), drift_sigma_deg=0.0, quantization_deg=0.0,
              dropout_prob=0.0)
@@ -130,3 +137,91 @@ def test_same_seed_same_measurements_bit_for_bit_in_any_chunking():
 def test_negative_frames_are_rejected():
     with pytest.raises(ValueError, match="frame indices"):
         VisualSensor(Sensor()).errors(np.array([-1]))
+
+
+# ---- mount and camera rotations, stamp jitter, dropout bursts (issue 9) ----------------------
+
+
+def test_marker_and_camera_rotations_compose_as_documented():
+    """q_meas = q_camera^-1 (x) q_true (x) q_marker with no error (marker -> camera)."""
+    marker, camera = [1.5, -0.4, 30.0], [10.0, 20.0, -5.0]
+    params = Sensor(**QUIET, marker_rotation_deg=tuple(marker), camera_rotation_deg=tuple(camera))
+    truth = spinning_truth(500)
+    m = VisualSensor(params).measure(np.arange(500), truth)
+    q_marker, q_camera = rotvec_to_quat(np.radians(marker)), rotvec_to_quat(np.radians(camera))
+    expected = quat_multiply(quat_conjugate(q_camera), quat_multiply(truth, q_marker))
+    assert np.abs(quat_to_rotvec(quat_multiply(m.quat, quat_conjugate(expected)))).max() < 1e-12
+    # the body's Z in the camera frame is the truth's, turned by the camera rotation only
+    body_z = rotate(m.quat, rotate(quat_conjugate(q_marker), np.array([0.0, 0.0, 1.0])))
+    assert body_z == pytest.approx(rotate(quat_conjugate(q_camera), rotate(truth, np.array([0.0, 0.0, 1.0]))),
+                                   abs=1e-12)
+    assert not VisualSensor(params).camera_aligned and VisualSensor(Sensor()).camera_aligned
+
+
+def test_errors_are_about_the_camera_axes():
+    params = Sensor(**(QUIET | dict(bias_deg=(0.0, 0.0, 2.0))), camera_rotation_deg=(0.0, 90.0, 0.0))
+    truth = spinning_truth(10)
+    m = VisualSensor(params).measure(np.arange(10), truth)
+    ideal = quat_multiply(quat_conjugate(rotvec_to_quat(np.radians([0.0, 90.0, 0.0]))), truth)
+    assert world_error_deg(m.quat, ideal) == pytest.approx(np.tile([0.0, 0.0, 2.0], (10, 1)), abs=1e-9)
+
+
+def test_stamp_jitter_has_the_configured_std_and_moves_nothing_else():
+    params = Sensor(stamp_jitter_s=0.002, seed=9)
+    count = 20_000
+    truth = spinning_truth(count)
+    m = VisualSensor(params).measure(np.arange(count), truth)
+    jitter = m.stamp_s - m.exposure_s
+    assert jitter.mean() == pytest.approx(0.0, abs=5 * 0.002 / math.sqrt(count))
+    assert jitter.std() == pytest.approx(0.002, rel=5 / math.sqrt(2 * count))
+    assert m.exposure_s == pytest.approx(np.arange(count) / params.rate_hz, abs=0.0)
+    assert m.publish_s - m.exposure_s == pytest.approx(params.latency_s, abs=1e-12)
+    still = VisualSensor(Sensor(seed=9)).measure(np.arange(count), truth)
+    assert np.array_equal(still.stamp_s, still.exposure_s)
+    assert np.array_equal(still.quat, m.quat) and np.array_equal(still.valid, m.valid)
+
+
+def test_dropout_bursts_have_the_configured_mean_length_and_loss():
+    """Gilbert-Elliott: bursts start with probability 0.002 per frame and last 25 frames on average
+    (stationary share in bursts 0.002 / (0.002 + 1/25) = 4.8 %), on top of 1 % independent losses."""
+    params = Sensor(dropout_prob=0.01, dropout_burst_prob=0.002, dropout_burst_frames=25.0, seed=2)
+    count = 400_000
+    lost = ~VisualSensor(params).errors(np.arange(count))[1]
+    assert lost.mean() == pytest.approx(params.loss_fraction, rel=0.1)
+    edges = np.flatnonzero(np.diff(np.r_[0, lost.astype(np.int8), 0]))
+    runs = edges[1::2] - edges[::2]
+    long_runs = runs[runs > 3]  # bursts (independent losses rarely make runs of 4)
+    # a geometric length L >= 1 of mean 25, seen above 3: mean 3 + 25
+    assert long_runs.mean() == pytest.approx(3 + params.dropout_burst_frames, rel=0.1)
+    assert Sensor(dropout_prob=0.01).loss_fraction == 0.01
+
+
+def test_bursts_and_jitter_are_the_same_in_any_chunking():
+    """The burst chain carries its state from block to block like the drift."""
+    params = Sensor(dropout_burst_prob=0.01, dropout_burst_frames=40.0, stamp_jitter_s=1e-3, seed=8)
+    count = 6_000
+    truth = spinning_truth(count)
+    whole = VisualSensor(params).measure(np.arange(count), truth)
+    sensor = VisualSensor(params)
+    edges = [0, 700, 1024, 1025, 3000, 4100, count]
+    pieces = {a: sensor.measure(np.arange(a, b), truth[a:b]) for a, b in reversed(list(zip(edges[:-1], edges[1:])))}
+    for name in ("valid", "stamp_s", "quat"):
+        assert np.array_equal(np.concatenate([getattr(pieces[a], name) for a in edges[:-1]]), getattr(whole, name))
+    assert (~whole.valid).any()
+
+
+def test_the_default_sensor_reproduces_the_shipped_recording_bit_for_bit():
+    """The new imperfections default to none: the sensor model still turns the truth attitude of
+    recordings/nominal.mcap into its measured attitude exactly (so the shipped figures hold)."""
+    recording = read_recording(RECORDINGS / "nominal.mcap", ["/rig/config", "/rig/truth/attitude", "/rig/attitude"])
+    config = RigConfig.from_dict(tomllib.loads(interface.decode_string(recording.messages["/rig/config"][0].data)))
+    truth = [interface.decode(m.data, interface.POSE_STAMPED) for m in recording.messages["/rig/truth/attitude"][:2000]]
+    stamps = [m.header.stamp.sec * 10**9 + m.header.stamp.nanosec for m in truth]
+    q_true = np.array([[m.pose.orientation.w, m.pose.orientation.x, m.pose.orientation.y, m.pose.orientation.z]
+                       for m in truth])
+    frames = np.round(np.array(stamps) * config.sensor.rate_hz / 1e9).astype(np.int64)
+    m = VisualSensor(config.sensor).measure(frames, q_true)
+    measured = interface.decode_attitude([msg.data for msg in recording.messages["/rig/attitude"]])
+    by_stamp = dict(zip(measured.stamp_ns.tolist(), measured.quaternion))
+    assert [s in by_stamp for s in stamps] == m.valid.tolist()  # the same frames lost
+    assert np.array_equal(np.array([by_stamp[s] for s in np.array(stamps)[m.valid].tolist()]), m.quat[m.valid])
