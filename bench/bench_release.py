@@ -9,6 +9,8 @@ automatic release). Prints figures, asserts nothing.
    with a misaligned sensor (marker tilted up to 5 deg at a random yaw, camera tilted up to 20 deg)
    with stamp jitter and dropout bursts.
 2. T_nut from the detected release against T_nut from the true release, same data.
+3. Sensitivity: releases found for release disturbances theta(0) from 1 to 4 times the default
+   sensor's white noise per axis (0.02 deg).
 """
 
 from __future__ import annotations
@@ -39,6 +41,8 @@ DETECT_AFTER_S = 20.0
 """Frames recorded after the release for the detection figures [s]."""
 TNUT_CASES = (("nominal", 420.0), ("cm_above", 400.0), ("space", 600.0))
 """(preset, run length [s]) for the T_nut comparison."""
+DISTURBANCES_DEG = (0.02, 0.04, 0.05, 0.06, 0.08, 0.1)
+"""run.initial_nutation_deg values of the sensitivity sweep."""
 
 
 def misaligned(rng: np.random.Generator) -> dict[str, object]:
@@ -105,6 +109,22 @@ def bench_tnut(seeds: int) -> None:
     print(f"largest |difference|: {100 * np.abs(diffs).max():.3f} %")
 
 
+def bench_sensitivity(seeds: int) -> None:
+    print("\nreleases found (and largest |error| [s]) by release disturbance, default sensor, nominal rig")
+    sigma_deg = PRESETS["nominal"].sensor.noise_deg[0]
+    for theta0 in DISTURBANCES_DEG:
+        errors = []
+        for seed in range(seeds):
+            config = PRESETS["nominal"].replace({"run.initial_nutation_deg": theta0, "sensor.seed": seed})
+            delay = 8.0 + 0.77 * seed
+            frames, release = rig_run_frames(config, delay + DETECT_AFTER_S, release_delay_s=delay)
+            found = detect_release(*measured(config, frames))
+            if found is not None:
+                errors.append(abs(found.t_s - release))
+        worst = f", max |error| {max(errors):.3f} s" if errors else ""
+        print(f"theta(0) = {theta0:.2f} deg ({theta0 / sigma_deg:.1f} sigma): {len(errors)}/{seeds} found{worst}")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--seeds", type=int, default=10)
@@ -112,6 +132,7 @@ def main() -> None:
     start = time.perf_counter()
     bench_detection(args.seeds)
     bench_tnut(args.seeds)
+    bench_sensitivity(args.seeds)
     print(f"\n({time.perf_counter() - start:.0f} s)")
 
 

@@ -29,7 +29,9 @@ stays put in the sensor frame; at release it starts to cone about the angular mo
 
    (a circle through P at the coning rate w, measured over the FREE_FIT_S after the onset window,
    a spin-rate wobble D and a slow drift v; P, c, D, v by linear least squares). The release is
-   the t_r of the least squared residual over [onset - 2 s, onset + 1 s + FREE_FIT_S].
+   the t_r of the least squared residual over [onset - 2 s, onset + 1 s + FREE_FIT_S], t_r on a
+   grid of the median sample spacing: a release during a dropout is still placed by when the
+   circle left P (to within a nutation period if the gap is longer than one).
 
 The detector needs the release disturbance above the noise: theta(0) >~ 3 sigma (sigma the
 sensor's white noise per axis), 0.06 deg for the default sensor; a smaller cone is found only once
@@ -235,7 +237,8 @@ class ReleaseDetector:
         omega = 2.0 * math.pi * cone.coning_hz
         t_span = t[span]
         s = _tangent_signal(spin_axis(q[span], axis))
-        candidates = t_span[(t_span >= onset_end - SEARCH_S) & (t_span < onset_end)]
+        step = float(np.median(np.diff(t_span)))  # on a grid, not at the samples: a release in a gap is found
+        candidates = np.arange(onset_end - SEARCH_S, onset_end, step)
         wobble = spin if spin >= 2.0 * math.pi * MIN_CONING_HZ else None
         t_r = onset_time(t_span, s, candidates, omega, wobble)
         self.release = Release(t_r, self._onset.start_s, self._onset.ratio, float(np.median(self._quiet)),

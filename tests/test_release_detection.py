@@ -61,10 +61,11 @@ def test_release_found_within_1_s_with_the_same_t_nut(from_spin_up):
     assert detected.t_nut_s == pytest.approx(given.t_nut_s, rel=SAME_TNUT_REL)
 
 
-@pytest.mark.parametrize("case", ["misaligned_jittery", "products", "slow_spin"])
+@pytest.mark.parametrize("case", ["misaligned_jittery", "products", "slow_spin", "in_a_gap"])
 def test_release_found_whatever_the_geometry(case):
     """A marker tilted 5 deg and a camera tilted 20 deg with stamp jitter and dropout bursts; a
-    main body with products of inertia (held about Z_1, free about its principal axis); 1 rps."""
+    main body with products of inertia (held about Z_1, free about its principal axis); 1 rps;
+    the release during 0.4 s of lost frames (less than a nutation period, 0.8 s)."""
     config, overrides = PRESETS["nominal"], {}
     if case == "misaligned_jittery":
         overrides = {"sensor.marker_rotation_deg": [3.0, -4.0, 30.0], "sensor.camera_rotation_deg": [20.0, 5.0, 0.0],
@@ -75,7 +76,11 @@ def test_release_found_whatever_the_geometry(case):
     else:
         config = config.replace({"run.spin_rps": 1.0})
     frames, release = rig_run_frames(config, 40.0, release_delay_s=RELEASE_DELAY_S + 1.5)
-    found = detect_release(*measured(config, frames, overrides))
+    t, q = measured(config, frames, overrides)
+    if case == "in_a_gap":
+        kept = (t < release - 0.15) | (t > release + 0.25)
+        t, q = t[kept], q[kept]
+    found = detect_release(t, q)
     assert abs(found.t_s - release) < DETECTION_TOL_S
 
 
