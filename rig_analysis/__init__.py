@@ -240,17 +240,20 @@ def estimate_nutation(t_s: np.ndarray, quaternions: np.ndarray, window_s: float 
                       t0_s: float | None = None) -> list[NutationSample]:
     """θ_nut from a measured attitude series alone, one estimate per window (the analysis node's method).
 
-    Over each window the main body's Z_1 axis is fitted as a cone: a moving centre (the slow
+    The body's spin axis is found in the marker frame from the data (the mean rotation axis; with
+    products of inertia the principal axis), so the marker need not be aligned with it nor the
+    camera vertical. Over each window that axis is fitted as a cone: a moving centre (the slow
     precession, the sensor's bias and drift) plus a circular motion at the coning rate found from
-    the window's own spectrum; θ_nut is the cone's half-angle. A window needs half the samples
-    its length implies; gaps and dropouts only remove samples.
+    the window's own spectrum, and a spin-rate wobble; θ_nut is the cone's half-angle. A window
+    needs half the samples its length implies; gaps and dropouts only remove samples.
 
     Parameters
     ----------
     t_s : (N,) array_like
         Sample times [s], increasing (any time base, e.g. the stamps).
     quaternions : (N, 4) array_like
-        Main body attitude, (w, x, y, z), body -> ``rig_world`` (need not be normalised).
+        Measured attitude, (w, x, y, z), marker -> sensor frame, e.g. body -> ``rig_world`` (need
+        not be normalised).
     window_s : float, optional
         Window length [s]; default 4 s, five nutation periods of the nominal rig (the analysis
         node's ``window_s``).
@@ -261,7 +264,7 @@ def estimate_nutation(t_s: np.ndarray, quaternions: np.ndarray, window_s: float 
     -------
     list of NutationSample
         ``t_s`` (window centre [s]), ``theta_rad`` and its 1-σ ``sigma_rad`` [rad], ``coning_hz``
-        (the spin axis' coning rate in ``rig_world`` [Hz], + counter-clockwise about Z) and
+        (the spin axis' coning rate in the sensor frame [Hz], + counter-clockwise about the spin) and
         ``n_samples``.
 
     Examples

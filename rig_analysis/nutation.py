@@ -77,7 +77,7 @@ def spin_axis(quaternions: np.ndarray, axis_m: np.ndarray = BODY_Z) -> np.ndarra
     return rotate(q, np.broadcast_to(axis_m, (len(q), 3)))
 
 
-def _tangent_signal(axes: np.ndarray) -> np.ndarray:
+def tangent_signal(axes: np.ndarray) -> np.ndarray:
     """Complex coordinates of unit vectors on the tangent plane at their mean direction."""
     mean = axes.mean(axis=0)
     mean /= np.linalg.norm(mean)
@@ -167,7 +167,7 @@ def fit_window(t_s: np.ndarray, axes: np.ndarray, spin_rad_s: float | None = Non
     span = float(tau[-1] - tau[0])
     if spin_rad_s is not None and abs(spin_rad_s) < 2.0 * math.pi * MIN_CONING_HZ:
         spin_rad_s = None
-    signal = _tangent_signal(axes)
+    signal = tangent_signal(axes)
     model = _WindowModel(tau, signal, spin_rad_s)
     omega = _refine_rate(model, _coarse_rate(tau, signal, spin_rad_s), half_width=2.0 * math.pi / span)
     coef, resid = model.fit(omega)

@@ -45,7 +45,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rig_analysis.nutation import DEFAULT_WINDOW_S, MIN_CONING_HZ, _tangent_signal, fit_window, spin_axis
+from rig_analysis.nutation import DEFAULT_WINDOW_S, MIN_CONING_HZ, fit_window, spin_axis, tangent_signal
 from rig_analysis.spin_axis import BlockTurn, SpinAxis, block_turn, turn_rate
 
 DETECT_WINDOW_S = 1.0
@@ -59,7 +59,8 @@ ONSET_RATIO = 4.0
 MIN_QUIET_WINDOWS = 3
 """Quiet windows needed before an onset counts (a spin-up seen, not the start of a free run)."""
 GIVE_UP_WINDOWS = 30
-"""Turning windows without a quiet one after which the data are taken as free from the start."""
+"""Non-quiet windows outside any onset since the last quiet one (or the start) that end the search:
+the motion was free from the start, or its cone grew out of the noise."""
 FREE_FIT_S = DEFAULT_WINDOW_S
 """Data after the onset window from which the coning rate is measured [s] (one estimator window)."""
 SEARCH_S = 2.0 * DETECT_WINDOW_S
@@ -82,7 +83,7 @@ class Release:
     quiet_ratio: float
     """Median R of the quiet windows before it."""
     coning_hz: float
-    """Coning rate after release [Hz] (the hinge fit's w)."""
+    """Coning rate after release [Hz]: the hinge fit's w, measured over FREE_FIT_S after the onset."""
 
 
 @dataclass(frozen=True)
@@ -94,7 +95,7 @@ class _Window:
 def window_ratio(q: np.ndarray, axis: np.ndarray) -> float:
     """The noise-power ratio R of one window (see the module docstring): unit quaternions (N, 4),
     spin axis in the marker frame (3,)."""
-    s = _tangent_signal(spin_axis(q, axis))
+    s = tangent_signal(spin_axis(q, axis))
     power = float(np.sum(np.abs(s - s.mean()) ** 2)) / (len(s) - 1)
     second = s[2:] - 2.0 * s[1:-1] + s[:-2]
     noise = float(np.sum(np.abs(second) ** 2)) / (6.0 * len(second))
@@ -128,11 +129,11 @@ class ReleaseDetector:
     quaternions (N, 4) marker -> sensor); :meth:`add` returns the release once, when found. The
     windows lie on a grid from the first sample, so the result does not depend on the batching."""
 
-    def __init__(self, window_s: float = DETECT_WINDOW_S) -> None:
-        self.window_s = window_s
+    def __init__(self) -> None:
+        self.window_s = DETECT_WINDOW_S
         self.release: Release | None = None
         self.done = False
-        """True once a release was found or the data were judged free from the start."""
+        """True once a release was found or the search ended without one."""
         self._t0: float | None = None
         self._index = 0
         self._t = np.empty(0)
@@ -236,7 +237,7 @@ class ReleaseDetector:
             return
         omega = 2.0 * math.pi * cone.coning_hz
         t_span = t[span]
-        s = _tangent_signal(spin_axis(q[span], axis))
+        s = tangent_signal(spin_axis(q[span], axis))
         step = float(np.median(np.diff(t_span)))  # on a grid, not at the samples: a release in a gap is found
         candidates = np.arange(onset_end - SEARCH_S, onset_end, step)
         wobble = spin if spin >= 2.0 * math.pi * MIN_CONING_HZ else None
@@ -245,9 +246,10 @@ class ReleaseDetector:
                                cone.coning_hz)
 
 
-def detect_release(t_s: np.ndarray, quaternions: np.ndarray, window_s: float = DETECT_WINDOW_S) -> Release | None:
-    """The first release in a whole recording (same path as the live session); None if there is
-    none (no quiet spin-up, or the data end before a cone was confirmed)."""
-    detector = ReleaseDetector(window_s)
+def detect_release(t_s: np.ndarray, quaternions: np.ndarray) -> Release | None:
+    """The first release in a whole recording (same path as the live session): stamps [s]
+    ascending, quaternions (N, 4) marker -> sensor; None if there is none (no quiet spin-up, no
+    abrupt onset, or the data end before a cone was confirmed)."""
+    detector = ReleaseDetector()
     detector.add(np.asarray(t_s, dtype=float), quaternions)
     return detector.finish()
