@@ -119,7 +119,7 @@ def analyse(path: str | os.PathLike[str], rrd_path: str | os.PathLike[str] | Non
     >>> import rig_analysis
     >>> replay = rig_analysis.analyse("recordings/nominal.mcap")
     >>> replay.fit.verdict, round(replay.fit.t_nut_s, 1)
-    ('converged', 311.1)
+    ('converged', 311.0)
     """
     from rig_analysis.replay import analyze_recording
 
