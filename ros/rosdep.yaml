@@ -16,3 +16,10 @@ python3-rerun-sdk-pip:
   ubuntu:
     pip:
       packages: [rerun-sdk]
+python3-dask-pip:
+  debian:
+    pip:
+      packages: ['dask[distributed]']
+  ubuntu:
+    pip:
+      packages: ['dask[distributed]']

@@ -37,9 +37,13 @@ ROSDEP_KEYS = {
     "rerun": "python3-rerun-sdk-pip",
     "rerun_cli": "python3-rerun-sdk-pip",
     "rosbags": "python3-rosbags-pip",
+    "dask": "python3-dask-pip",
+    "distributed": "python3-dask-pip",
 }
 """Rosdep key of each third-party module the code imports (rosdistro's rosdep/python.yaml; the
 *-pip keys it lacks are in ros/rosdep.yaml). ROS modules are their package's name."""
+OPTIONAL_IMPORTS = {"bokeh"}
+"""Imported only for an optional extra (pyproject's ``dashboard``), with an install hint if absent."""
 BUILD_TIMEOUT_S = 600.0
 FIRST_ATTITUDE_TIMEOUT_S = 300.0
 """Deadline for the first /rig/attitude of a fresh install (it may compile the Numba kernels)."""
@@ -58,7 +62,7 @@ def imported_modules(package: str) -> set[str]:
                 modules |= {alias.name.split(".")[0] for alias in node.names}
             elif isinstance(node, ast.ImportFrom) and node.level == 0:
                 modules.add(node.module.split(".")[0])
-    return modules - set(sys.stdlib_module_names) - {"__future__", package}
+    return modules - set(sys.stdlib_module_names) - {"__future__", package} - OPTIONAL_IMPORTS
 
 
 def rosdep_key(module: str) -> str:
@@ -93,9 +97,9 @@ def test_the_pip_keys_rosdistro_lacks_are_defined_in_ros_rosdep_yaml():
     import yaml
 
     defined = yaml.safe_load((REPOSITORY / "ros" / "rosdep.yaml").read_text())
-    assert set(defined) == {"python3-mcap-pip", "python3-rerun-sdk-pip"}
     assert {key: rules["ubuntu"]["pip"]["packages"] for key, rules in defined.items()} == {
-        "python3-mcap-pip": ["mcap"], "python3-rerun-sdk-pip": ["rerun-sdk"]}
+        "python3-mcap-pip": ["mcap"], "python3-rerun-sdk-pip": ["rerun-sdk"],
+        "python3-dask-pip": ["dask[distributed]"]}
 
 
 def clean_copy(destination: Path) -> None:
