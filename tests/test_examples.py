@@ -20,8 +20,7 @@ PAPER_NOMINAL_T_NUT_S = 309.9
 PAPER_SPACE_RATIO = 416.3 / 309.9
 """Sec. IV.C: T_nut in free space over T_nut on the ground, nominal system (+34 %)."""
 RECORDED_FIT = (311.0, 306.1, 316.1)
-"""T_nut and its 95 % interval [s] of recordings/nominal.mcap, replayed (the spin axis found from
-the data; the live node's recorded fit, with the marker's Z as the axis, was 311.1 (306.2 - 316.1))."""
+"""T_nut and its 95 % interval [s] of recordings/nominal.mcap, replayed (as the live node's fit)."""
 RECORDED_CSTAR = 5.47e-3
 """C* calibrated to that recording (recordings/README.md: 5.47e-3, 5.37e-3 .. 5.57e-3)."""
 CALIBRATION_RTOL = 1e-3

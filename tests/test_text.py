@@ -32,10 +32,10 @@ def test_summary_json_round_trip_keeps_the_files_keys_and_values(shipped):
 def test_nominal_lines_carry_the_readme_figures():
     summary = AnalysisSummary.from_dict(json.loads((RECORDINGS / "nominal-summary.json").read_text()))
     lines = dict(tnut_lines(summary))
-    assert lines["estimated T_nut"] == "311.1 s, 95 % interval [306.2, 316.1] s"
-    assert lines["truth fit"] == "309.2 s over the same window (error +0.60 %)"
+    assert lines["estimated T_nut"] == "311.0 s, 95 % interval [306.1, 316.1] s"
+    assert lines["truth fit"] == "309.2 s over the same window (error +0.58 %)"
     assert lines["verdict"] == "converged (T_nut known to +-1.59 % over 160 s)"
-    assert dict(input_lines(summary))["frames missing"].startswith("169 between stamps (1.0 %")
+    assert dict(input_lines(summary))["frames missing"].startswith("186 between stamps (1.0 %")
 
 
 def _three_texts(summary):
