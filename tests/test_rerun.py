@@ -154,7 +154,7 @@ def test_a_recording_without_release_starts_at_its_first_stamp(tmp_path):
 
 @pytest.mark.parametrize("name", ["nominal", "tanks_inside"])
 def test_shipped_recordings_replay_with_the_release_at_zero(name, tmp_path):
-    """nominal.mcap begins 7.9 s after its release, tanks_inside.mcap 10 s before: one origin for both."""
+    """Both shipped recordings begin at node start, 10 s before their release: the origin is the release."""
     analyze_recording(RECORDINGS / f"{name}.mcap", tmp_path / "r.rrd")
     entities = temporal(tmp_path / "r.rrd")
     events = entities["/events"]
@@ -162,14 +162,13 @@ def test_shipped_recordings_replay_with_the_release_at_zero(name, tmp_path):
                 if "motor released" in text[0]]
     assert released == [0.0]
     first = times_s(entities["/plots/main_body/measured"]).min()
-    assert first == pytest.approx({"nominal": 7.9, "tanks_inside": -9.99}[name], abs=0.01)
+    assert first == pytest.approx(-9.99, abs=0.01)
     # theta_nut from the release on: zero in the spin-up (the bearings hold the body), and the
     # spin-up's windows measure only the sensor noise
     for series in ("truth", "measured"):
         theta = 10 ** np.array(column(entities[f"/plots/nutation/{series}"], "Scalars:scalars")).ravel()
         assert times_s(entities[f"/plots/nutation/{series}"]).min() >= 0.0 and theta.min() > 0.09, series
-    if name == "tanks_inside":
-        assert times_s(entities["/plots/nutation/truth"]).min() == pytest.approx(0.0, abs=1.01 / DEFAULT_MAX_RATE_HZ)
+    assert times_s(entities["/plots/nutation/truth"]).min() == pytest.approx(0.0, abs=1.01 / DEFAULT_MAX_RATE_HZ)
 
 
 def test_theta_nut_is_logarithmic_with_the_fit_line_and_its_window(rrd):
