@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import numpy as np
 from numba import njit
+from numba.extending import register_jitable
 
 from rig_sim import vec3 as v3
 from rig_sim.friction import friction_torque
@@ -29,7 +30,7 @@ from rig_sim.layout import (OMEGA_1_B, OMEGA_REL_L, P_COM_1_B, P_GRAVITY, P_INER
 from rig_sim.rotations import quat_rate
 
 
-@njit(cache=True, inline="always")
+@register_jitable
 def _liquid_params(p, k):
     """Liquid k's row of p: (m [kg], I_a, I_b [kg m^2], l_z [m], c_B [m], R_L0_to_B, k_s, k_a,
     N_s, N_a); see :mod:`rig_sim.layout`."""

@@ -18,6 +18,10 @@ from rig_sim.friction import friction_coefficients
 from rig_sim.liquid import RPS_TO_RAD_S
 from rig_sim.rotations import matrix_to_quat, rot_x
 
+_invariants = invariants.py_func
+"""dynamics.invariants run as plain Python for the few states of a set-up: the same numbers, bit
+for bit, and a model is built without waiting for Numba to compile (the rig node's first start)."""
+
 IDENTITY_QUAT = (1.0, 0.0, 0.0, 0.0)
 """q_1 of a run's start: the B frame coincides with N."""
 
@@ -131,7 +135,7 @@ def rigid_state(model: RigModel, equilibrium: Equilibrium, omega_1_B: np.ndarray
     for k, tilt in enumerate(equilibrium.tilt_rad):
         y[state.q_L(k)] = matrix_to_quat(rot_x(-tilt))
     if model.space:
-        _, _, _, p_N = invariants(y[None, :], model.packed)
+        _, _, _, p_N = _invariants(y[None, :], model.packed)
         total = model.mass1 + model.mass.sum()
         y[state.v_O_N] = -p_N[0] / total  # rigid body: shifting v_O shifts every velocity equally
     return y
@@ -140,7 +144,7 @@ def rigid_state(model: RigModel, equilibrium: Equilibrium, omega_1_B: np.ndarray
 def rigid_inertia(model: RigModel, equilibrium: Equilibrium) -> np.ndarray:
     """(3, 3) inertia of the whole system frozen at equilibrium, about O (ground) or the system
     c.m. (space), B frame [kg m^2]: its columns are H_B for unit rates about X_1, Y_1, Z_1."""
-    columns = [invariants(rigid_state(model, equilibrium, axis)[None, :], model.packed)[2][0] for axis in np.eye(3)]
+    columns = [_invariants(rigid_state(model, equilibrium, axis)[None, :], model.packed)[2][0] for axis in np.eye(3)]
     return np.column_stack(columns)
 
 

@@ -7,11 +7,14 @@ rotation c about the body's own Z axis (spin lambda, or agitation q_z) is applie
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numba import njit
+from numba.extending import register_jitable
 
 
-@njit(cache=True)
+@register_jitable
 def quat_to_matrix(q: np.ndarray) -> np.ndarray:
     """Rotation matrix of a (not necessarily unit) quaternion; it is normalised first."""
     n = np.sqrt(q[0] ** 2 + q[1] ** 2 + q[2] ** 2 + q[3] ** 2)
@@ -40,11 +43,11 @@ def quat_rate(q: np.ndarray, omega_body: np.ndarray, out: np.ndarray) -> None:
     out[3] = 0.5 * (w * s + x * r - y * p)
 
 
-@njit(cache=True)
+@register_jitable
 def matrix_to_euler_xyz(r: np.ndarray) -> tuple[float, float, float]:
     """(a, b, c) [rad] with r = Rx(a) Ry(b) Rz(c); b in [-pi/2, pi/2]."""
     sb = min(1.0, max(-1.0, r[0, 2]))
-    return np.arctan2(-r[1, 2], r[2, 2]), np.arcsin(sb), np.arctan2(-r[0, 1], r[0, 0])
+    return math.atan2(-r[1, 2], r[2, 2]), math.asin(sb), math.atan2(-r[0, 1], r[0, 0])
 
 
 def matrix_to_quat(r: np.ndarray) -> np.ndarray:

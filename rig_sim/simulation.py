@@ -150,13 +150,17 @@ def dominant_frequency_hz(x: np.ndarray, period_s: float) -> float:
     return float(freqs[1 + np.argmax(spectrum[1:])])
 
 
-def series_from_states(model: RigModel, states: np.ndarray) -> dict[str, np.ndarray]:
-    """theta_nut, energy, inertial H and Euler angles of states (N, n_states)."""
-    energy, h_inertial, h_body, _ = invariants(states, model.packed)
+def series_from_states(model: RigModel, states: np.ndarray, compiled: bool = True) -> dict[str, np.ndarray]:
+    """theta_nut, energy, inertial H and Euler angles of states (N, n_states). ``compiled=False``
+    runs the kernels' Python source instead: the same numbers, bit for bit, at ~0.1 ms per state,
+    without waiting for a compilation (the rig node's spin-up on a first start)."""
+    kernel_invariants, kernel_euler = ((invariants, euler_xyz_series) if compiled
+                                       else (invariants.py_func, euler_xyz_series.py_func))
+    energy, h_inertial, h_body, _ = kernel_invariants(states, model.packed)
     state = model.state
-    main = euler_xyz_series(states[:, state.q_1])
+    main = kernel_euler(states[:, state.q_1])
     main[:, 2] = np.unwrap(main[:, 2])
-    liquids = np.stack([euler_xyz_series(states[:, state.q_L(k)]) for k in range(model.n_liquids)], axis=1)
+    liquids = np.stack([kernel_euler(states[:, state.q_L(k)]) for k in range(model.n_liquids)], axis=1)
     return {"theta_nut_rad": nutation_angle(h_body), "energy_j": energy, "h_inertial": h_inertial,
             "main_euler_rad": main, "liquid_euler_rad": liquids}
 

@@ -7,41 +7,41 @@ equations of motion run without heap allocation in their inner loops. ``load``, 
 
 from __future__ import annotations
 
-from numba import njit
+from numba.extending import register_jitable
 
 
-@njit(cache=True, inline="always")
+@register_jitable
 def add(a, b):
     return (a[0] + b[0], a[1] + b[1], a[2] + b[2])
 
 
-@njit(cache=True, inline="always")
+@register_jitable
 def sub(a, b):
     return (a[0] - b[0], a[1] - b[1], a[2] - b[2])
 
 
-@njit(cache=True, inline="always")
+@register_jitable
 def scale(a, s):
     return (a[0] * s, a[1] * s, a[2] * s)
 
 
-@njit(cache=True, inline="always")
+@register_jitable
 def dot(a, b):
     return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 
 
-@njit(cache=True, inline="always")
+@register_jitable
 def cross(a, b):
     return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
 
 
-@njit(cache=True, inline="always")
+@register_jitable
 def mul(m, v):
     """m v."""
     return (dot(m[0], v), dot(m[1], v), dot(m[2], v))
 
 
-@njit(cache=True, inline="always")
+@register_jitable
 def tmul(m, v):
     """m^T v."""
     return (
@@ -51,12 +51,12 @@ def tmul(m, v):
     )
 
 
-@njit(cache=True, inline="always")
+@register_jitable
 def column(m, j):
     return (m[0][j], m[1][j], m[2][j])
 
 
-@njit(cache=True, inline="always")
+@register_jitable
 def matmul(a, b):
     """a b."""
     c0, c1, c2 = column(b, 0), column(b, 1), column(b, 2)
@@ -67,25 +67,25 @@ def matmul(a, b):
     )
 
 
-@njit(cache=True, inline="always")
+@register_jitable
 def load(a, i):
     """The vector a[i:i + 3]."""
     return (a[i], a[i + 1], a[i + 2])
 
 
-@njit(cache=True, inline="always")
+@register_jitable
 def load_matrix(a, i):
     """The 3x3 matrix stored row by row in a[i:i + 9]."""
     return (load(a, i), load(a, i + 3), load(a, i + 6))
 
 
-@njit(cache=True, inline="always")
+@register_jitable
 def store(a, i, v):
     """a[i:i + 3] = v."""
     a[i], a[i + 1], a[i + 2] = v[0], v[1], v[2]
 
 
-@njit(cache=True, inline="always")
+@register_jitable
 def quat_matrix(a, i):
     """Rotation matrix of the quaternion a[i:i + 4] (w, x, y, z), normalised first."""
     w, x, y, z = a[i], a[i + 1], a[i + 2], a[i + 3]

@@ -24,6 +24,9 @@ if [ "$(cat "$VENV/.spinrig-stamp" 2>/dev/null)" != "$stamp" ]; then
     # (the sed drops pip's warnings about local index folders this machine's pip.conf names)
     "$VENV/bin/python" -m pip install --quiet --disable-pip-version-check "$ROOT[test]" 2>&1 \
         | sed '/^WARNING: Location .* is ignored/d' >&2
+    # Fill Numba's cache next to the installed modules, so that no process compiles the kernels
+    # (-P: the installed package, not the repository's rig_sim/ in the working directory).
+    "$VENV/bin/python" -P -m rig_sim.emulator.phases >&2
     echo "$stamp" > "$VENV/.spinrig-stamp"
 fi
 

@@ -8,9 +8,17 @@ publishes them when they fall due.
 - Release (``release()``, or automatically ``release_delay_s`` after spin-up began, never before
   the ramp ends): free motion from ``rig.release_state``, rotated about Z by the spin angle
   reached, so the attitude is continuous (gravity is along Z: the motion is invariant under it).
+  The release integrates with the compiled kernels: while they are not ready (:class:`Kernels`)
+  it waits, spinning, and happens at the last frame produced once they are.
 - Stopped: ``run.duration_s`` after release, after the first frame with theta_nut above
   ``run.stop_nutation_deg``, or when the solver fails (or anything else: ``stop()``); no frames
   until ``reset()``.
+
+Compiled kernels: the spin-up calls none until they are ready, it runs their Python source
+instead (the same numbers, bit for bit). ``Kernels.load`` loads them from Numba's cache, or
+compiles and caches them on a first start after an install (~10 s): the rig node does so in a
+background thread, and ``python -P -m rig_sim.emulator.phases`` fills the cache after an install
+(scripts/env.sh, colcon build).
 
 A segment owns the frames exposed in (its start, the next segment's start]. Chunks are aligned
 to a fixed frame grid, so the same configuration and release time give the same frames, bit for
@@ -21,10 +29,13 @@ of a node that lags behind its clock cuts a chunk short).
 from __future__ import annotations
 
 import math
+import threading
+import time
 from dataclasses import dataclass, fields, replace
 from enum import StrEnum
 
 import numpy as np
+from numba.core import event
 
 from rig_sim.config import RigConfig
 from rig_sim.dynamics import derivatives, invariants
@@ -32,6 +43,8 @@ from rig_sim.equilibrium import Equilibrium
 from rig_sim.errors import SimulationError, SpinrigError
 from rig_sim.liquid import RPS_TO_RAD_S
 from rig_sim.model import RigModel, rigid_state
+from rig_sim.presets import PRESETS
+from rig_sim.rotations import euler_xyz_series
 from rig_sim.emulator.sensor import Measurements, VisualSensor, quat_multiply
 from rig_sim.simulation import Integrator, load_solver, nutation_angle, prepare, series_from_states
 
@@ -43,8 +56,94 @@ NORMAL_STOPS = frozenset({"duration", "nutation_limit"})
 """Reasons of a stopped segment other than a failure."""
 
 
+KERNELS = (derivatives, invariants, euler_xyz_series)
+"""The compiled kernels the run calls (their callees are compiled into them)."""
+SOLVERS = ("lsoda", "dop853")
+"""Every ``solver.method``: ``load_kernels`` integrates a few steps with each."""
+LOAD_STEP_S = 0.1
+"""Sim time ``load_kernels`` integrates with each solver [s]."""
+
+
 class PhaseError(SpinrigError):
     """A release requested when the rig cannot be released."""
+
+
+@dataclass(frozen=True)
+class KernelLoad:
+    """What :func:`load_kernels` did."""
+
+    wall_s: float
+    """Wall time it took [s]."""
+    compiled: tuple[str, ...]
+    """Kernels that were not in Numba's cache, compiled (and cached) now."""
+
+    def __str__(self) -> str:
+        if self.compiled:
+            return f"compiled {', '.join(self.compiled)} in {self.wall_s:.1f} s (cached for later starts)"
+        return f"compiled kernels loaded from Numba's cache in {self.wall_s:.2f} s"
+
+
+def load_kernels(config: RigConfig = PRESETS["nominal"]) -> KernelLoad:
+    """Call every compiled kernel with each argument type that the rig node, the simulations and the
+    analysis pass it (state series, Euler angles of strided and of contiguous quaternions, the
+    solvers' state vectors), so that Numba loads it from its cache, or compiles and caches it."""
+    start = time.perf_counter()
+    misses = [sum(kernel.stats.cache_misses.values()) for kernel in KERNELS]
+    _, model, y = prepare(config)
+    states = np.stack([y, y])
+    series_from_states(model, states)
+    euler_xyz_series(np.ascontiguousarray(states[:, model.state.q_1]))
+    for method in SOLVERS:
+        Integrator(config.replace({"solver.method": method}), model, y).advance(np.array([LOAD_STEP_S]))
+    compiled = tuple(kernel.__name__ for kernel, before in zip(KERNELS, misses, strict=True)
+                     if sum(kernel.stats.cache_misses.values()) > before)
+    return KernelLoad(time.perf_counter() - start, compiled)
+
+
+class Kernels:
+    """Whether a run may call the compiled kernels. Ready from the start by default (a first call
+    then compiles them if Numba's cache lacks them); ``Kernels(ready=False)`` until ``load()``
+    returns, which a caller that must not stall (the rig node) runs in a background thread."""
+
+    def __init__(self, ready: bool = True) -> None:
+        self._ready = threading.Event()
+        self._settled = threading.Event()
+        """Set once ``load()`` is compiling, has returned or has failed."""
+        if ready:
+            self._ready.set()
+            self._settled.set()
+
+    @property
+    def ready(self) -> bool:
+        return self._ready.is_set()
+
+    def load(self) -> KernelLoad:
+        """Load the kernels (compiling those not cached), then mark them ready."""
+        try:
+            with event.install_listener("numba:compile", _CompileStarts(self._settled)):
+                result = load_kernels()
+            self._ready.set()
+            return result
+        finally:
+            self._settled.set()
+
+    def wait_unless_compiling(self) -> None:
+        """Wait while ``load()`` (in another thread) finds the kernels in Numba's cache: a warm
+        start then runs as if they had always been ready. Return as soon as it has to compile."""
+        self._settled.wait()
+
+
+class _CompileStarts(event.Listener):
+    """Sets ``flag`` when Numba starts compiling (a kernel was not in its cache)."""
+
+    def __init__(self, flag: threading.Event) -> None:
+        self._flag = flag
+
+    def on_start(self, _event: event.Event) -> None:
+        self._flag.set()
+
+    def on_end(self, _event: event.Event) -> None:
+        pass
 
 
 class Phase(StrEnum):
@@ -89,12 +188,10 @@ class RigSetup:
 
     @classmethod
     def build(cls, config: RigConfig) -> RigSetup:
+        """The setup of config; it calls no compiled kernel (see :class:`Kernels`)."""
         equilibrium, model, release_y = prepare(config)
         unit = rigid_state(model, equilibrium, np.array([0.0, 0.0, 1.0]))
-        # Load the compiled kernels and the solver now, not when frames fall due.
-        derivatives(release_y, model.packed)
-        series_from_states(model, release_y[None, :])
-        load_solver(config.solver.method)
+        load_solver(config.solver.method)  # imported now, not when frames fall due
         return cls(config, equilibrium, model, release_y, unit)
 
     def with_config(self, config: RigConfig) -> RigSetup:
@@ -168,17 +265,23 @@ def release_time(schedule: tuple[Segment, ...], t_s: float) -> float | None:
 
 
 class RigRun:
-    """Phases of the rig and the frames they produce, in sim time (not thread-safe)."""
+    """Phases of the rig and the frames they produce, in sim time (not thread-safe, except that
+    ``kernels`` may turn ready from another thread)."""
 
-    def __init__(self, setup: RigSetup, timing: Timing, t_s: float = 0.0) -> None:
+    def __init__(self, setup: RigSetup, timing: Timing, t_s: float = 0.0, kernels: Kernels | None = None) -> None:
         self.setup = setup
         self.timing = timing
+        self.kernels = kernels or Kernels()
         self.sensor = VisualSensor(setup.config.sensor)
         self.schedule: tuple[Segment, ...] = (Segment(Phase.SPIN_UP, t_s),)
         """Segments so far (a new tuple on every change, so other threads may read it unlocked)."""
         self.next_frame = self.sensor.first_frame_after(t_s)
         self._integrator: Integrator | None = None
         self._last_lambda: float | None = None
+        self._requested_s: float | None = None
+        """A ``release()`` that waits for the compiled kernels [s, sim time]."""
+        self.waiting_release_s: float | None = None
+        """Due time of the release of this spin-up while it waits for the compiled kernels [s]."""
 
     @property
     def next_frame_s(self) -> float:
@@ -197,10 +300,11 @@ class RigRun:
             t = self.sensor.exposure_s(frames)
             segment = self.schedule[-1]
             if segment.phase is Phase.SPIN_UP:
-                used = int(np.searchsorted(t, self._auto_release_s(segment), side="right"))
+                release_s = self._release_s(segment, frames, t)
+                used = int(np.searchsorted(t, release_s, side="right"))
                 parts.append(self._spin_up(frames[:used], t[:used] - segment.start_s))
                 if used < frames.size:
-                    self._begin_release(self._auto_release_s(segment), segment)
+                    self._begin_release(release_s, segment)
             elif segment.phase is Phase.RELEASED:
                 used = self._released(frames, t, segment, parts)
             else:
@@ -217,8 +321,10 @@ class RigRun:
             batches.append(self.produce(last))
         return FrameBatch.concat(batches) if batches else self._batch([])
 
-    def release(self, t_s: float) -> None:
-        """Release at t_s; frames produced ahead of t_s are dropped (produce them again)."""
+    def release(self, t_s: float) -> bool:
+        """Release at t_s and return True; frames produced ahead of t_s are dropped (produce them
+        again). While the compiled kernels are not ready, return False: the release waits for them
+        (frames produced ahead stay)."""
         segment = phase_at(self.schedule, t_s)
         if segment.phase is not Phase.SPIN_UP:
             raise PhaseError(f"cannot release: the rig is {segment.phase.value} (call ~/reset first)")
@@ -226,8 +332,13 @@ class RigRun:
         if t_s < ramp_end:
             raise PhaseError(f"cannot release before the spin-up ramp ends at t = {ramp_end:.3f} s "
                              f"({ramp_end - t_s:.3f} s from now)")
+        if not self.kernels.ready:
+            if self._requested_s is None:
+                self._requested_s = t_s
+            return False
         self._truncate(t_s)
         self._begin_release(t_s, segment)
+        return True
 
     def reset(self, t_s: float, setup: RigSetup | None = None, timing: Timing | None = None) -> None:
         """Spin up again from rest at t_s, optionally with a new setup and timing."""
@@ -238,6 +349,7 @@ class RigRun:
             self.setup = setup
         self.timing = timing or self.timing
         self._integrator = None
+        self._requested_s = self.waiting_release_s = None
         self.schedule = (phase_at(self.schedule, t_s), Segment(Phase.SPIN_UP, t_s))
         self.next_frame = self.sensor.first_frame_after(t_s)
 
@@ -252,6 +364,17 @@ class RigRun:
         if self.timing.release_delay_s < 0.0:
             return math.inf
         return segment.start_s + max(self.timing.release_delay_s, self.timing.spin_up_s)
+
+    def _release_s(self, segment: Segment, frames: np.ndarray, t: np.ndarray) -> float:
+        """End of the spin-up segment producing frames (exposed at t): its automatic or requested
+        release; while the kernels are not ready, none (inf); once they are, not before the last
+        frame produced by then (frames produced as spin-up stay spin-up)."""
+        due_s = min(self._auto_release_s(segment), math.inf if self._requested_s is None else self._requested_s)
+        if not self.kernels.ready:
+            if due_s <= t[-1] and self.waiting_release_s is None:
+                self.waiting_release_s = due_s
+            return math.inf
+        return max(due_s, float(self.sensor.exposure_s(frames[0] - 1)))
 
     def _spin_up_angle(self, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(rate [rad/s], spin angle [rad]) tau seconds into the linear ramp."""
@@ -282,6 +405,7 @@ class RigRun:
         if state.space:
             y[state.v_O_N] = _rotate_z(y[None, state.v_O_N], angle)[0]
         self._integrator = Integrator(self.setup.config, self.setup.model, y, t0=t_s)
+        self._requested_s = self.waiting_release_s = None
         self.schedule = self.schedule + (Segment(Phase.RELEASED, t_s),)
 
     def _released(self, frames: np.ndarray, t: np.ndarray, segment: Segment, parts: list[_Truth]) -> int:
@@ -322,7 +446,7 @@ class RigRun:
             return FrameBatch(np.empty(0), np.empty((0, 4)), empty, np.empty(0), np.empty((0, n_liquids, 3)),
                               empty, np.empty(0), self.sensor.measure(frames, np.empty((0, 4))))
         states = np.concatenate([p.states for p in parts])
-        series = series_from_states(self.setup.model, states)
+        series = series_from_states(self.setup.model, states, compiled=self.kernels.ready)
         euler = series["main_euler_rad"]
         if self._last_lambda is not None:
             euler[:, 2] += 2.0 * np.pi * np.round((self._last_lambda - euler[0, 2]) / (2.0 * np.pi))
@@ -345,3 +469,7 @@ def _rotate_z(v: np.ndarray, angle: np.ndarray) -> np.ndarray:
     """(N, 3) vectors rotated by angle [rad] about Z."""
     c, s = np.cos(angle), np.sin(angle)
     return np.stack([c * v[:, 0] - s * v[:, 1], s * v[:, 0] + c * v[:, 1], v[:, 2] * np.ones_like(c)], axis=-1)
+
+
+if __name__ == "__main__":  # python -P -m rig_sim.emulator.phases: scripts/env.sh, colcon build (ros/ament_setup.py)
+    print(f"spinrig: {load_kernels()}")

@@ -1,13 +1,15 @@
 """``rig_node``: the gas-bearing rig on ROS 2, seen through its visual sensor.
 
-A thin adapter around :class:`rig_sim.emulator.phases.RigRun`, with three threads:
+A thin adapter around :class:`rig_sim.emulator.phases.RigRun`, with four threads:
 
 - the executor (main thread): the services ``~/release`` and ``~/reset`` and parameter changes;
 - the physics worker: produces frames (truth and sensor samples) in sim-time chunks ahead of the
   clock (``LEAD_WALL_S``) and queues them;
   and builds their messages (CDR bytes, :mod:`rig_sim.interface`);
 - the publisher: sleeps until the next frame falls due and publishes its messages, with
-  ``/clock`` and ``/diagnostics``. Nothing is integrated there.
+  ``/clock`` and ``/diagnostics``. Nothing is integrated there;
+- the kernel loader: loads the compiled kernels from Numba's cache (or compiles them, on a first
+  start after an install) while the spin-up is already published; a release waits for it.
 
 Topics (names, types, QoS and frames: :mod:`rig_sim.interface`; relative to the node's namespace):
 ``rig/attitude`` (the measurement, sent latency_s after its exposure), ``rig/truth/attitude``,
@@ -42,7 +44,8 @@ from std_srvs.srv import Trigger
 from rig_sim import interface
 from rig_sim.errors import ConfigError, SpinrigError
 from rig_sim.presets import load_config
-from rig_sim.emulator.phases import NORMAL_STOPS, FrameBatch, PhaseError, RigRun, RigSetup, Timing, phase_at, release_time
+from rig_sim.emulator.phases import (NORMAL_STOPS, FrameBatch, Kernels, PhaseError, RigRun, RigSetup, Timing,
+                                     phase_at, release_time)
 from rig_sim.emulator.settings import NodeSettings
 from rig_sim.interface import Level, Status, ns_from_s
 from rig_sim.ros import wire
@@ -79,6 +82,7 @@ SWITCH_INTERVAL_S = 5e-4
 """Python's thread switch interval: the publisher waits at most this long for the GIL while the
 physics worker runs (the default 5 ms would dominate the publish jitter)."""
 JOIN_TIMEOUT_S = 2.0
+WAIT_REASON = "Numba is compiling them (first start after an install; later starts load them from its cache)"
 
 
 class SimClock:
@@ -149,7 +153,8 @@ class RigNode(Node):
         self._pending_settings = settings
         self._config_keys = frozenset(entry.key for entry in config.entries())
         self._setting_keys = frozenset(entry.key for entry in settings.entries())
-        self._run = RigRun(RigSetup.build(config), _timing(settings))
+        self._kernels = Kernels(ready=False)
+        self._run = RigRun(RigSetup.build(config), _timing(settings), kernels=self._kernels)
         self._sim_clock = SimClock(settings.time_scale)
         self._sim_mode = settings.time_scale != 1.0
         self._origin_ns = 0
@@ -172,9 +177,14 @@ class RigNode(Node):
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._threads = [threading.Thread(target=self._produce_loop, name="rig-physics", daemon=True),
                          threading.Thread(target=self._publish_loop, name="rig-publish", daemon=True)]
+        self._loader = threading.Thread(target=self._load_kernels, name="rig-kernels", daemon=True)
+        """Not joined by ``close()``: a compilation cannot be interrupted, and it holds no ROS resource."""
+        self._waiting_logged_s: float | None = None
 
     def start(self) -> None:
         """Sim time 0 is now; publish the configuration and start producing and publishing."""
+        self._loader.start()
+        self._kernels.wait_unless_compiling()  # a warm start: loaded from Numba's cache in well under 1 s
         gc.freeze()  # what start-up built lives on: keep it out of the collector's passes (shorter pauses)
         self._sim_clock.start()
         if not self._sim_mode:
@@ -207,13 +217,16 @@ class RigNode(Node):
             t = self._sim_clock.now()
             self._produce(catch_up_s=t)
             try:
-                self._run.release(t)
+                released = self._run.release(t)
             except PhaseError as exc:
                 response.success, response.message = False, str(exc)
                 return response
-            self._outbox.truncate_after(t)
+            if released:
+                self._outbox.truncate_after(t)
         self._wake.set()
-        response.success, response.message = True, f"released at t = {t:.3f} s (sim time)"
+        response.success = True
+        response.message = (f"released at t = {t:.3f} s (sim time)" if released else
+                            f"release at t = {t:.3f} s (sim time) waits for the compiled kernels: {WAIT_REASON}")
         return response
 
     def _on_reset(self, _request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
@@ -265,6 +278,7 @@ class RigNode(Node):
                 dense = self._run.sensor.params.rate_hz * quiet_s > 0.5  # frames closer than 2 quiet gaps
                 if ahead_s <= lead_s and (gap_s >= quiet_s or dense or ahead_s <= lead_s / 2):
                     self._produce()
+                    self._log_waiting_release()
                     continue
             wait_s = ahead_s - lead_s if ahead_s > lead_s else max(gap_s, 0.0) + AFTER_PUBLISH_S * scale
             self._wake.wait(wait_s / scale)
@@ -281,6 +295,27 @@ class RigNode(Node):
             self.get_logger().error(f"rig stopped at t = {self._run.schedule[-1].start_s:.3f} s (sim time): {reason}")
             if catch_up_s is not None:
                 self._run.catch_up(catch_up_s)  # nothing left to compute once stopped
+
+    def _log_waiting_release(self) -> None:
+        """One warning per release that waits for the compiled kernels (caller holds the run lock)."""
+        due_s = self._run.waiting_release_s
+        if due_s is not None and due_s != self._waiting_logged_s:
+            self._waiting_logged_s = due_s
+            self.get_logger().warning(f"the release due at t = {due_s:.3f} s (sim time) waits for the compiled "
+                                      f"kernels: {WAIT_REASON}")
+
+    def _load_kernels(self) -> None:
+        """Loader thread: the compiled kernels, then wake the worker (a release may be waiting)."""
+        try:
+            result = self._kernels.load()
+        except Exception as exc:
+            with self._run_lock:
+                self._run.stop(f"internal error: loading the compiled kernels: {type(exc).__name__}: {exc}")
+            self.get_logger().error(f"rig stopped: loading the compiled kernels failed: {type(exc).__name__}: {exc}")
+            return
+        if result.compiled and not self._stop.is_set():
+            self.get_logger().info(str(result))
+        self._wake.set()
 
     def _enqueue(self, batch: FrameBatch) -> None:
         """Queue the frames of a batch for publication (caller holds the run lock)."""
