@@ -5,7 +5,8 @@ these machines are shared and noisy).
 
 0. Compiling the kernels: ``rig_sim.dynamics.derivatives`` and ``simulation.series_from_states``
    (invariants, Euler angles) called in a fresh process with an empty NUMBA_CACHE_DIR, each
-   compiled function's time (callees included), then the same from the filled cache.
+   compiled function's own time (Numba's compile events, callees' time excluded), then the same
+   from the filled cache.
 1. pip route: a fresh venv in a temporary directory, ``pip install --no-deps`` of the source (the
    dependencies are this environment's, through a .pth file), then the time from starting
    ``<venv>/lib/rig_sim/rig_node`` (what ``ros2 run rig_sim rig_node`` executes) to the first
@@ -51,11 +52,13 @@ RELEASE_TIMEOUT_S = 300.0
 STOP_TIMEOUT_S = 10.0
 RELEASE_DELAY_S = 10.0
 """rig_node's default release_delay_s: the release is due 10 s after the start (time_scale 1)."""
+SHOWN_FUNCTIONS = 8
+"""Compiled functions listed one by one in section 0 (the slowest)."""
 COMPILE_PROBE = """
 import json, sys, time
 import numpy as np
 from numba.core import event
-start = time.perf_counter()
+start, cpu = time.perf_counter(), time.process_time()
 with event.install_recorder("numba:compile") as recorder:
     from rig_sim.dynamics import derivatives
     from rig_sim.presets import PRESETS
@@ -63,16 +66,20 @@ with event.install_recorder("numba:compile") as recorder:
     _, model, y = prepare(PRESETS["nominal"])
     derivatives(y, model.packed)
     series_from_states(model, np.stack([y, y]))
-opened, seconds = {}, {}
-for stamp, ev in recorder.buffer:
-    name = ev.data["dispatcher"].py_func.__module__ + "." + ev.data["dispatcher"].py_func.__qualname__
+stack, seconds = [], {}
+for stamp, ev in recorder.buffer:  # nested: a function's own time excludes its callees' compilation
     if ev.is_start:
-        opened[name] = stamp
+        function = ev.data["dispatcher"].py_func
+        stack.append([function.__module__ + "." + function.__qualname__, stamp, 0.0])
     else:
-        seconds[name] = seconds.get(name, 0.0) + stamp - opened.pop(name)
-print(json.dumps({"total_s": time.perf_counter() - start, "compiled_s": seconds}))
+        name, began, nested = stack.pop()
+        seconds[name] = seconds.get(name, 0.0) + stamp - began - nested
+        if stack:
+            stack[-1][2] += stamp - began
+print(json.dumps({"total_s": time.perf_counter() - start, "cpu_s": time.process_time() - cpu, "compiled_s": seconds}))
 """
-"""Child process of section 0: the kernels the rig node calls, with Numba's compile events recorded."""
+"""Child process of section 0: the kernels the rig node calls, with Numba's compile events recorded
+(each compiled function's own time, without its callees')."""
 
 
 def repository_files(destination: Path) -> None:
@@ -200,7 +207,7 @@ def start_node(probe: Probe, command: list[str], env: dict[str, str], log: Path)
         first = probe.attitude[0] - start if probe.attitude else None
         released = probe.released[0] if probe.released else None
     lines = [line.split("]: ", 1)[-1] for line in log.read_text().splitlines()
-             if "kernels" in line or "Numba" in line]
+             if any(word in line for word in ("kernels", "Numba", "compiled"))]
     return Start(first, released and released[1], released and released[0] - start, lines, returncode)
 
 
@@ -219,15 +226,23 @@ def report(label: str, start: Start) -> None:
 
 
 def compile_times(source: Path, cache: Path) -> None:
-    print("0. compiling the kernels the rig node calls (one process, empty NUMBA_CACHE_DIR; times include callees)")
+    print("0. compiling the kernels the rig node calls (one process, empty NUMBA_CACHE_DIR; each function's own time)")
     env = dict(os.environ, NUMBA_CACHE_DIR=str(cache), PYTHONPATH=str(source))
     for label in ("empty cache", "filled cache"):
         done = subprocess.run([sys.executable, "-P", "-c", COMPILE_PROBE], env=env, capture_output=True, text=True,
                               check=True)
         result = json.loads(done.stdout)
-        print(f"  {label}: {result['total_s']:.2f} s in all")
-        for name, seconds in sorted(result["compiled_s"].items(), key=lambda item: -item[1]):
+        ours = {name: s for name, s in result["compiled_s"].items() if name.startswith("rig_sim.")}
+        print(f"  {label}: {result['total_s']:.2f} s in all ({result['cpu_s']:.2f} s of CPU time)")
+        ranked = sorted(ours.items(), key=lambda item: -item[1])
+        for name, seconds in ranked[:SHOWN_FUNCTIONS]:
             print(f"    {name:<44}{seconds:7.2f} s")
+        if len(ranked) > SHOWN_FUNCTIONS:
+            rest = f"({len(ranked) - SHOWN_FUNCTIONS} other rig_sim functions)"
+            print(f"    {rest:<44}{sum(s for _, s in ranked[SHOWN_FUNCTIONS:]):7.2f} s")
+        others = sum(result["compiled_s"].values()) - sum(ours.values())
+        if others:
+            print(f"    {'(Numba library functions, compiled once)':<44}{others:7.2f} s")
 
 
 def pip_route(probe: Probe, source: Path, root: Path) -> None:

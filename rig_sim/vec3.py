@@ -3,9 +3,17 @@
 Vectors are 3-tuples, matrices are 3-tuples of rows. Numba keeps tuples in registers, so the
 equations of motion run without heap allocation in their inner loops. ``load``, ``load_matrix``,
 ``store`` and ``quat_matrix`` move them in and out of flat arrays (the state and the parameters).
+
+The functions are plain Python that Numba compiles into each kernel calling them
+(``register_jitable``), so a kernel's Python source runs without compiling anything, with the same
+numbers (math.sqrt, not ``** 0.5``: Numba computes a square root either way, CPython's pow may
+differ in the last bit). Compiled as separate inlined kernels (``njit(inline="always")``) they
+cost a fifth more compile time.
 """
 
 from __future__ import annotations
+
+import math
 
 from numba.extending import register_jitable
 
@@ -89,7 +97,7 @@ def store(a, i, v):
 def quat_matrix(a, i):
     """Rotation matrix of the quaternion a[i:i + 4] (w, x, y, z), normalised first."""
     w, x, y, z = a[i], a[i + 1], a[i + 2], a[i + 3]
-    n = (w * w + x * x + y * y + z * z) ** 0.5
+    n = math.sqrt(w * w + x * x + y * y + z * z)
     w, x, y, z = w / n, x / n, y / n, z / n
     return (
         (1.0 - 2.0 * (y * y + z * z), 2.0 * (x * y - w * z), 2.0 * (x * z + w * y)),

@@ -24,10 +24,20 @@ if [ "$(cat "$VENV/.spinrig-stamp" 2>/dev/null)" != "$stamp" ]; then
     # (the sed drops pip's warnings about local index folders this machine's pip.conf names)
     "$VENV/bin/python" -m pip install --quiet --disable-pip-version-check "$ROOT[test]" 2>&1 \
         | sed '/^WARNING: Location .* is ignored/d' >&2
-    # Fill Numba's cache next to the installed modules, so that no process compiles the kernels
-    # (-P: the installed package, not the repository's rig_sim/ in the working directory).
-    "$VENV/bin/python" -P -m rig_sim.emulator.phases >&2
     echo "$stamp" > "$VENV/.spinrig-stamp"
+fi
+# When a file with compiled code (njit, register_jitable) changed, refill Numba's caches from
+# scratch (it checks only the file that defines a kernel, not the helpers compiled into it), so
+# that no process compiles the kernels: next to the installed modules (-P: not the working
+# directory's rig_sim/), and next to the working tree's, which `python -m` from the repository
+# imports (the tests start nodes so). Both at once: two cores.
+kernel_stamp="$(cd "$ROOT" && grep -rlE --include='*.py' 'njit|register_jitable' rig_sim | sort | xargs sha256sum | sha256sum | cut -d' ' -f1)"
+if [ "$(cat "$VENV/.spinrig-kernel-stamp" 2>/dev/null)" != "$kernel_stamp" ]; then
+    "$VENV/bin/python" -P -m rig_sim.emulator.phases >&2 &
+    installed=$!
+    (cd "$ROOT" && "$VENV/bin/python" -m rig_sim.emulator.phases >&2)
+    wait "$installed"
+    echo "$kernel_stamp" > "$VENV/.spinrig-kernel-stamp"
 fi
 
 export PATH="$VENV/bin:$PATH"

@@ -17,8 +17,8 @@ publishes them when they fall due.
 Compiled kernels: the spin-up calls none until they are ready, it runs their Python source
 instead (the same numbers, bit for bit). ``Kernels.load`` loads them from Numba's cache, or
 compiles and caches them on a first start after an install (~10 s): the rig node does so in a
-background thread, and ``python -P -m rig_sim.emulator.phases`` fills the cache after an install
-(scripts/env.sh, colcon build).
+background thread. ``python -P -m rig_sim.emulator.phases`` refills the cache of the installed
+package from scratch, an install step (scripts/env.sh, colcon build: ros/ament_setup.py).
 
 A segment owns the frames exposed in (its start, the next segment's start]. Chunks are aligned
 to a fixed frame grid, so the same configuration and release time give the same frames, bit for
@@ -33,6 +33,7 @@ import threading
 import time
 from dataclasses import dataclass, fields, replace
 from enum import StrEnum
+from pathlib import Path
 
 import numpy as np
 from numba.core import event
@@ -83,11 +84,19 @@ class KernelLoad:
         return f"compiled kernels loaded from Numba's cache in {self.wall_s:.2f} s"
 
 
-def load_kernels(config: RigConfig = PRESETS["nominal"]) -> KernelLoad:
+def load_kernels(config: RigConfig = PRESETS["nominal"], fresh: bool = False) -> KernelLoad:
     """Call every compiled kernel with each argument type that the rig node, the simulations and the
     analysis pass it (state series, Euler angles of strided and of contiguous quaternions, the
-    solvers' state vectors), so that Numba loads it from its cache, or compiles and caches it."""
+    solvers' state vectors), so that Numba loads it from its cache, or compiles and caches it.
+
+    ``fresh``: empty this package's Numba cache first. Numba checks the content of the file that
+    defines a kernel, not that of the helpers compiled into it (rig_sim.layout, rig_sim.vec3, ...),
+    so an install step refills it from scratch."""
     start = time.perf_counter()
+    if fresh:
+        cache = Path(derivatives.stats.cache_path)  # every rig_sim kernel's (one source directory)
+        for stale in [*cache.glob("*.nbi"), *cache.glob("*.nbc")]:
+            stale.unlink()
     misses = [sum(kernel.stats.cache_misses.values()) for kernel in KERNELS]
     _, model, y = prepare(config)
     states = np.stack([y, y])
@@ -472,4 +481,4 @@ def _rotate_z(v: np.ndarray, angle: np.ndarray) -> np.ndarray:
 
 
 if __name__ == "__main__":  # python -P -m rig_sim.emulator.phases: scripts/env.sh, colcon build (ros/ament_setup.py)
-    print(f"spinrig: {load_kernels()}")
+    print(f"spinrig: {load_kernels(fresh=True)} ({Path(__file__).parent.parent})")

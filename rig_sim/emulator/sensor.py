@@ -21,9 +21,9 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from itertools import accumulate
 
 import numpy as np
-from scipy.signal import lfilter
 
 from rig_sim.config import Sensor
 
@@ -33,6 +33,16 @@ BLOCK_CACHE = 4
 """Blocks of draws kept in memory (the rig node reads frames nearly in order)."""
 DRAWS_PER_FRAME = 6
 """Standard normals per frame: 3 white noise, 3 drift innovations (then one uniform for dropout)."""
+
+
+def first_order_filter(x: np.ndarray, decay: float, z0: np.ndarray) -> np.ndarray:
+    """y_k = decay y_(k-1) + x_k down each column of x (N, m), from y_0 = z0 + x_0 (z0: (m,)): what
+    ``scipy.signal.lfilter([1], [1, -decay], x, axis=0, zi=z0[None])`` returns, bit for bit, without
+    importing scipy.signal (1.2 s, a third of the rig node's start-up)."""
+    y = np.empty_like(x)
+    for j, column in enumerate(x.T.tolist()):
+        y[:, j] = list(accumulate(column[1:], lambda prev, new: decay * prev + new, initial=float(z0[j]) + column[0]))
+    return y
 
 
 def quat_multiply(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -165,9 +175,9 @@ class VisualSensor:
         innovation = normal[:, 3:] * (self._drift_rad * math.sqrt(1.0 - self._decay**2))
         if b == 0:
             innovation[0] = normal[0, 3:] * self._drift_rad  # stationary start
-            state = np.zeros((1, 3))
+            state = np.zeros(3)
         else:
-            state = self._decay * self._drift_end[b - 1][None, :]
-        drift, _ = lfilter([1.0], [1.0, -self._decay], innovation, axis=0, zi=state)
+            state = self._decay * self._drift_end[b - 1]
+        drift = first_order_filter(innovation, self._decay, state)
         self._drift_end[b] = drift[-1].copy()
         return normal[:, :3] * self._noise_rad + self._bias_rad + drift, valid
