@@ -31,7 +31,8 @@ def load_solver(method: str) -> Callable:
 
     Imported on first use, not with this module: scipy.integrate takes ~0.4 s to import (it brings
     scipy.optimize, scipy.linalg and scipy.special along), which processes that only build models
-    or read results should not pay. A real-time caller loads it before its loop (RigSetup.build).
+    or read results should not pay. A real-time caller loads it before its loop (the rig node: in
+    rig_sim.emulator.phases.load_kernels).
     """
     if method == "lsoda":
         from scipy.integrate import odeint

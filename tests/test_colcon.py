@@ -42,7 +42,7 @@ ROSDEP_KEYS = {
 *-pip keys it lacks are in ros/rosdep.yaml). ROS modules are their package's name."""
 BUILD_TIMEOUT_S = 600.0
 FIRST_ATTITUDE_TIMEOUT_S = 300.0
-"""Deadline for the first /rig/attitude of a fresh install (it may compile the Numba kernels)."""
+"""Deadline for the first /rig/attitude of a fresh install (on this loaded machine)."""
 
 
 def manifest(package: str) -> ET.Element:
@@ -196,4 +196,5 @@ def test_rig_node_from_the_workspace_publishes_attitude(workspace, monkeypatch, 
     assert stopped.returncode == 0, stopped.output
     dds_lines = [line for line in stopped.output.splitlines() if "DDS discovery range" in line]
     assert len(dds_lines) == 1 and "LOCALHOST (ROS_AUTOMATIC_DISCOVERY_RANGE set in the environment)" in dds_lines[0]
+    assert "compiled derivatives" not in stopped.output  # colcon build filled Numba's cache (ros/ament_setup.py)
     print(f"rig_node from the colcon workspace: first /rig/attitude after {first_s:.1f} s")

@@ -47,7 +47,7 @@ from rig_sim.model import RigModel, rigid_state
 from rig_sim.presets import PRESETS
 from rig_sim.rotations import euler_xyz_series
 from rig_sim.emulator.sensor import Measurements, VisualSensor, quat_multiply
-from rig_sim.simulation import Integrator, load_solver, nutation_angle, prepare, series_from_states
+from rig_sim.simulation import Integrator, nutation_angle, prepare, series_from_states
 
 CHUNK_S = 1.0
 """Sim time covered by one ``produce()`` call [s] (frames on a grid of this size)."""
@@ -60,7 +60,8 @@ NORMAL_STOPS = frozenset({"duration", "nutation_limit"})
 KERNELS = (derivatives, invariants, euler_xyz_series)
 """The compiled kernels the run calls (their callees are compiled into them)."""
 SOLVERS = ("lsoda", "dop853")
-"""Every ``solver.method``: ``load_kernels`` integrates a few steps with each."""
+"""Every ``solver.method``: ``load_kernels`` integrates a few steps with each (which imports it:
+in the rig node's loader thread, not when the release falls due)."""
 LOAD_STEP_S = 0.1
 """Sim time ``load_kernels`` integrates with each solver [s]."""
 
@@ -197,10 +198,10 @@ class RigSetup:
 
     @classmethod
     def build(cls, config: RigConfig) -> RigSetup:
-        """The setup of config; it calls no compiled kernel (see :class:`Kernels`)."""
+        """The setup of config; it calls no compiled kernel and imports no solver (``load_kernels``
+        does both, see :class:`Kernels`)."""
         equilibrium, model, release_y = prepare(config)
         unit = rigid_state(model, equilibrium, np.array([0.0, 0.0, 1.0]))
-        load_solver(config.solver.method)  # imported now, not when frames fall due
         return cls(config, equilibrium, model, release_y, unit)
 
     def with_config(self, config: RigConfig) -> RigSetup:
