@@ -171,6 +171,10 @@ class Probe:
 class Start:
     first_attitude_s: float | None
     """From the process start to the first /rig/attitude received [s]."""
+    cpu_s: float | None
+    """CPU time the node had used by then, all its threads [s] (less sensitive to the machine's load)."""
+    load: float
+    """The machine's 1-minute load average at the start."""
     release_sim_s: float | None
     """Sim time of the release (due at RELEASE_DELAY_S) [s]."""
     released_after_s: float | None
@@ -188,14 +192,24 @@ def wait_for(condition, timeout_s: float, process: subprocess.Popen) -> bool:
     return condition()
 
 
+def cpu_seconds(pid: int) -> float:
+    """User + system CPU time of a running process, all threads [s] (/proc/<pid>/stat)."""
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
 def start_node(probe: Probe, command: list[str], env: dict[str, str], log: Path) -> Start:
-    """Start the node, wait for its first attitude and its release, stop it with SIGINT."""
+    """Start the node (its script execs Python: one process), wait for its first attitude and its
+    release, stop it with SIGINT."""
     probe.reset()
+    load = os.getloadavg()[0]
+    cpu_s = None
     with open(log, "w") as out:
         start = time.monotonic()
         process = subprocess.Popen(command, env=env, stdout=out, stderr=subprocess.STDOUT)
         try:
-            wait_for(lambda: probe.attitude, FIRST_MESSAGE_TIMEOUT_S, process)
+            if wait_for(lambda: probe.attitude, FIRST_MESSAGE_TIMEOUT_S, process):
+                cpu_s = cpu_seconds(process.pid)
             wait_for(lambda: probe.released, RELEASE_TIMEOUT_S, process)
             process.send_signal(signal.SIGINT)
             returncode = process.wait(STOP_TIMEOUT_S)
@@ -208,16 +222,16 @@ def start_node(probe: Probe, command: list[str], env: dict[str, str], log: Path)
         released = probe.released[0] if probe.released else None
     lines = [line.split("]: ", 1)[-1] for line in log.read_text().splitlines()
              if any(word in line for word in ("kernels", "Numba", "compiled"))]
-    return Start(first, released and released[1], released and released[0] - start, lines, returncode)
+    return Start(first, cpu_s, load, released and released[1], released and released[0] - start, lines, returncode)
 
 
 def report(label: str, start: Start) -> None:
     def fmt(x: float | None, unit: str = "s") -> str:
         return "(none)" if x is None else f"{x:.2f} {unit}"
 
-    print(f"  {label:<44} first /rig/attitude after {fmt(start.first_attitude_s)}; released at sim "
-          f"t = {fmt(start.release_sim_s)} (due {RELEASE_DELAY_S:g} s), seen after {fmt(start.released_after_s)}; "
-          f"exit {start.returncode}")
+    print(f"  {label:<44} first /rig/attitude after {fmt(start.first_attitude_s)} ({fmt(start.cpu_s)} of CPU, "
+          f"load {start.load:.1f}); released at sim t = {fmt(start.release_sim_s)} (due {RELEASE_DELAY_S:g} s), "
+          f"seen after {fmt(start.released_after_s)}; exit {start.returncode}")
     for line in start.kernel_lines:
         print(f"  {'':<46}log: {line}")
 

@@ -182,9 +182,10 @@ class RigNode(Node):
         self._waiting_logged_s: float | None = None
 
     def start(self) -> None:
-        """Sim time 0 is now; publish the configuration and start producing and publishing."""
+        """Load the compiled kernels (from Numba's cache; if they must be compiled, go on while the
+        loader does so); then sim time 0 is now: publish the configuration, produce and publish."""
         self._loader.start()
-        self._kernels.wait_unless_compiling()  # a warm start: loaded from Numba's cache in well under 1 s
+        self._kernels.wait_unless_compiling()  # a warm start runs as before: kernels ready at t = 0
         gc.freeze()  # what start-up built lives on: keep it out of the collector's passes (shorter pauses)
         self._sim_clock.start()
         if not self._sim_mode:
