@@ -43,8 +43,17 @@ print(json.dumps({"signatures": [len(kernel.signatures) for kernel in KERNELS],
                   "scipy.signal": "scipy.signal" in sys.modules, "phase": run.schedule[-1].phase.value}))
 """
 """A process that builds two rigs and produces 4 s of spin-up frames with no compiled kernel ready."""
-LOADED = "import json; from rig_sim.emulator.phases import load_kernels; print(json.dumps(load_kernels().compiled))"
-"""A process that loads the kernels and prints those it had to compile."""
+LOADED = """
+import json
+from rig_sim.emulator.phases import KERNELS, load_kernels
+from rig_sim.presets import PRESETS
+from rig_sim.simulation import simulate
+compiled = load_kernels().compiled
+for method in ("lsoda", "dop853"):
+    simulate(PRESETS["space"].replace({"run.duration_s": 2.0, "solver.method": method}))
+print(json.dumps({"compiled": compiled, "misses": sum(sum(k.stats.cache_misses.values()) for k in KERNELS)}))
+"""
+"""A process that loads the kernels, then simulates with both solvers: what it had to compile."""
 
 
 def same_bits(a: np.ndarray, b: np.ndarray) -> bool:
@@ -160,8 +169,8 @@ def test_a_reset_forgets_a_waiting_release():
 def test_a_first_start_publishes_before_the_kernels_are_compiled(tmp_path, ros_env):
     cache = tmp_path / "numba"
     env = dict(ros_env, NUMBA_CACHE_DIR=str(cache))
-    command = module_command("rig_sim.ros.node", "-p", "spin_up_s:=0.5", "-p", "release_delay_s:=0.5",
-                             "-p", "sensor.rate_hz:=50.0")
+    command = module_command("rig_sim.ros.node", "-p", "spin_up_s:=0.0", "-p", "release_delay_s:=0.5",
+                             "-p", "sensor.rate_hz:=50.0")  # no ramp: ~/release is accepted from the start
     with RosProbe("first_start") as probe:
         attitude = probe.record(PoseWithCovarianceStamped, "/rig/attitude")
         states = probe.record(JointState, "/rig/truth/state")
@@ -172,10 +181,10 @@ def test_a_first_start_publishes_before_the_kernels_are_compiled(tmp_path, ros_e
                     if {kv.key: kv.value for kv in s.values}.get("phase") == "released"]
 
         with NodeProcess(command, env, tmp_path / "rig.log") as node:
+            answer = probe.call(Trigger, "/rig_node/release", COLD_START_TIMEOUT_S)  # answered meanwhile
+            assert answer.success and "waits for the compiled kernels" in answer.message, answer.message
             assert wait_until(lambda: len(attitude) > 0 or not node.running(), COLD_START_TIMEOUT_S), node.output()
             assert "compiled derivatives" not in node.output()  # the spin-up is out, the kernels still compiling
-            answer = probe.call(Trigger, "/rig_node/release")  # the services answer meanwhile
-            assert answer.success and "waits for the compiled kernels" in answer.message, answer.message
             assert wait_until(lambda: len(released()) > 0 or not node.running(), COLD_START_TIMEOUT_S), node.output()
             stopped = node.stop(signal.SIGINT)
     output = stopped.output
@@ -195,6 +204,6 @@ def test_a_first_start_publishes_before_the_kernels_are_compiled(tmp_path, ros_e
     first_released = min((m for m in states.messages() if stamp_s(m) - origin_s > release_s), key=stamp_s)
     assert math.degrees(first_released.position[3]) == pytest.approx(0.1, rel=0.02)
 
-    # the node cached what it compiled: the next start loads every kernel from there
+    # the node cached what it compiled, every argument type a simulation passes too
     again = subprocess.run([sys.executable, "-c", LOADED], env=env, capture_output=True, text=True, check=True)
-    assert json.loads(again.stdout) == [], again.stdout
+    assert json.loads(again.stdout) == {"compiled": [], "misses": 0}, again.stdout

@@ -47,7 +47,7 @@ from rig_sim.model import RigModel, rigid_state
 from rig_sim.presets import PRESETS
 from rig_sim.rotations import euler_xyz_series
 from rig_sim.emulator.sensor import Measurements, VisualSensor, quat_multiply
-from rig_sim.simulation import Integrator, nutation_angle, prepare, series_from_states
+from rig_sim.simulation import Integrator, load_solver, nutation_angle, prepare, series_from_states
 
 CHUNK_S = 1.0
 """Sim time covered by one ``produce()`` call [s] (frames on a grid of this size)."""
@@ -60,10 +60,8 @@ NORMAL_STOPS = frozenset({"duration", "nutation_limit"})
 KERNELS = (derivatives, invariants, euler_xyz_series)
 """The compiled kernels the run calls (their callees are compiled into them)."""
 SOLVERS = ("lsoda", "dop853")
-"""Every ``solver.method``: ``load_kernels`` integrates a few steps with each (which imports it:
-in the rig node's loader thread, not when the release falls due)."""
-LOAD_STEP_S = 0.1
-"""Sim time ``load_kernels`` integrates with each solver [s]."""
+"""Every ``solver.method``: ``load_kernels`` imports each (in the rig node's loader thread, not
+when the release falls due)."""
 
 
 class PhaseError(SpinrigError):
@@ -87,8 +85,9 @@ class KernelLoad:
 
 def load_kernels(config: RigConfig = PRESETS["nominal"], fresh: bool = False) -> KernelLoad:
     """Call every compiled kernel with each argument type that the rig node, the simulations and the
-    analysis pass it (state series, Euler angles of strided and of contiguous quaternions, the
-    solvers' state vectors), so that Numba loads it from its cache, or compiles and caches it.
+    analysis pass it (state series in C and Fortran order and sliced, Euler angles of strided and
+    contiguous quaternions, the solvers' state vectors), so that Numba loads it from its cache, or
+    compiles and caches it; and import the solvers.
 
     ``fresh``: empty this package's Numba cache first. Numba checks the content of the file that
     defines a kernel, not that of the helpers compiled into it (rig_sim.layout, rig_sim.vec3, ...),
@@ -101,10 +100,14 @@ def load_kernels(config: RigConfig = PRESETS["nominal"], fresh: bool = False) ->
     misses = [sum(kernel.stats.cache_misses.values()) for kernel in KERNELS]
     _, model, y = prepare(config)
     states = np.stack([y, y])
-    series_from_states(model, states)
-    euler_xyz_series(np.ascontiguousarray(states[:, model.state.q_1]))
+    fortran = np.asfortranarray(states)  # solve_ivp's states (sol.y.T), and row slices of them
+    for series in (states, fortran):
+        series_from_states(model, series)
+    invariants(fortran[1:], model.packed)
+    euler_xyz_series(np.ascontiguousarray(states[:, model.state.q_1]))  # rig_analysis.rerun_log's
+    derivatives(y, model.packed)  # the type odeint and solve_ivp pass it: one C-contiguous float64 state
     for method in SOLVERS:
-        Integrator(config.replace({"solver.method": method}), model, y).advance(np.array([LOAD_STEP_S]))
+        load_solver(method)
     compiled = tuple(kernel.__name__ for kernel, before in zip(KERNELS, misses, strict=True)
                      if sum(kernel.stats.cache_misses.values()) > before)
     return KernelLoad(time.perf_counter() - start, compiled)
