@@ -17,9 +17,10 @@ Quaternions are (w, x, y, z) in every function here. Stamps are integer nanoseco
 
 from __future__ import annotations
 
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from enum import IntEnum, StrEnum
-from typing import Any, Iterable, Mapping, Sequence, overload
+from typing import Any, overload
 
 import numpy as np
 from rosbags.typesys import Stores, get_typestore
@@ -173,6 +174,9 @@ def namespaces(absolute_names: Iterable[str], topics: Sequence[Topic] = RIG_TOPI
 # ---- frames, joints and status ---------------------------------------------------------------
 
 WORLD_FRAME = "rig_world"
+CAMERA_FRAME = "rig_camera"
+"""Frame of the measured attitude when the sensor's camera is turned from rig_world
+(``sensor.camera_rotation_deg``)."""
 THETA_NUT_JOINT = "theta_nut"
 MAIN_BODY_JOINTS = ("phi", "psi", "lambda", THETA_NUT_JOINT)
 """The paper's main-body Euler angles (lambda continuous) and theta_nut (Eq. 17) [rad]."""
@@ -309,7 +313,7 @@ POSITION_VARIANCE_M2 = 1.0e6
 """Position block of the attitude covariance: the position is not measured (large variance)."""
 
 
-def attitude_covariance(variance_rad2: Sequence[float]) -> np.ndarray:
+def attitude_covariance(variance_rad2: Sequence[float] | np.ndarray) -> np.ndarray:
     """(36,) row-major 6x6 covariance of rig/attitude: position (not measured), then the rotation
     about world X, Y, Z [rad^2]."""
     return np.diag([POSITION_VARIANCE_M2] * 3 + [float(v) for v in variance_rad2]).ravel()
@@ -334,10 +338,11 @@ def _pose(q: Sequence[float]) -> Any:
                                         orientation=_T["geometry_msgs/msg/Quaternion"](x=x, y=y, z=z, w=w))
 
 
-def pose_covariance_message(stamp_ns: int, q: Sequence[float], covariance: Sequence[float]) -> bytes:
+def pose_covariance_message(stamp_ns: int, q: Sequence[float], covariance: Sequence[float] | np.ndarray,
+                            frame_id: str = WORLD_FRAME) -> bytes:
     """PoseWithCovarianceStamped: orientation q (w, x, y, z), position 0, covariance (36,)."""
     pose = _T["geometry_msgs/msg/PoseWithCovariance"](pose=_pose(q), covariance=np.asarray(covariance, dtype=float))
-    msg = _T[POSE_COVARIANCE_STAMPED](header=_header(stamp_ns, WORLD_FRAME), pose=pose)
+    msg = _T[POSE_COVARIANCE_STAMPED](header=_header(stamp_ns, frame_id), pose=pose)
     return _serialize(msg, POSE_COVARIANCE_STAMPED)
 
 
@@ -354,7 +359,7 @@ def vector3_message(stamp_ns: int, v: Sequence[float]) -> bytes:
     return _serialize(msg, VECTOR3_STAMPED)
 
 
-def joint_state_message(stamp_ns: int, names: Sequence[str], position: Sequence[float]) -> bytes:
+def joint_state_message(stamp_ns: int, names: Sequence[str], position: Sequence[float] | np.ndarray) -> bytes:
     """JointState: positions only (no velocity, no effort), no frame."""
     empty = np.empty(0)
     msg = _T[JOINT_STATE](header=_header(stamp_ns, ""), name=list(names), position=np.asarray(position, dtype=float),
@@ -377,7 +382,7 @@ def clock_message(ns: int) -> bytes:
 
 def diagnostics_message(stamp_ns: int, statuses: Sequence[Status]) -> bytes:
     key_value = _T["diagnostic_msgs/msg/KeyValue"]
-    status = [_T["diagnostic_msgs/msg/DiagnosticStatus"](
+    status: list[Any] = [_T["diagnostic_msgs/msg/DiagnosticStatus"](  # rosbags: list[Msg], invariant
         level=int(s.level), name=s.name, message=s.message, hardware_id=s.hardware_id,
         values=[key_value(key=k, value=value_text(v)) for k, v in s.values.items()]) for s in statuses]
     return _serialize(_T[DIAGNOSTIC_ARRAY](header=_header(stamp_ns, ""), status=status), DIAGNOSTIC_ARRAY)
@@ -388,10 +393,11 @@ def diagnostics_message(stamp_ns: int, statuses: Sequence[Status]) -> bytes:
 _IDENTITY = (1.0, 0.0, 0.0, 0.0)
 
 
-def pose_covariance_messages(stamp_ns: np.ndarray, quaternion: np.ndarray, covariance: Sequence[float]) -> list[bytes]:
+def pose_covariance_messages(stamp_ns: np.ndarray, quaternion: np.ndarray, covariance: Sequence[float] | np.ndarray,
+                             frame_id: str = WORLD_FRAME) -> list[bytes]:
     """:func:`pose_covariance_message` of each stamp [ns] and row of ``quaternion`` (N, 4), one covariance."""
-    template = pose_covariance_message(0, _IDENTITY, np.zeros(36))
-    return cdr.encode_pose_covariance(template, stamp_ns, quaternion, covariance)
+    template = pose_covariance_message(0, _IDENTITY, np.zeros(36), frame_id)
+    return cdr.encode_pose_covariance(template, stamp_ns, quaternion, np.asarray(covariance, dtype=float))
 
 
 def pose_messages(stamp_ns: np.ndarray, quaternion: np.ndarray) -> list[bytes]:
@@ -427,7 +433,7 @@ def decode(data: bytes, type_name: str) -> Any:
         raise InterfaceError(f"{type_name!r} is not one of spinrig's message types ({', '.join(MESSAGE_TYPES)})")
     try:
         return TYPESTORE.deserialize_cdr(data, type_name)
-    except Exception as exc:  # noqa: BLE001 - rosbags raises several kinds of error on bad bytes
+    except Exception as exc:
         raise CdrError(f"not a {type_name}: {type(exc).__name__}: {exc}") from None
 
 

@@ -6,8 +6,8 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Sequence
 
 from rig_sim.aliases import apply_overrides
 from rig_sim.config import Friction, Liquid, MainBody, RigConfig, Run, Tank, parse_assignment, read_toml
@@ -23,7 +23,8 @@ GLYCERIN_CSTAR = 5.5e-3
 WATER_CSTAR = 2.0e-3
 """C* identified from the water experiments (Sec. IV.A, V)."""
 HYDRAZINE_CSTAR = 3.00e-3
-"""Plate-flow estimate of Eq. (22)-(24) for hydrazine; no experiment calibrates it."""
+"""Plate-flow estimate of Eq. (22)-(24) for hydrazine; no experiment calibrates it, and plate flow
+overestimates C* (Sec. V: 13x for glycerin, 1.3x for water)."""
 
 TANK_Y_M = 0.155
 TANK_Y_INSIDE_M = 0.110
@@ -83,7 +84,8 @@ PRESET_DESCRIPTIONS: dict[str, str] = {
     "cm_above": "main body c.m. 2 cm above the bearing (Sec. IV.D)",
     "cm_below": "main body c.m. 2 cm below the bearing (Sec. IV.D)",
     "water_3rps": "water at 3 rps, C* = 1.63e-3 by Eq. (25) (Sec. V)",
-    "hydrazine": "hydrazine in free space, plate-flow C* = 3.0e-3 (Eq. 24); no paper T_nut",
+    "hydrazine": "hydrazine in free space, plate-flow C* = 3.0e-3 (Eq. 24), which overestimates C* (Sec. V: 13x "
+                 "for glycerin, 1.3x for water); no paper T_nut",
 }
 
 PAPER_TNUT_S: dict[str, float] = {
@@ -105,6 +107,9 @@ PAPER_TABLE2: tuple[tuple[str, str, str, float, float], ...] = (
     ("Faster spin (2 -> 3 rps), water", "water_3rps", "water", 0.92, 0.90),
 )
 """Table 2: (case, preset, reference preset, numerical ratio, experimental ratio)."""
+
+UNCERTAINTY_SECTION = "uncertainty"
+"""TOML table of uncertain inputs, read by `spinrig uq`; the loader skips it."""
 
 NOT_PHYSICAL = ("run.duration_s", "run.stop_nutation_deg", "run.fit_start_s", "run.sample_period_s", "solver.",
                 "sensor.")
@@ -150,6 +155,7 @@ def _read_source(source: str) -> RigConfig:
     if not path.is_file():
         raise ConfigError(f"{source!r} is neither a preset ({', '.join(PRESETS)}) nor a TOML file")
     tree = read_toml(path)
+    tree.pop(UNCERTAINTY_SECTION, None)  # the inputs of `spinrig uq` (rig_analysis.studies.uncertainty)
     base_name = tree.pop("preset", "nominal")
     if base_name not in PRESETS:
         raise ConfigError(f"{path}: preset = {base_name!r} is not one of {', '.join(PRESETS)}")
