@@ -271,8 +271,9 @@ def pip_route(probe: Probe, source: Path, root: Path) -> None:
                                         check=True).stdout.strip())
         (venv_site / "_bench_dependencies.pth").write_text(site + "\n")  # after the venv's own site-packages
         begin = time.monotonic()
-        subprocess.run([str(venv / "bin" / "python"), "-m", "pip", "install", "--quiet", "--no-deps", "--ignore-installed",
-                        "--disable-pip-version-check", str(source)], check=True, capture_output=True)
+        subprocess.run([str(venv / "bin" / "python"), "-m", "pip", "install", "--quiet", "--no-deps",
+                        "--ignore-installed", "--disable-pip-version-check", str(source)],
+                       check=True, capture_output=True)
         installed_s = time.monotonic() - begin
         env = dict(os.environ, PATH=f"{venv / 'bin'}{os.pathsep}{os.environ['PATH']}", AMENT_PREFIX_PATH=str(venv))
         env.pop("NUMBA_CACHE_DIR", None)

@@ -36,7 +36,8 @@ import numpy as np
 from rig_sim.emulator.phases import KERNELS, Kernels, RigRun, RigSetup, Timing
 from rig_sim.presets import PRESETS
 for name in ("nominal", "space"):
-    run = RigRun(RigSetup.build(PRESETS[name]), Timing(spin_up_s=1.0, release_delay_s=2.0), kernels=Kernels(ready=False))
+    timing = Timing(spin_up_s=1.0, release_delay_s=2.0)
+    run = RigRun(RigSetup.build(PRESETS[name]), timing, kernels=Kernels(ready=False))
     for _ in range(4):
         run.produce()
 print(json.dumps({"signatures": [len(kernel.signatures) for kernel in KERNELS],

@@ -94,8 +94,9 @@ def load_kernels(config: RigConfig = PRESETS["nominal"], fresh: bool = False) ->
     defines a kernel, not that of the helpers compiled into it (rig_sim.layout, rig_sim.vec3, ...),
     so an install step refills it from scratch."""
     start = time.perf_counter()
-    if fresh:
-        cache = Path(derivatives.stats.cache_path)  # every rig_sim kernel's (one source directory)
+    cache_path = derivatives.stats.cache_path  # every rig_sim kernel's (one source directory)
+    if fresh and cache_path is not None:
+        cache = Path(cache_path)
         for stale in [*cache.glob("*.nbi"), *cache.glob("*.nbc")]:
             stale.unlink()
     misses = [sum(kernel.stats.cache_misses.values()) for kernel in KERNELS]
