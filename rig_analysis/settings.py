@@ -9,6 +9,7 @@ from rig_analysis.nutation import DEFAULT_WINDOW_S
 from rig_analysis.recording.mcap import COMPRESSION
 from rig_analysis.tnut import DEFAULT_TARGET_REL
 from rig_sim.config import OptionalPath, Section, param
+from rig_sim.interface import FRAME_QOS
 
 WINDOW_MIN_S = 2.0
 """Shortest cone-fit window: about two nutation periods of the slowest rig [s]."""
@@ -35,3 +36,6 @@ class AnalysisSettings(Section):
     target_rel: float = param(DEFAULT_TARGET_REL, "1", "converged once the T_nut interval half-width is below "
                               "this fraction of T_nut", ge=TARGET_REL_MIN, le=TARGET_REL_MAX)
     exit_on_converged: bool = param(False, "", "shut down once the fit has converged (spinrig pipeline)")
+    qos: str = param("reliable", "", "QoS requested for the rig's 100 Hz topics: reliable or sensor_data (best "
+                     "effort, receives from either; reliable gets nothing from a best-effort publisher)",
+                     choices=tuple(FRAME_QOS))

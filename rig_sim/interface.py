@@ -18,7 +18,7 @@ Quaternions are (w, x, y, z) in every function here. Stamps are integer nanoseco
 from __future__ import annotations
 
 from collections.abc import Iterable, Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from enum import IntEnum, StrEnum
 from typing import Any, overload
 
@@ -79,6 +79,11 @@ class QosSpec:
 SENSOR_QOS = QosSpec(Reliability.RELIABLE, Durability.VOLATILE, 1000)
 """Per-frame topics: reliable, keep last 1000 (10 s at 100 Hz: a subscriber that stalls for a
 moment, or a burst at high time_scale, loses nothing)."""
+SENSOR_DATA_QOS = QosSpec(Reliability.BEST_EFFORT, Durability.VOLATILE, 5)
+"""rclpy's ``qos_profile_sensor_data`` (best effort, keep last 5): what camera drivers offer; a
+frame lost on the link is not resent (a RELIABLE subscriber gets nothing from such a publisher)."""
+FRAME_QOS = {"reliable": SENSOR_QOS, "sensor_data": SENSOR_DATA_QOS}
+"""The choices of both nodes' ``qos`` parameter: the QoS of the per-frame (100 Hz) topics."""
 LATCHED_QOS = QosSpec(Reliability.RELIABLE, Durability.TRANSIENT_LOCAL, 1)
 """The configuration: a late subscriber gets the last one."""
 DIAGNOSTICS_QOS = QosSpec(Reliability.RELIABLE, Durability.VOLATILE, 100)
@@ -132,6 +137,8 @@ RIG_TOPICS = (ATTITUDE, TRUTH_ATTITUDE, TRUTH_STATE, TRUTH_MOMENTUM, CONFIG)
 """The rig node's topics under its namespace (it also publishes /diagnostics and /clock)."""
 TRUTH_TOPICS = (TRUTH_ATTITUDE, TRUTH_STATE, TRUTH_MOMENTUM)
 """In the order of :func:`truth_messages`."""
+FRAME_TOPICS = (ATTITUDE, *TRUTH_TOPICS)
+"""One message per frame (100 Hz): their QoS is the nodes' ``qos`` parameter (:data:`FRAME_QOS`)."""
 ANALYSIS_TOPICS = (NUTATION, FIT)
 """The analysis node's outputs under its namespace."""
 TOPICS = (*RIG_TOPICS, DIAGNOSTICS, CLOCK_TOPIC, *ANALYSIS_TOPICS)
@@ -146,6 +153,12 @@ class Service:
 
 RELEASE = Service("~/release", TRIGGER)
 RESET = Service("~/reset", TRIGGER)
+
+
+def with_frame_qos(topic: Topic, qos: str) -> Topic:
+    """``topic`` offered and requested with ``FRAME_QOS[qos]`` if it is one of the
+    :data:`FRAME_TOPICS`; any other topic as it is."""
+    return replace(topic, qos=FRAME_QOS[qos]) if topic in FRAME_TOPICS else topic
 
 
 def resolve(name: str, namespace: str = "/") -> str:

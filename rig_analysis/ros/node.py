@@ -100,7 +100,7 @@ class AnalysisNode(Node):
         if self.mcap is not None:
             for topic, publisher in ((interface.NUTATION, self.nutation_pub), (interface.FIT, self.fit_pub)):
                 self.mcap.add_topic(publisher.topic_name, topic.type_name, [_recorded_qos(topic)])
-        names = [self._subscribe(topic) for topic in SUBSCRIBED]
+        names = [self._subscribe(interface.with_frame_qos(topic, p.qos)) for topic in SUBSCRIBED]
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(PROCESS_PERIOD_S, self._process, clock=steady)
         if self.mcap is not None:

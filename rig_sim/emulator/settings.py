@@ -7,6 +7,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from rig_sim.config import OptionalPath, Section, param
+from rig_sim.interface import FRAME_QOS
 from rig_sim.presets import PRESETS
 
 
@@ -25,6 +26,9 @@ class NodeSettings(Section):
                              runtime=True)
     publish_truth: bool = param(True, "", "publish /rig/truth/attitude, /rig/truth/state and "
                                 "/rig/truth/angular_momentum")
+    qos: str = param("reliable", "", "QoS of the 100 Hz topics (/rig/attitude, /rig/truth/*): reliable (keep last "
+                     "1000, nothing lost) or sensor_data (rclpy's qos_profile_sensor_data: best effort, keep last 5)",
+                     choices=tuple(FRAME_QOS))
 
     @property
     def source(self) -> str:
