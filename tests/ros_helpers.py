@@ -2,11 +2,14 @@
 
 - :class:`NodeProcess`: a node started as a subprocess, its output in a file, stopped by a signal.
 - :class:`RosProbe`: a test-side node on a context of its own (no signal handlers), spun in a
-  background thread: record topics, call services, set and describe another node's parameters.
+  background thread: record topics (each message with its publisher's source timestamp), call
+  services, set and describe another node's parameters.
 - :func:`module_command`, :func:`ament_executable`: how to start a node (``python -m``, or the
   ``lib/<package>/<executable>`` that ``ros2 run`` finds).
 
-Start subprocesses with the ``ros_env`` fixture's environment (conftest.py).
+Start subprocesses with the ``ros_env`` fixture's environment (conftest.py). Tests wait for data
+(:func:`wait_until` a condition); the timeouts here are failure guards only, generous for a loaded
+machine: they cost nothing when things work.
 """
 
 from __future__ import annotations
@@ -30,9 +33,19 @@ from rclpy.parameter_client import AsyncParameterClient
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 
-RELIABLE_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
-"""Deep reliable queue: a test subscriber that falls behind for a moment loses nothing."""
-STOP_TIMEOUT_S = 5.0
+RECORD_DEPTH = 10_000
+"""Keep-last depth of a probe's subscriptions [messages]: more than any test's whole run of one
+topic (the rig node's main run sends 3000 frames), so a probe that falls behind (its Python
+executor starved on a loaded machine) loses nothing; DDS acknowledges into this queue."""
+RELIABLE_QOS = QoSProfile(depth=RECORD_DEPTH, reliability=ReliabilityPolicy.RELIABLE)
+STOP_TIMEOUT_S = 60.0
+"""Failure guard for a node's exit after a signal [s] (a clean exit takes about a second)."""
+RESPONSE_TIMEOUT_S = 60.0
+"""Failure guard for a service or parameter response, or for a service to appear [s]."""
+RESPONSE_POLL_S = 0.01
+"""Period of the polls for a response [s] (finer: tests call services one after another)."""
+POLL_S = 0.05
+"""Period of :func:`wait_until`'s condition polls [s]."""
 _names = itertools.count()
 
 
@@ -49,6 +62,12 @@ def ament_executable(package: str, executable: str) -> Path:
 def stamp_s(msg: Any) -> float:
     """A message header's stamp in seconds."""
     return msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
+
+
+def stamp_ns(msg: Any) -> int | None:
+    """A message's header stamp, or a /clock message's time [ns]; None for other messages."""
+    stamp = msg.header.stamp if hasattr(msg, "header") else getattr(msg, "clock", None)
+    return None if stamp is None else stamp.sec * 10**9 + stamp.nanosec
 
 
 @dataclass(frozen=True)
@@ -98,22 +117,33 @@ class NodeProcess:
 
 
 class Recording:
-    """Messages of one topic as (receive time [s, monotonic], message), appended by the probe."""
+    """Messages of one topic in arrival order, each with its source timestamp (when its publisher
+    sent it [ns, the publisher's system clock], from DDS), appended by the probe."""
 
     def __init__(self) -> None:
         self._lock = threading.Lock()
-        self._items: list[tuple[float, Any]] = []
+        self._items: list[tuple[int, Any]] = []
+        self._stamps: set[int] = set()
 
-    def add(self, msg: Any) -> None:
+    def add(self, msg: Any, info: dict[str, Any]) -> None:
+        stamp = stamp_ns(msg)
         with self._lock:
-            self._items.append((time.monotonic(), msg))
+            self._items.append((info["source_timestamp"], msg))
+            if stamp is not None:
+                self._stamps.add(stamp)
 
-    def items(self) -> list[tuple[float, Any]]:
+    def sent(self) -> list[tuple[int, Any]]:
+        """(source timestamp [ns], message) of every message received so far."""
         with self._lock:
             return list(self._items)
 
     def messages(self) -> list[Any]:
-        return [msg for _, msg in self.items()]
+        return [msg for _, msg in self.sent()]
+
+    def has_stamp(self, ns: int) -> bool:
+        """Whether a message stamped ``ns`` (header stamp, or /clock time) arrived."""
+        with self._lock:
+            return ns in self._stamps
 
     def __len__(self) -> int:
         with self._lock:
@@ -146,7 +176,7 @@ class RosProbe:
 
     def close(self) -> None:
         self._stop.set()
-        self._thread.join(5.0)
+        self._thread.join(STOP_TIMEOUT_S)
         self._executor.shutdown()
         self.node.destroy_node()
         rclpy.try_shutdown(context=self.context)
@@ -156,36 +186,35 @@ class RosProbe:
         self.node.create_subscription(msg_type, topic, recording.add, qos)
         return recording
 
-    def call(self, srv_type: type, name: str, timeout: float = 10.0) -> Any:
+    def call(self, srv_type: type, name: str, timeout: float = RESPONSE_TIMEOUT_S) -> Any:
         """Call a service with an empty request; its response."""
         client = self.node.create_client(srv_type, name)
         assert client.wait_for_service(timeout_sec=timeout), f"service {name} not available"
         return self._result(client.call_async(srv_type.Request()), timeout)
 
-    def parameter_client(self, node_name: str, timeout: float = 10.0) -> AsyncParameterClient:
+    def parameter_client(self, node_name: str, timeout: float = RESPONSE_TIMEOUT_S) -> AsyncParameterClient:
         client = AsyncParameterClient(self.node, node_name)
         assert client.wait_for_services(timeout_sec=timeout), f"no parameter services for {node_name}"
         return client
 
-    def set_parameters(self, node_name: str, parameters: list[Parameter], timeout: float = 10.0) -> list[Any]:
+    def set_parameters(self, node_name: str, parameters: list[Parameter],
+                       timeout: float = RESPONSE_TIMEOUT_S) -> list[Any]:
         """SetParametersResult of each parameter (set one by one, not atomically)."""
         client = self.parameter_client(node_name, timeout)
         return self._result(client.set_parameters(parameters), timeout).results
 
-    def describe_parameters(self, node_name: str, names: list[str], timeout: float = 10.0) -> dict[str, Any]:
+    def describe_parameters(self, node_name: str, names: list[str],
+                            timeout: float = RESPONSE_TIMEOUT_S) -> dict[str, Any]:
         client = self.parameter_client(node_name, timeout)
         return dict(zip(names, self._result(client.describe_parameters(names), timeout).descriptors, strict=True))
 
     @staticmethod
     def _result(future: Any, timeout: float) -> Any:
-        deadline = time.monotonic() + timeout
-        while not future.done() and time.monotonic() < deadline:
-            time.sleep(0.01)
-        assert future.done(), "timed out waiting for a response"
+        assert wait_until(future.done, timeout, period=RESPONSE_POLL_S), "timed out waiting for a response"
         return future.result()
 
 
-def wait_until(predicate: Callable[[], bool], timeout: float, period: float = 0.05) -> bool:
+def wait_until(predicate: Callable[[], bool], timeout: float, period: float = POLL_S) -> bool:
     """Poll ``predicate`` until it holds or ``timeout`` [s] passes; its last value."""
     deadline = time.monotonic() + timeout
     while not predicate():

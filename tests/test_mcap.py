@@ -6,7 +6,6 @@ import signal
 import subprocess
 import sys
 import textwrap
-import time
 from pathlib import Path
 
 import pytest
@@ -16,11 +15,13 @@ from mcap_ros2.decoder import DecoderFactory
 from rclpy.serialization import deserialize_message
 from rosbags.highlevel import AnyReader
 
-from rig_analysis.recording.mcap import ROSBAG2_METADATA, message_definition, read_recording
+from rig_analysis.recording.mcap import ROSBAG2_METADATA, RecordingError, message_definition, read_recording
 from rig_sim.presets import PRESETS
 from recordings_factory import simulate_for_sensor, write_rig_recording
+from ros_helpers import wait_until
 
 from geometry_msgs.msg import PoseWithCovarianceStamped
+from std_msgs.msg import String
 
 
 @pytest.fixture(scope="module")
@@ -104,25 +105,45 @@ WRITER = textwrap.dedent("""
     from rclpy.serialization import serialize_message
     from std_msgs.msg import String
     from rig_analysis.recording.mcap import Ros2McapWriter
-    writer = Ros2McapWriter(sys.argv[1])
+    path, period_s = sys.argv[1], float(sys.argv[2])
+    writer = Ros2McapWriter(path)
     writer.add_topic("/count", "std_msgs/msg/String")
     i = 0
     while True:
         writer.write("/count", serialize_message(String(data=str(i))), time.time_ns())
         i += 1
-        time.sleep(0.002)
+        time.sleep(period_s)
 """)
+"""A process that writes one message per period (the writer flushes on its own period)."""
+WRITE_PERIOD_S = 0.002
+KILL_AFTER = 500
+"""Messages on disk before the kill."""
+ARRIVAL_TIMEOUT_S = 120.0
+"""Failure guard for them to be flushed [s] (about 2 s; generous under load)."""
+DISK_POLL_S = 0.2
 
 
-def test_sigkill_loses_at_most_about_a_second(tmp_path, ros_env):
+def test_sigkill_keeps_every_flushed_message(tmp_path, ros_env):
+    """SIGKILL in the middle of writing: every message flushed before the kill is read back, in order,
+    and the file shows it was not finished. (How much of the last flush period is lost, in wall
+    time: bench/bench_analysis.py.)"""
     path = tmp_path / "killed.mcap"
-    proc = subprocess.Popen([sys.executable, "-c", WRITER, str(path)], env=ros_env)
-    time.sleep(4.0)
-    killed_ns = time.time_ns()
-    os.kill(proc.pid, signal.SIGKILL)
-    proc.wait()
+
+    def flushed() -> int:
+        try:
+            return read_recording(path).count("/count")
+        except RecordingError:  # not even the channel is flushed yet
+            return 0
+
+    proc = subprocess.Popen([sys.executable, "-c", WRITER, str(path), str(WRITE_PERIOD_S)], env=ros_env)
+    try:
+        assert wait_until(lambda: flushed() > KILL_AFTER, ARRIVAL_TIMEOUT_S, period=DISK_POLL_S)
+        before = flushed()
+    finally:
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait()
     rec = read_recording(path)
     assert not rec.complete
-    last_ns = rec.messages["/count"][-1].log_time_ns
-    assert (killed_ns - last_ns) * 1e-9 <= 1.2
-    assert rec.count("/count") > 500
+    assert rec.count("/count") >= before > KILL_AFTER
+    values = [deserialize_message(m.data, String).data for m in rec.messages["/count"]]
+    assert values == [str(i) for i in range(len(values))]

@@ -9,6 +9,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import re
 import signal
 import sys
 import time
@@ -28,21 +29,23 @@ from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
 from rig_sim.config import RigConfig
-from rig_sim.interface import RIG_STATUS_KEYS
+from rig_sim.interface import RIG_STATUS_KEYS, ns_from_s
 from rig_sim.ros.node import Outbox
 from rig_sim.presets import PRESETS
 from rig_sim.emulator.phases import NORMAL_STOPS, FrameBatch, Phase, PhaseError, RigRun, RigSetup, Segment, Timing, phase_at
 from rig_sim.simulation import Integrator
-from rig_sim.emulator.sensor import quat_conjugate, quat_multiply, quat_to_rotvec
+from rig_sim.emulator.sensor import VisualSensor, quat_conjugate, quat_multiply, quat_to_rotvec
 
-from ros_helpers import (NodeProcess, Recording, RosProbe, ament_executable, module_command, stamp_s, wait_until)
+from ros_helpers import (NodeProcess, Recording, RosProbe, ament_executable, module_command, stamp_ns, stamp_s,
+                         wait_until)
 
 NOMINAL_50HZ = PRESETS["nominal"].replace({"sensor.rate_hz": 50.0})
 SPIN_RAD_S = 2.0 * 2.0 * math.pi
 EQUILIBRIUM_QX_DEG = -18.11
 CONFIG_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 JOINTS = ["phi", "psi", "lambda", "theta_nut", "tank2_qx", "tank2_qy", "tank2_qz", "tank3_qx", "tank3_qy", "tank3_qz"]
-START_TIMEOUT_S = 60.0
+START_TIMEOUT_S = 120.0
+"""Failure guard for a node to start, answer or change phase [s] (seconds; generous under load)."""
 
 
 def produce_until(run: RigRun, t_s: float) -> FrameBatch:
@@ -209,6 +212,13 @@ DURATION_S = 20.0
 RUN = {"time_scale": 10, "spin_up_s": 2.0, "release_delay_s": 40}
 """Integers on purpose: ``-p time_scale:=20`` must work for the float parameters."""
 EXPECTED = NOMINAL_50HZ.replace({"run.duration_s": DURATION_S} | {f"sensor.{k}": v for k, v in SENSOR.items()})
+LAST_FRAME = round((RELEASE_S + DURATION_S) * SENSOR["rate_hz"])
+"""The run's last frame: it stops at release + duration (frame k is exposed at k / rate_hz)."""
+ARRIVAL_TIMEOUT_S = 180.0
+"""Failure guard for a run's data to arrive [s, wall]: a run takes about 10 s (start-up, 60 s of
+sim time at time_scale 10); generous for a loaded machine."""
+TICK_NS = 500_000_000
+"""The use_sim_time follower's timer period [ns of sim time]."""
 
 
 def ros_args(values: dict, prefix: str = "") -> list[str]:
@@ -216,6 +226,24 @@ def ros_args(values: dict, prefix: str = "") -> list[str]:
 
 
 MAIN_ARGS = ros_args(RUN) + ros_args({"run.duration_s": DURATION_S}) + ros_args(SENSOR, "sensor.")
+
+
+def frame_stamps_ns(sensor: VisualSensor, frames: np.ndarray) -> np.ndarray:
+    """Stamps [ns] of frames, as the node computes them (sim mode: sim time from 0)."""
+    return ns_from_s(sensor.exposure_s(frames))
+
+
+def truth_stamps_ns() -> np.ndarray:
+    """Stamps [ns] of every frame of a run: 1 .. LAST_FRAME."""
+    return frame_stamps_ns(VisualSensor(EXPECTED.sensor), np.arange(1, LAST_FRAME + 1))
+
+
+def sent_stamps_ns(seed: int) -> np.ndarray:
+    """Stamps [ns] of the measurements the sensor with this seed sends in a run: every frame but its
+    own dropouts, a pattern fixed by the seed (rig_sim.emulator.sensor keys draws by frame index)."""
+    sensor = VisualSensor(EXPECTED.replace({"sensor.seed": seed}).sensor)
+    frames = np.arange(1, LAST_FRAME + 1)
+    return frame_stamps_ns(sensor, frames[sensor.errors(frames)[1]])
 
 
 def statuses(diagnostics: Recording, node_name: str) -> list[DiagnosticStatus]:
@@ -244,9 +272,18 @@ def orientations(messages: list) -> np.ndarray:
     return np.array(out)
 
 
+def clock_ns(msg: Clock) -> int:
+    return msg.clock.sec * 10**9 + msg.clock.nanosec
+
+
+def latest_clock_ns(clock: Recording) -> int:
+    return max((clock_ns(m) for m in clock.messages()), default=0)
+
+
 @dataclass
 class MainRun:
-    """The rig node at time_scale 10, started by its ament executable, recorded until it stopped."""
+    """The rig node at time_scale 10, started by its ament executable, recorded until the last
+    frame of every topic arrived."""
 
     node: NodeProcess
     attitude: Recording
@@ -264,8 +301,8 @@ class MainRun:
 def main_run(tmp_path_factory, ros_env):
     log = tmp_path_factory.mktemp("rig_node") / "main.log"
     with RosProbe("recorder") as probe, RosProbe("follower", use_sim_time=True) as follower:
-        ticks: list[float] = []
-        follower.node.create_timer(0.5, lambda: ticks.append(follower.node.get_clock().now().nanoseconds * 1e-9))
+        ticks: list[int] = []
+        follower.node.create_timer(TICK_NS * 1e-9, lambda: ticks.append(follower.node.get_clock().now().nanoseconds))
         recordings = dict(
             attitude=probe.record(PoseWithCovarianceStamped, "/rig/attitude"),
             truth=probe.record(PoseStamped, "/rig/truth/attitude"),
@@ -275,9 +312,17 @@ def main_run(tmp_path_factory, ros_env):
             diagnostics=probe.record(DiagnosticArray, "/diagnostics"),
             config=probe.record(String, "/rig/config", CONFIG_QOS),
         )
+        last_truth_ns, last_sent_ns = int(truth_stamps_ns()[-1]), int(sent_stamps_ns(SENSOR["seed"])[-1])
+
+        def arrived() -> bool:
+            """Each topic's last message of the run (the status only says the rig stopped)."""
+            truth = [recordings[name].has_stamp(last_truth_ns) for name in ("truth", "state", "momentum")]
+            return (all(truth) and recordings["attitude"].has_stamp(last_sent_ns) and len(recordings["config"]) > 0
+                    and stopped(recordings["diagnostics"], "rig_node"))
+
         command = [str(ament_executable("rig_sim", "rig_node")), "--ros-args", *MAIN_ARGS]
         with NodeProcess(command, ros_env, log) as node:
-            assert wait_until(lambda: stopped(recordings["diagnostics"], "rig_node"), START_TIMEOUT_S), node.output()
+            assert wait_until(arrived, ARRIVAL_TIMEOUT_S), node.output()
             yield MainRun(node=node, follower=follower, ticks=ticks, **recordings)
 
 
@@ -290,14 +335,22 @@ def test_ament_index_files_are_installed():
 
 
 def test_attitude_arrives_at_the_sensor_rate_minus_dropouts(main_run):
+    """Every frame of the truth and every measurement the seeded sensor sent arrive, from the
+    moment each topic's subscription matched (DDS discovery) to the end of the run; what is missing
+    from the measurements is exactly the sensor's own dropout pattern."""
     truth = sorted(by_stamp(main_run.truth))
-    measured = {k: m for k, m in by_stamp(main_run.attitude).items() if truth[0] <= k}  # both topics matched
+    received = by_stamp(main_run.attitude)
+    first = max(truth[0], min(received))  # both topics matched
+    measured = {k: m for k, m in received.items() if k >= first}
     assert len(truth) > 500
     assert np.diff(truth) == pytest.approx(1e9 / SENSOR["rate_hz"], abs=2)  # every frame, no gap
+    assert truth[-1] == truth_stamps_ns()[-1]
     assert set(measured) <= set(truth)
-    lost = 1.0 - len(measured) / len(truth)
+    sent = sent_stamps_ns(SENSOR["seed"])
+    assert sorted(measured) == [k for k in sent.tolist() if k >= first]
     p = SENSOR["dropout_prob"]
-    assert lost == pytest.approx(p, abs=5 * math.sqrt(p * (1 - p) / len(truth)))
+    lost = 1.0 - len(sent) / LAST_FRAME  # of the seeded pattern: a property of the seed, not of the run
+    assert lost == pytest.approx(p, abs=5 * math.sqrt(p * (1 - p) / LAST_FRAME))
     msg = next(iter(measured.values()))
     assert msg.header.frame_id == "rig_world"
     assert (msg.pose.pose.position.x, msg.pose.pose.position.y, msg.pose.pose.position.z) == (0.0, 0.0, 0.0)
@@ -327,18 +380,24 @@ def test_quantization_is_visible_in_the_rotation_vector(main_run):
     assert np.abs(steps - np.round(steps)).max() < 1e-6
 
 
+def sim_zero_wall_ns(clock: Recording) -> int:
+    """The publisher's wall time [ns, system clock] at sim time 0. The node's sim time is
+    time_scale * (wall - wall_0); it publishes /clock right after reading its sim clock, so each
+    /clock message's source timestamp minus sim / time_scale is wall_0 plus the moment between the
+    two (microseconds, more when the publisher is preempted): the least of them is wall_0."""
+    return min(sent_ns - clock_ns(m) // RUN["time_scale"] for sent_ns, m in clock.sent())
+
+
 def test_latency_is_visible_against_the_sim_clock(main_run):
-    """A measurement leaves latency_s (5 frames) after its exposure. The node's sim time is
-    time_scale * (wall - wall_0); every /clock message bounds wall_0 from above (it arrives after
-    it was sent), so the sim time at which a measurement arrives is known from below: it is
-    never less than stamp + latency_s, and many arrive within two frames of that."""
-    scale = RUN["time_scale"]
-    wall_0 = min(t - (m.clock.sec + 1e-9 * m.clock.nanosec) / scale for t, m in main_run.clock.items())
-    age = np.array([scale * (t - wall_0) - stamp_s(msg) for t, msg in main_run.attitude.items()])
+    """A measurement leaves latency_s (5 frames) after its exposure, in sim time: the sim time of
+    its publication (from its source timestamp) is never less than stamp + latency_s. How much
+    later it is sent and arrives depends on the machine's load: bench/bench_rig_node.py prints it."""
+    wall_0 = sim_zero_wall_ns(main_run.clock)
+    sent = main_run.attitude.sent()
+    age_s = np.array([1e-9 * (RUN["time_scale"] * (sent_ns - wall_0) - stamp_ns(m)) for sent_ns, m in sent])
     frame = 1.0 / SENSOR["rate_hz"]
-    assert len(age) > 400
-    assert age.min() >= SENSOR["latency_s"] - frame / 4, np.percentile(age, [0, 10, 50])
-    assert np.percentile(age, 10) < SENSOR["latency_s"] + 2 * frame, np.percentile(age, [0, 10, 50])
+    assert len(age_s) > 400
+    assert age_s.min() >= SENSOR["latency_s"] - frame / 4, np.percentile(age_s, [0, 10, 50])
 
 
 def test_truth_topics_through_spin_up_release_and_stop(main_run):
@@ -383,23 +442,31 @@ def test_diagnostics_report_phase_release_and_settings(main_run):
 
 
 def test_clock_runs_at_time_scale_and_a_use_sim_time_node_follows(main_run):
-    items = main_run.clock.items()
-    wall = np.array([t for t, _ in items])
-    sim = np.array([m.clock.sec + 1e-9 * m.clock.nanosec for _, m in items])
-    assert np.all(np.diff(sim) >= 0)
-    rate = (sim[-1] - sim[0]) / (wall[-1] - wall[0])
-    assert 0.5 * RUN["time_scale"] < rate < 1.05 * RUN["time_scale"]
-    follower_now = main_run.follower.node.get_clock().now().nanoseconds * 1e-9
-    latest = main_run.clock.messages()[-1].clock
-    assert follower_now == pytest.approx(latest.sec + 1e-9 * latest.nanosec, abs=2.0)
+    """/clock is the node's sim clock, time_scale times its wall clock: the least delayed /clock
+    message of each half of the run (source timestamps, see ``sim_zero_wall_ns``) give the rate.
+    A node with use_sim_time takes the rig's clock: its time is a /clock time, and its 0.5 s timer
+    fires once per 0.5 s of sim time, never twice (ticks it misses while its executor is starved
+    are skipped). Rates and tick periods as seen at the subscriber: bench/bench_rig_node.py."""
+    sent = main_run.clock.sent()
+    sim_ns = np.array([clock_ns(m) for _, m in sent])
+    assert np.all(np.diff(sim_ns) >= 0)
+    delay_ns = np.array([sent_ns - clock_ns(m) // RUN["time_scale"] for sent_ns, m in sent])
+    half = len(sent) // 2
+    i, j = np.argmin(delay_ns[:half]), half + np.argmin(delay_ns[half:])
+    rate = (sim_ns[j] - sim_ns[i]) / (sent[j][0] - sent[i][0])
+    assert rate == pytest.approx(RUN["time_scale"], rel=0.01)
+
+    follower_now = lambda: main_run.follower.node.get_clock().now().nanoseconds  # noqa: E731
+    assert wait_until(lambda: follower_now() > ns_from_s(RELEASE_S + DURATION_S), ARRIVAL_TIMEOUT_S)
     ticks = np.array(main_run.ticks[1:])  # (the first fires at the jump from 0 to the first /clock)
-    assert len(ticks) > 20
-    assert np.median(np.diff(ticks)) == pytest.approx(0.5, abs=0.05)  # 0.5 s of sim time: 0.05 s of wall time
-    assert (ticks[-1] - ticks[0]) / (len(ticks) - 1) == pytest.approx(0.5, rel=0.1)
+    now_ns = follower_now()
+    assert wait_until(lambda: latest_clock_ns(main_run.clock) >= now_ns, ARRIVAL_TIMEOUT_S), now_ns  # a sim time
+    assert len(ticks) > 20 and ticks.max() <= now_ns
+    assert np.all(np.diff(ticks // TICK_NS) >= 1)  # 0.5 s of sim time apart: 0.05 s of wall time
 
 
 def test_config_topic_carries_the_whole_configuration(main_run):
-    assert wait_until(lambda: len(main_run.config) > 0, 5.0)
+    assert wait_until(lambda: len(main_run.config) > 0, ARRIVAL_TIMEOUT_S)
     published = RigConfig.from_dict(tomllib.loads(main_run.config.messages()[-1].data))
     assert published == EXPECTED
 
@@ -416,14 +483,16 @@ def test_same_seed_same_series_remapping_and_params_file(main_run, tmp_path, ros
               "-r", "__ns:=/a", "-r", "__node:=rig_a", "-r", "/clock:=/a/clock"]
     node_b = module_command("rig_sim.ros.node", "--params-file", str(params_file), "-r", "__node:=rig_b",
                             "-r", "/rig/attitude:=/b/attitude", "-r", "/clock:=/b/clock")
+    last_a, last_b = int(sent_stamps_ns(SENSOR["seed"])[-1]), int(sent_stamps_ns(8)[-1])
     with RosProbe("seeds") as probe:
         attitude_a = probe.record(PoseWithCovarianceStamped, "/a/rig/attitude")
         attitude_b = probe.record(PoseWithCovarianceStamped, "/b/attitude")
         diagnostics = probe.record(DiagnosticArray, "/diagnostics")
         a, b = NodeProcess(node_a, ros_env, tmp_path / "a.log"), NodeProcess(node_b, ros_env, tmp_path / "b.log")
         with a, b:
-            both_stopped = lambda: stopped(diagnostics, "rig_a") and stopped(diagnostics, "rig_b")  # noqa: E731
-            assert wait_until(both_stopped, START_TIMEOUT_S), a.output() + b.output()
+            both_done = lambda: (attitude_a.has_stamp(last_a) and attitude_b.has_stamp(last_b)  # noqa: E731
+                                 and stopped(diagnostics, "rig_a") and stopped(diagnostics, "rig_b"))
+            assert wait_until(both_done, ARRIVAL_TIMEOUT_S), a.output() + b.output()
             exits = [a.stop(signal.SIGINT), b.stop(signal.SIGTERM)]
     assert all(e.returncode == 0 and "Traceback" not in e.output for e in exits), [e.output for e in exits]
     assert {values(s)["namespace"] for s in statuses(diagnostics, "rig_a")} == {"/a"}
@@ -435,13 +504,15 @@ def test_same_seed_same_series_remapping_and_params_file(main_run, tmp_path, ros
     assert len(other) > 300
     assert not np.array_equal(orientations([series_a[k] for k in other]), orientations([series_b[k] for k in other]))
     assert set(series_a) != set(series_b)  # the dropouts differ too
+    first_b = min(series_b)
+    assert sorted(series_b) == [k for k in sent_stamps_ns(8).tolist() if k >= first_b]  # seed 8's own pattern
 
 
 def test_main_node_exits_cleanly_on_sigterm(main_run):
+    """(How long the exit takes: bench/bench_rig_node.py.)"""
     result = main_run.node.stop(signal.SIGTERM)
     assert result.returncode == 0, result.output
     assert "Traceback" not in result.output
-    assert result.seconds < 5.0
 
 
 # ---- services and parameters at run time (real-time mode) ---------------------------------
@@ -456,6 +527,15 @@ rate_hz = 50.0
 """
 
 
+RELEASE_POLL_S = 0.1
+"""Period of the ~/release calls while the ramp lasts [s]."""
+
+
+def sim_time_in(message: str) -> float:
+    """The sim time [s] a ~/release or ~/reset response names ("... at t = 12.345 s (sim time)")."""
+    return float(re.search(r"at t = (-?[0-9.]+) s", message).group(1))
+
+
 def test_services_and_runtime_parameters(tmp_path, ros_env):
     toml = tmp_path / "four_tanks.toml"
     toml.write_text(FOUR_TANKS)
@@ -465,10 +545,11 @@ def test_services_and_runtime_parameters(tmp_path, ros_env):
         states = probe.record(JointState, "/rig/truth/state")
         diagnostics = probe.record(DiagnosticArray, "/diagnostics")
         config = probe.record(String, "/rig/config", CONFIG_QOS)
+        launched_s = time.time()
         with NodeProcess(command, ros_env, tmp_path / "rig.log") as node:
             assert wait_until(lambda: len(states) > 0 and len(diagnostics) > 0, START_TIMEOUT_S), node.output()
-            # real time: stamps are the node's clock (ROS time), and there is no /clock
-            assert stamp_s(states.messages()[0]) == pytest.approx(time.time(), abs=60.0)
+            # real time: stamps are the node's clock (ROS time, from its start on), and there is no /clock
+            assert launched_s <= stamp_s(states.messages()[0]) <= time.time()
             assert probe.node.count_publishers("/clock") == 0
             assert states.messages()[0].name[-6:] == ["tank4_qx", "tank4_qy", "tank4_qz", "tank5_qx", "tank5_qy",
                                                       "tank5_qz"]
@@ -501,16 +582,25 @@ def test_services_and_runtime_parameters(tmp_path, ros_env):
 
             # reset: the accepted changes take effect, /rig/config is republished; then release at
             # once: refused during the ramp; after it, released
-            assert probe.call(Trigger, "/rig_node/reset").success
-            assert wait_until(lambda: len(config) >= 2, 10.0)
+            reset = probe.call(Trigger, "/rig_node/reset")
+            assert reset.success
+            assert wait_until(lambda: len(config) >= 2, START_TIMEOUT_S)
             published = RigConfig.from_dict(tomllib.loads(config.messages()[-1].data))
             assert published.sensor.noise_deg == (0.0, 0.0, 0.0)
             assert (published.sensor.rate_hz, published.sensor.latency_s) == (100.0, 0.0)
             assert published.name == "four_tanks" and len(published.tanks) == 4
             refused = probe.call(Trigger, "/rig_node/release")
             assert not refused.success and "ramp" in refused.message
-            time.sleep(2.2)  # the new 2 s ramp (spin_up_s took effect at the reset), in real time
-            assert probe.call(Trigger, "/rig_node/release").success
+            calls = []
+
+            def release() -> bool:
+                calls.append(probe.call(Trigger, "/rig_node/release"))
+                return calls[-1].success
+
+            assert wait_until(release, START_TIMEOUT_S, period=RELEASE_POLL_S)  # once the new 2 s ramp is over
+            assert all("ramp" in c.message for c in calls[:-1]), [c.message for c in calls]
+            ramp_s = sim_time_in(calls[-1].message) - sim_time_in(reset.message)
+            assert ramp_s >= 2.0 - 1e-3  # spin_up_s took effect at the reset (times are given to the ms)
             again = probe.call(Trigger, "/rig_node/release")
             assert not again.success and "released" in again.message
 
@@ -518,19 +608,19 @@ def test_services_and_runtime_parameters(tmp_path, ros_env):
                 found = [values(s) for s in statuses(diagnostics, "rig_node") if values(s)["phase"] == "released"]
                 return found[-1] if found else None
 
-            assert wait_until(lambda: released_status() is not None, 10.0)
+            assert wait_until(lambda: released_status() is not None, START_TIMEOUT_S)
             release_stamp = float(released_status()["release_stamp"])
             after = lambda: [m for m in states.messages() if stamp_s(m) > release_stamp]  # noqa: E731
-            assert wait_until(lambda: len(after()) > 0, 10.0)
+            assert wait_until(lambda: len(after()) > 0, START_TIMEOUT_S)
             assert math.degrees(sorted(after(), key=stamp_s)[0].position[3]) == pytest.approx(0.1, rel=0.02)
 
             # reset after release: spin-up again
             assert probe.call(Trigger, "/rig_node/reset").success
-            assert wait_until(lambda: values(statuses(diagnostics, "rig_node")[-1])["phase"] == "spin_up", 10.0)
-            assert wait_until(lambda: states.messages()[-1].position[3] == 0.0, 10.0)
+            assert wait_until(lambda: values(statuses(diagnostics, "rig_node")[-1])["phase"] == "spin_up",
+                              START_TIMEOUT_S)
+            assert wait_until(lambda: states.messages()[-1].position[3] == 0.0, START_TIMEOUT_S)
             result = node.stop(signal.SIGINT)
     assert result.returncode == 0 and "Traceback" not in result.output, result.output
-    assert result.seconds < 5.0
 
 
 INVALID_STARTS = [

@@ -20,8 +20,10 @@ import time
 from contextlib import ExitStack
 from typing import Any, Callable
 
+import numpy as np
 import rclpy
 import scipy.optimize  # noqa: F401 - solve_equilibrium needs it on /rig/config: import it before the callbacks run
+import scipy.stats  # noqa: F401 - the first T_nut fit needs it (1-2 s to import): not inside a callback
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
@@ -41,6 +43,7 @@ from rig_sim.interface import Level, Status, Topic, ns_from_s
 from rig_sim.ros import wire
 from rig_sim.ros.dds import configure_dds
 from rig_sim.ros.parameters import NodeParameters, help_text, wants_help
+from rig_sim.rotations import euler_xyz_series
 
 try:
     from rclpy._rclpy_pybind11 import RCLError
@@ -86,6 +89,7 @@ class AnalysisNode(Node):
             self.session.rerun = RerunLog(p.rrd_path, recording_id=f"live:{p.rrd_path.stem}:{time.time_ns()}",
                                           connect=p.rerun_connect or None)
             files.callback(self.session.rerun.close)
+            euler_xyz_series(np.array([[1.0, 0.0, 0.0, 0.0]]))  # load its compiled kernel (~0.6 s) before callbacks
             self.get_logger().info(f"logging to {p.rrd_path}"
                                    + (f", streaming to {p.rerun_connect}" if p.rerun_connect else ""))
         self.done = False
