@@ -1,6 +1,6 @@
 """Rig node benchmark: prints figures, asserts nothing (these machines are shared and noisy).
 
-    python bench/bench_rig_node.py [--skip-sweep] [--skip-jitter]
+    python bench/bench_rig_node.py [--skip-sweep] [--skip-jitter] [--skip-main-run]
 
 1. Sweep: the highest time_scale the node sustains with a 50 Hz sensor while a subscriber in
    another process receives every /rig/attitude message (truth topics on too), trying
@@ -10,6 +10,12 @@
    (receive time - exposure - latency: transport and the subscriber's own delay included), the
    deviation of inter-arrival times from 10 ms, the node's own largest publish delay, and for
    scale the wake-up lateness of a bare Python sleeper running at the same time.
+3. The tests' main run (tests/test_rig_node.py: time_scale 10, 50 Hz, latency 0.1 s), timed as a
+   subscriber in the benchmark's process sees it (these figures were wall-clock assertions of the
+   tests; the tests now assert what does not depend on the machine's load): DDS discovery (the
+   first frame received), the /clock rate at the subscriber, each measurement's age [frames past
+   exposure + latency] at its publication (source timestamp) and at its callback, the periods of a
+   use_sim_time follower's 0.5 s timer, and how long the node takes to exit on SIGTERM.
 
 DDS stays on this machine: ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST is forced, and a ROS domain
 and log directory of this run's own are used unless ROS_DOMAIN_ID / ROS_LOG_DIR are set.
@@ -175,11 +181,92 @@ def jitter() -> None:
     print(line("bare Python sleeper at the same rate", np.array(floor[100:]) * 1e3))
 
 
+MAIN_RUN = {"time_scale": 10.0, "sensor.rate_hz": 50.0, "sensor.latency_s": 0.1, "sensor.dropout_prob": 0.1,
+            "spin_up_s": 2.0, "release_delay_s": 70.0, "run.duration_s": 20.0}
+"""The tests' main run (tests/test_rig_node.py)."""
+MAIN_RUN_END_S = 90.0
+"""Its last frame [s, sim time]."""
+TICK_S = 0.5
+
+
+def main_run() -> None:
+    """Section 3 (see the module docstring)."""
+    from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped  # here: sections 1, 2 need no ROS here
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from rosgraph_msgs.msg import Clock
+
+    sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "tests"))
+    from ros_helpers import RECORD_DEPTH, RosProbe, wait_until
+
+    scale, rate, latency = MAIN_RUN["time_scale"], MAIN_RUN["sensor.rate_hz"], MAIN_RUN["sensor.latency_s"]
+    print(f"\n3. the tests' main run: time_scale {scale:g}, {rate:g} Hz, latency {latency:g} s")
+    qos = QoSProfile(depth=RECORD_DEPTH, reliability=ReliabilityPolicy.RELIABLE)
+    got: dict[str, list[tuple[int, int, int, object]]] = {"attitude": [], "truth": [], "clock": []}
+    """(callback time, DDS source timestamp, DDS receive timestamp [ns, system clock], message)."""
+
+    def keep(name: str):
+        return lambda msg, info: got[name].append((time.time_ns(), info["source_timestamp"],
+                                                   info["received_timestamp"], msg))
+
+    with RosProbe("bench_recorder") as probe, RosProbe("bench_follower", use_sim_time=True) as follower:
+        ticks: list[float] = []
+        follower.node.create_timer(TICK_S, lambda: ticks.append(follower.node.get_clock().now().nanoseconds * 1e-9))
+        probe.node.create_subscription(PoseWithCovarianceStamped, "/rig/attitude", keep("attitude"), qos)
+        probe.node.create_subscription(PoseStamped, "/rig/truth/attitude", keep("truth"), qos)
+        probe.node.create_subscription(Clock, "/clock", keep("clock"), qos)
+        args = [arg for key, value in MAIN_RUN.items() for arg in ("-p", f"{key}:={value}")]
+        node = subprocess.Popen([sys.executable, "-m", "rig_sim.ros.node", "--ros-args", *args],
+                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        try:
+            last_ns = round(MAIN_RUN_END_S * 1e9)
+            done = lambda: any(m.header.stamp.sec * 10**9 + m.header.stamp.nanosec == last_ns  # noqa: E731
+                               for *_, m in got["truth"][-50:])
+            wait_until(done, DISCOVERY_TIMEOUT_S + 60)
+        finally:
+            signalled = time.monotonic()
+            node.send_signal(signal.SIGTERM)
+            node.wait(60)
+            exit_s = time.monotonic() - signalled
+    stamp = lambda m: m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec  # noqa: E731
+    clock = [(t, src, rcv, m.clock.sec + 1e-9 * m.clock.nanosec) for t, src, rcv, m in got["clock"]]
+    if not clock or not got["truth"]:
+        print("  (no data)")
+        return
+    first_sim = min(stamp(m) for *_, m in got["truth"])
+    print(f"  node start -> first truth frame received: {first_sim:.2f} s of sim time "
+          f"({first_sim / scale:.2f} s of the node's wall time; the tests need it before the release at "
+          f"{MAIN_RUN['release_delay_s']:g} s)")
+    rate_cb = (clock[-1][3] - clock[0][3]) / ((clock[-1][0] - clock[0][0]) * 1e-9)
+    rate_src = (clock[-1][3] - clock[0][3]) / ((clock[-1][1] - clock[0][1]) * 1e-9)
+    print(f"  /clock rate: {rate_cb:.3f} sim s per wall s at the callbacks, {rate_src:.3f} from source timestamps "
+          f"(time_scale {scale:g})")
+    wall_0_ns = min(src - sim * 1e9 / scale for _, src, _, sim in clock)
+    frame = 1.0 / rate
+
+    def ages(column: int) -> np.ndarray:
+        """Measurement age past exposure + latency [frames], from a wall time column [ns]."""
+        return np.array([(scale * (entry[column] - wall_0_ns) * 1e-9 - stamp(entry[3]) - latency) / frame
+                         for entry in got["attitude"]])
+
+    for label, column in (("at publication (source timestamp)", 1), ("at DDS reception", 2), ("at the callback", 0)):
+        p0, p10, p50, top = np.percentile(ages(column), [0, 10, 50, 100])
+        print(f"  measurement age {label:<36} [frames past latency]: min {p0:6.2f}  p10 {p10:6.2f}  "
+              f"p50 {p50:6.2f}  max {top:7.2f}")
+    kept = np.array(ticks[1:])  # (the first fires at the jump from 0 to the first /clock)
+    periods = np.diff(kept)
+    if periods.size:
+        skipped = round((kept[-1] - kept[0]) / TICK_S) - periods.size
+        print(f"  use_sim_time follower's {TICK_S:g} s timer: {kept.size} ticks, period median "
+              f"{np.median(periods):.3f} s, mean {periods.mean():.3f} s, ticks skipped {skipped}")
+    print(f"  exit after SIGTERM: {exit_s:.2f} s")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--subscribe", type=float, metavar="WINDOW_S", help=argparse.SUPPRESS)
     parser.add_argument("--skip-sweep", action="store_true")
     parser.add_argument("--skip-jitter", action="store_true")
+    parser.add_argument("--skip-main-run", action="store_true")
     args = parser.parse_args()
     if args.subscribe is not None:
         subscribe(args.subscribe)
@@ -190,6 +277,8 @@ def main() -> None:
         sweep()
     if not args.skip_jitter:
         jitter()
+    if not args.skip_main_run:
+        main_run()
 
 
 if __name__ == "__main__":

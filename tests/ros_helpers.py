@@ -35,7 +35,7 @@ from rclpy.signals import SignalHandlerOptions
 
 RECORD_DEPTH = 10_000
 """Keep-last depth of a probe's subscriptions [messages]: more than any test's whole run of one
-topic (the rig node's main run sends 3000 frames), so a probe that falls behind (its Python
+topic (the rig node's main run sends 4500 frames), so a probe that falls behind (its Python
 executor starved on a loaded machine) loses nothing; DDS acknowledges into this queue."""
 RELIABLE_QOS = QoSProfile(depth=RECORD_DEPTH, reliability=ReliabilityPolicy.RELIABLE)
 STOP_TIMEOUT_S = 60.0

@@ -206,16 +206,17 @@ def test_outbox_sends_measurements_in_due_order_after_the_latency_is_lowered():
 
 SENSOR = {"rate_hz": 50.0, "noise_deg": [0.05, 0.1, 0.2], "bias_deg": [0.1, -0.2, 0.3], "drift_sigma_deg": 0.0,
           "quantization_deg": 0.01, "latency_s": 0.1, "dropout_prob": 0.1, "seed": 7}
-RELEASE_S = 40.0
-"""Late enough (4 s wall) for DDS discovery, which takes seconds on a loaded machine."""
+RELEASE_S = 70.0
+"""Late enough (7 s wall) for DDS discovery: a new participant can wait for the next periodic
+announcement of the other (every 3 s) before they match, once more if a loaded machine misses one."""
 DURATION_S = 20.0
-RUN = {"time_scale": 10, "spin_up_s": 2.0, "release_delay_s": 40}
+RUN = {"time_scale": 10, "spin_up_s": 2.0, "release_delay_s": 70}
 """Integers on purpose: ``-p time_scale:=20`` must work for the float parameters."""
 EXPECTED = NOMINAL_50HZ.replace({"run.duration_s": DURATION_S} | {f"sensor.{k}": v for k, v in SENSOR.items()})
 LAST_FRAME = round((RELEASE_S + DURATION_S) * SENSOR["rate_hz"])
 """The run's last frame: it stops at release + duration (frame k is exposed at k / rate_hz)."""
 ARRIVAL_TIMEOUT_S = 180.0
-"""Failure guard for a run's data to arrive [s, wall]: a run takes about 10 s (start-up, 60 s of
+"""Failure guard for a run's data to arrive [s, wall]: a run takes about 12 s (start-up, 90 s of
 sim time at time_scale 10); generous for a loaded machine."""
 TICK_NS = 500_000_000
 """The use_sim_time follower's timer period [ns of sim time]."""
