@@ -23,6 +23,7 @@ from rig_analysis.replay import analyze_recording
 from rig_analysis.session import READY_MARK
 from rig_sim.presets import PRESETS
 from rig_sim.ros.wire import message_class
+
 from recordings_factory import simulate_for_sensor, write_rig_recording
 from ros_helpers import STOP_TIMEOUT_S, wait_until
 
@@ -98,7 +99,8 @@ def wait_for_every_message(mcap, sent: int) -> None:
 def ignores(pid: int, *signals: signal.Signals) -> bool:
     """Whether the process ignores every one of ``signals`` (its SigIgn mask, Linux /proc)."""
     try:
-        status = open(f"/proc/{pid}/status").read()
+        with open(f"/proc/{pid}/status") as f:
+            status = f.read()
     except OSError:
         return False
     mask = int(next(line.split()[1] for line in status.splitlines() if line.startswith("SigIgn:")), 16)

@@ -10,18 +10,18 @@ from pathlib import Path
 
 import pytest
 import yaml
+from geometry_msgs.msg import PoseWithCovarianceStamped
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 from rclpy.serialization import deserialize_message
 from rosbags.highlevel import AnyReader
+from std_msgs.msg import String
 
 from rig_analysis.recording.mcap import ROSBAG2_METADATA, RecordingError, message_definition, read_recording
 from rig_sim.presets import PRESETS
+
 from recordings_factory import simulate_for_sensor, write_rig_recording
 from ros_helpers import wait_until
-
-from geometry_msgs.msg import PoseWithCovarianceStamped
-from std_msgs.msg import String
 
 
 @pytest.fixture(scope="module")

@@ -20,21 +20,21 @@ import dataclasses
 import itertools
 import json
 import math
-from concurrent.futures import ProcessPoolExecutor
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable, NoReturn, Sequence
+from typing import Any, NoReturn, cast
 
 from scipy.optimize import brentq
 
+from rig_analysis.studies.runs import RunRecord, simulate_run
 from rig_sim.aliases import with_cstar
+from rig_sim.batch import BatchOptions, Task, run_tasks
 from rig_sim.config import RigConfig
 from rig_sim.errors import SpinrigError
 from rig_sim.liquid import EQ25_EXPONENT, scale_cstar_to_spin
 from rig_sim.presets import physical_differences
 from rig_sim.simulation import Progress
-
-from rig_analysis.studies.runs import RunRecord, simulate_run
 
 CSTAR_RANGE = (1e-4, 0.1)
 """Default search range of C*. For the nominal rig (N = 1) T_nut falls monotonically with C* from
@@ -97,7 +97,7 @@ class Measurement:
             raise CalibrationError(f"confidence = {self.confidence:g} needs an interval and must lie between 0 and 1")
 
     @classmethod
-    def from_interval(cls, lo_s: float, hi_s: float, spin_rps: float | None = None) -> "Measurement":
+    def from_interval(cls, lo_s: float, hi_s: float, spin_rps: float | None = None) -> Measurement:
         """A measurement known as an interval; T_nut is its midpoint."""
         return cls(0.5 * (lo_s + hi_s), interval_s=(lo_s, hi_s), spin_rps=spin_rps)
 
@@ -258,7 +258,7 @@ class CstarSearch:
         """brentq between ln C* = a and b; ends by _Converged or fails (brentq returns only runs
         outside TNUT_RTOL, residual having raised on the others)."""
         try:
-            x = brentq(residual, a, b, xtol=BRENTQ_XTOL, maxiter=MAX_SEARCH_RUNS)
+            x = cast(float, brentq(residual, a, b, xtol=BRENTQ_XTOL, maxiter=MAX_SEARCH_RUNS))  # full_output=False
         except RuntimeError:  # maxiter reached
             raise CalibrationError(
                 f"no C* between {math.exp(a):.6g} and {math.exp(b):.6g} gives T_nut = {t_target_s:g} s within "
@@ -419,7 +419,7 @@ class Calibration:
         }
 
     @classmethod
-    def from_dict(cls, data: dict[str, Any]) -> "Calibration":
+    def from_dict(cls, data: dict[str, Any]) -> Calibration:
         if data.get("format") != FILE_FORMAT:
             raise CalibrationError(
                 f"not a spinrig calibration (format {data.get('format')!r}, expected {FILE_FORMAT!r})")
@@ -431,7 +431,8 @@ class Calibration:
                 _pair(p["t_nut_interval_s"]))
             for p in data["points"])
         runs = tuple(RunRecord(**r) for r in data["runs"])
-        return cls(RigConfig.from_dict(data["config"]), points, runs, _pair(data["cstar_range"]))
+        cstar_lo, cstar_hi = data["cstar_range"]
+        return cls(RigConfig.from_dict(data["config"]), points, runs, (float(cstar_lo), float(cstar_hi)))
 
 
 def calibrate(config: RigConfig, measurements: Sequence[Measurement], cstar_range: tuple[float, float] = CSTAR_RANGE,
@@ -439,8 +440,8 @@ def calibrate(config: RigConfig, measurements: Sequence[Measurement], cstar_rang
               on_run: Callable[[RunRecord], None] | None = None) -> Calibration:
     """Calibrate C* of ground ``config`` to the measurements (one search per measurement).
 
-    Several measurements are calibrated in ``jobs`` processes (progress and on_run then report
-    after each measurement, not per run). Each search starts from the configuration's C*, scaled
+    Several measurements are calibrated on ``jobs`` workers (rig_sim.batch; progress and on_run
+    then report after each measurement, not per run). Each search starts from the configuration's C*, scaled
     by Eq. (25) to the measurement's spin rate.
     """
     require_ground(config)
@@ -455,8 +456,10 @@ def calibrate(config: RigConfig, measurements: Sequence[Measurement], cstar_rang
         results = [calibrate_point(c, m, cstar_range, progress, on_run)
                    for c, m in zip(configs, measurements, strict=True)]
     else:
-        with ProcessPoolExecutor(max_workers=min(jobs, len(measurements))) as pool:
-            results = list(pool.map(calibrate_point, configs, measurements, itertools.repeat(cstar_range)))
+        tasks = {str(i): Task(calibrate_point, (c, m, cstar_range), {"spin_rps": c.run.spin_rps, "t_nut_s": m.t_nut_s})
+                 for i, (c, m) in enumerate(zip(configs, measurements, strict=True))}
+        done = run_tasks(tasks, BatchOptions(jobs=jobs), stop_on_failure=True).results
+        results = [done[str(i)] for i in range(len(tasks))]
         for run in (r for _, runs in results for r in runs):
             if on_run is not None:
                 on_run(run)

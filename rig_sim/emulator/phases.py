@@ -28,11 +28,12 @@ import numpy as np
 
 from rig_sim.config import RigConfig
 from rig_sim.dynamics import derivatives, invariants
+from rig_sim.emulator.sensor import Measurements, VisualSensor
 from rig_sim.equilibrium import Equilibrium
 from rig_sim.errors import SimulationError, SpinrigError
 from rig_sim.liquid import RPS_TO_RAD_S
 from rig_sim.model import RigModel, rigid_state
-from rig_sim.emulator.sensor import Measurements, VisualSensor, quat_multiply
+from rig_sim.quaternion import quat_multiply
 from rig_sim.simulation import Integrator, load_solver, nutation_angle, prepare, series_from_states
 
 CHUNK_S = 1.0
@@ -292,10 +293,13 @@ class RigRun:
         if n == 0:
             self.schedule = self.schedule + (Segment(Phase.STOPPED, end_s, "duration"),)
             return 0
+        integrator = self._integrator
+        if integrator is None:  # _begin_release sets it with the released segment
+            raise RuntimeError("a released segment without its integrator (_begin_release did not run)")
         try:
-            states = self._integrator.advance(t[:n])
+            states = integrator.advance(t[:n])
         except SimulationError as exc:
-            self.schedule = self.schedule + (Segment(Phase.STOPPED, self._integrator.t, f"solver failed: {exc}"),)
+            self.schedule = self.schedule + (Segment(Phase.STOPPED, integrator.t, f"solver failed: {exc}"),)
             return frames.size
         theta = nutation_angle(invariants(states, self.setup.model.packed)[2])
         over = np.nonzero(theta > math.radians(run.stop_nutation_deg))[0]

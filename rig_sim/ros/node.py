@@ -13,8 +13,9 @@ Topics (names, types, QoS and frames: :mod:`rig_sim.interface`; relative to the 
 ``rig/attitude`` (the measurement, sent latency_s after its exposure), ``rig/truth/attitude``,
 ``rig/truth/state`` (phi, psi, lambda, theta_nut, each tank's q_x, q_y, q_z [rad]),
 ``rig/truth/angular_momentum`` [N m s], ``rig/config`` (TOML, latched), ``/diagnostics``,
-``/clock``. Stamps are exposure times: sim time from 0 at node start when time_scale != 1 (the
-node then publishes /clock), else the node's clock at start plus sim time.
+``/clock``. Stamps are exposure times (the attitude's plus the sensor's ``stamp_jitter_s``):
+sim time from 0 at node start when time_scale != 1 (the node then publishes /clock), else the
+node's clock at start plus sim time.
 """
 
 from __future__ import annotations
@@ -32,6 +33,8 @@ from collections import deque
 
 import numpy as np
 import rclpy
+import rclpy.logging
+import rclpy.utilities
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.exceptions import InvalidHandle, InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
@@ -40,11 +43,20 @@ from rclpy.parameter import Parameter
 from std_srvs.srv import Trigger
 
 from rig_sim import interface
-from rig_sim.errors import ConfigError, SpinrigError
-from rig_sim.presets import load_config
-from rig_sim.emulator.phases import NORMAL_STOPS, FrameBatch, PhaseError, RigRun, RigSetup, Timing, phase_at, release_time
+from rig_sim.emulator.phases import (
+    NORMAL_STOPS,
+    FrameBatch,
+    PhaseError,
+    RigRun,
+    RigSetup,
+    Timing,
+    phase_at,
+    release_time,
+)
 from rig_sim.emulator.settings import NodeSettings
+from rig_sim.errors import ConfigError, SpinrigError
 from rig_sim.interface import Level, Status, ns_from_s
+from rig_sim.presets import load_config
 from rig_sim.ros import wire
 from rig_sim.ros.dds import configure_dds
 from rig_sim.ros.parameters import NodeParameters, help_text, wants_help
@@ -310,7 +322,9 @@ class RigNode(Node):
                  zip(t_s, messages, np.degrees(batch.theta_nut_rad).tolist(), batch.spin_rps.tolist(), strict=True)]
         valid = m.valid
         covariance = interface.attitude_covariance(self._run.sensor.variance_rad2)
-        attitude = interface.pose_covariance_messages(stamp_ns[valid], m.quat[valid], covariance)
+        frame_id = interface.WORLD_FRAME if self._run.sensor.camera_aligned else interface.CAMERA_FRAME
+        attitude = interface.pose_covariance_messages(self._origin_ns + ns_from_s(m.stamp_s[valid]), m.quat[valid],
+                                                      covariance, frame_id)
         sensor = list(zip(m.publish_s[valid].tolist(), batch.t_s[valid].tolist(), attitude, strict=True))
         return truth, sensor
 
@@ -339,7 +353,7 @@ class RigNode(Node):
                 for _, _, data in sensor:  # first: the sensor's timing is what it emulates
                     self._pub_attitude.publish(data)
                 for _, _, messages, theta_deg, spin_rps in truth:
-                    for publisher, data in zip(self._pub_truth, messages):
+                    for publisher, data in zip(self._pub_truth, messages, strict=True):
                         publisher.publish(data)
                     self._status = (theta_deg, spin_rps)
                 if t >= next_diagnostics_s:
@@ -412,7 +426,7 @@ def main(args: list[str] | None = None) -> int:
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except RCLError:  # a wait set invalidated by a signal's shutdown (ros2/rclpy#1166)
-        if rclpy.ok():
+        if rclpy.utilities.ok():
             raise
     finally:
         signal.signal(signal.SIGINT, signal.SIG_IGN)  # a second Ctrl-C must not interrupt the shutdown
@@ -421,7 +435,7 @@ def main(args: list[str] | None = None) -> int:
             executor.shutdown(timeout_sec=1.0)
         if node is not None:
             node.close()
-        rclpy.try_shutdown()
+        rclpy.utilities.try_shutdown()
     return 0
 
 
