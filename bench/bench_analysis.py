@@ -38,17 +38,23 @@ from rig_sim.ros.dds import configure_dds
 from recordings_factory import simulate_for_sensor, write_rig_recording
 
 REPLAY_S = 900.0
+"""Length of the replayed recording [s]: 15 minutes at 100 Hz, a typical spin-down's observed span."""
 NODE_SOURCE_S = 60.0
+"""Length of the recording played into the node [s]: 6000 messages, seconds of playback even at the top rate."""
 RATES = (10.0, 20.0, 40.0, 80.0, 160.0)
 """Playback speed factors: x 100 attitude messages per second."""
 POLL_S = 0.2
+"""Period of the polls of a node's file [s]: a fraction of the writer's 1 s flush period."""
 SETTLE_TIMEOUT_S = 60.0
+"""Failure guard for a node's file to settle after play [s]."""
 UNCHANGED_S = 3.0
 """After play: wait for the node's file to hold every message, or for its count to stop changing this long."""
 KILL_AFTER_S = 3.7
 """How long a writer runs after its first flush before the kill [s] (not a multiple of its flush period)."""
 PIPELINE_TIME_SCALE = 10.0
+"""The pipeline test's time_scale (tests/test_pipeline.py), at which its loss used to be asserted."""
 PIPELINE_TIMEOUT_S = 600.0
+"""Failure guard for the whole pipeline run [s, wall] (cm_above at time_scale 10: about 30 s unloaded)."""
 
 
 def bench_replay(folder: Path) -> None:

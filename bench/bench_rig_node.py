@@ -41,18 +41,27 @@ os.environ.setdefault("ROS_LOG_DIR", tempfile.mkdtemp(prefix="bench-rig-node-"))
 import numpy as np
 
 SWEEP_RATE_HZ = 50.0
+"""Sensor rate of the sweep [Hz]: the tests' main run's rate, so the sweep says how far above it the node keeps up."""
 SWEEP_SCALES = (10, 20, 40, 80, 160, 320, 640)
+"""time_scale steps, doubling from the tests' 10 until the node falls behind (640 x 50 Hz = 32 kHz of frames)."""
 SWEEP_SIM_S = 1200.0
 """Simulated seconds measured per sweep step at most (the nominal rig stops near 1550 s)."""
 SWEEP_WINDOW_S = 6.0
+"""Wall seconds measured per sweep step: a few hundred frames at the lowest scale, short enough for the whole sweep."""
 JITTER_RATE_HZ = 100.0
+"""Sensor rate of the real-time jitter run [Hz]: the nominal preset's rate."""
 JITTER_WINDOW_S = 20.0
+"""Wall seconds of the jitter run: 2000 frames, enough for a stable 99th percentile."""
 WARM_UP_S = 1.0
 """Messages of the first second after the first one are not counted."""
 LATENCY_S = 0.02
+"""Sensor latency of the sweep and jitter runs [s]: 2 frames at 100 Hz, subtracted from each lateness."""
 KEEP_PACE = 0.97
+"""Sustained: stamps advance at least this fraction of time_scale x wall time (3 % for start-up and scheduling)."""
 MAX_DELAY_MS = 100.0
+"""Sustained: the node's largest publish delay (its /diagnostics) under this [ms], 5 frames at 50 Hz."""
 DISCOVERY_TIMEOUT_S = 60.0
+"""Failure guard for the first frame to arrive [s]: generous, it costs nothing when discovery works."""
 
 
 def subscribe(window_s: float) -> None:
@@ -187,6 +196,7 @@ MAIN_RUN = {"time_scale": 10.0, "sensor.rate_hz": 50.0, "sensor.latency_s": 0.1,
 MAIN_RUN_END_S = 90.0
 """Its last frame [s, sim time]."""
 TICK_S = 0.5
+"""Period of the use_sim_time follower's timer [s, sim time] (the one the tests used to assert)."""
 
 
 def main_run() -> None:
