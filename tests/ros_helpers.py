@@ -109,10 +109,16 @@ class NodeProcess:
         return Exit(returncode, self.output(), time.monotonic() - start)
 
     def stop(self, sig: int = signal.SIGINT, timeout: float = STOP_TIMEOUT_S) -> Exit:
-        """Send ``sig``; wait up to ``timeout`` for the exit (TimeoutExpired if it hangs)."""
+        """Send ``sig``; wait up to ``timeout`` for the exit (TimeoutExpired if it hangs, after a
+        SIGKILL: a hung node left running would answer the next tests' discovery)."""
         start = time.monotonic()
         self.process.send_signal(sig)
-        returncode = self.process.wait(timeout)
+        try:
+            returncode = self.process.wait(timeout)
+        except subprocess.TimeoutExpired:
+            self.process.kill()
+            self.process.wait()
+            raise
         return Exit(returncode, self.output(), time.monotonic() - start)
 
 

@@ -49,6 +49,22 @@ def source(tmp_path_factory):
     return path
 
 
+_started: list[subprocess.Popen] = []
+"""Analysis nodes started by the current test."""
+
+
+@pytest.fixture(autouse=True)
+def kill_leftover_nodes():
+    """Kill the nodes a failed test left running: they would answer the next tests' discovery
+    (another test's parameter client found a leftover /analysis_node)."""
+    yield
+    while _started:
+        proc = _started.pop()
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+
+
 def start_node(tmp_path, ros_env, name="live", sim_time=True):
     files = {k: tmp_path / f"{name}.{k}" for k in ("mcap", "rrd", "json")}
     proc = subprocess.Popen(
@@ -56,6 +72,7 @@ def start_node(tmp_path, ros_env, name="live", sim_time=True):
          "-p", f"mcap_path:={files['mcap']}", "-p", f"rrd_path:={files['rrd']}",
          "-p", f"summary_path:={files['json']}"],
         env=ros_env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    _started.append(proc)
     lines = []
     deadline = time.monotonic() + START_TIMEOUT_S
     while time.monotonic() < deadline:
