@@ -7,26 +7,25 @@ wrapper script runs it as a grandchild, which a signal to the wrapper leaves run
 ``web=True``, the HTTP port of the web viewer. A port not chosen is a free one, so the recording
 never goes into a viewer someone else started; a chosen port that is taken is a
 :class:`ViewerError` (the CLI's exit code 2). The child ends with its parent: SIGTERM on the
-parent's death (``PR_SET_PDEATHSIG``), and :meth:`Viewer.stop` on SIGINT/SIGTERM.
+parent's death (``PR_SET_PDEATHSIG``, SIGKILL included), and :meth:`Viewer.stop` on SIGINT,
+SIGTERM or SIGHUP.
 """
 
 from __future__ import annotations
 
-import ctypes
 import errno
 import os
-import signal
 import socket
 import subprocess
 import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from types import FrameType
 from typing import TextIO
 from urllib.parse import quote
 
 from rig_sim.errors import SpinrigError
+from rig_sim.ros.lifecycle import Shutdown, die_with_parent
 
 HOST = "127.0.0.1"
 """Every server of the viewer binds this address only."""
@@ -35,8 +34,6 @@ READY_TIMEOUT_S = 60.0
 POLL_S = 0.05
 STOP_TIMEOUT_S = 5.0
 """SIGTERM, then SIGKILL after this long."""
-PR_SET_PDEATHSIG = 1
-"""prctl option from <linux/prctl.h>: the signal the child receives when its parent dies."""
 CHILD_LOG_LEVEL = "warn"
 """RUST_LOG of the child: rerun's INFO lines print a link with ``localhost`` and no recording."""
 
@@ -101,12 +98,6 @@ def _listening(port: int) -> bool:
         return sock.connect_ex((HOST, port)) == 0
 
 
-def _die_with_parent() -> None:
-    """preexec_fn of the child (Linux): SIGTERM when the parent dies, however it dies."""
-    if sys.platform.startswith("linux"):
-        ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
-
-
 @dataclass
 class Viewer:
     """A running rerun child process and its ports."""
@@ -122,11 +113,14 @@ class Viewer:
             return web_link(self.web_port, self.grpc_port)
         return proxy_url(self.grpc_port)
 
-    def wait_ready(self, timeout_s: float = READY_TIMEOUT_S) -> None:
-        """Until every port accepts connections; ViewerError if rerun exits or the time runs out."""
+    def wait_ready(self, timeout_s: float = READY_TIMEOUT_S, stop: Shutdown | None = None) -> bool:
+        """Until every port accepts connections (True), or ``stop`` is requested (False);
+        ViewerError if rerun exits or the time runs out."""
         ports = [p for p in (self.grpc_port, self.web_port) if p is not None]
         deadline = time.monotonic() + timeout_s
         while not all(_listening(p) for p in ports):
+            if stop is not None and stop.requested:
+                return False
             code = self.process.poll()
             if code is not None:
                 raise ViewerError(f"the Rerun viewer exited with code {code} before it was ready "
@@ -135,6 +129,7 @@ class Viewer:
                 self.stop()
                 raise ViewerError(f"the Rerun viewer did not open ports {ports} within {timeout_s:g} s")
             time.sleep(POLL_S)
+        return True
 
     def stop(self) -> int:
         """SIGTERM, then SIGKILL after STOP_TIMEOUT_S; returns the exit code."""
@@ -169,7 +164,7 @@ def start(rrd: str | Path | None, *, web: bool, grpc_port: int | None = None,
     if rrd is not None:
         command.append(str(rrd))
     env = {**os.environ, "RUST_LOG": os.environ.get("RUST_LOG", CHILD_LOG_LEVEL)}
-    process = subprocess.Popen(command, env=env, stdin=subprocess.DEVNULL, preexec_fn=_die_with_parent)
+    process = subprocess.Popen(command, env=env, stdin=subprocess.DEVNULL, preexec_fn=die_with_parent())
     return Viewer(process, grpc, http)
 
 
@@ -195,29 +190,25 @@ def push(rrd: str | Path, address: str) -> None:
     rec.disconnect()
 
 
-def _interrupt(signum: int, frame: FrameType | None) -> None:
-    raise KeyboardInterrupt
-
-
 def serve(rrd: str | Path, *, web: bool, grpc_port: int | None = None, web_port: int | None = None,
           out: TextIO = sys.stdout) -> int:
-    """Run the viewer until it exits or this process gets SIGINT/SIGTERM; the link goes to ``out``
-    (the web page that opens the recording, or for the native viewer its gRPC proxy)."""
-    previous = signal.getsignal(signal.SIGINT), signal.signal(signal.SIGTERM, _interrupt)
-    viewer = None
-    try:
+    """Run the viewer until it exits (its exit code) or this process gets SIGINT, SIGTERM or SIGHUP
+    (exit 0); the link goes to ``out`` (the web page that opens the recording, or for the native
+    viewer its gRPC proxy). The signals only set a flag (:mod:`rig_sim.ros.lifecycle`), checked
+    every ``POLL_S``; the viewer is then stopped, whatever the moment."""
+    with Shutdown.install() as shutdown:
         viewer = start(rrd, web=web, grpc_port=grpc_port, web_port=web_port)
-        viewer.wait_ready()
-        print(viewer.link, file=out, flush=True)
-        kind = "web viewer (open the link above)" if web else "native viewer"
-        print(f"spinrig view: {kind} on {HOST}; Ctrl-C stops it", file=sys.stderr, flush=True)
-        return viewer.process.wait()
-    except KeyboardInterrupt:
-        return 0
-    finally:
-        signal.signal(signal.SIGINT, signal.SIG_IGN)  # a second Ctrl-C must not interrupt the stop
-        signal.signal(signal.SIGTERM, signal.SIG_IGN)
-        if viewer is not None:
+        try:
+            if not viewer.wait_ready(stop=shutdown):
+                return 0
+            print(viewer.link, file=out, flush=True)
+            kind = "web viewer (open the link above)" if web else "native viewer"
+            print(f"spinrig view: {kind} on {HOST}; Ctrl-C stops it", file=sys.stderr, flush=True)
+            while not shutdown.requested:
+                code = viewer.process.poll()
+                if code is not None:
+                    return code
+                shutdown.sleep(POLL_S)
+            return 0
+        finally:
             viewer.stop()
-        signal.signal(signal.SIGINT, previous[0])
-        signal.signal(signal.SIGTERM, previous[1])

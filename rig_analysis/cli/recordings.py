@@ -14,6 +14,7 @@ from rig_analysis.progress import ProgressLine, note
 from rig_analysis.text import plain, tnut_lines
 from rig_analysis.tnut import DEFAULT_TARGET_REL
 from rig_sim.errors import SpinrigError
+from rig_sim.ros.lifecycle import EXIT_INTERRUPTED
 
 if TYPE_CHECKING:
     from rig_analysis.replay import ReplayResult
@@ -80,6 +81,9 @@ def cmd_pipeline(args: argparse.Namespace) -> int:
         emit(result.to_dict(), format_pipeline(result), args.json)
     else:
         result = _pipeline_with_viewer(args)
+    if result.interrupted:
+        note(f"spinrig pipeline: interrupted ({result.interrupted}); the files hold what was recorded")
+        return EXIT_INTERRUPTED
     if not result.converged:
         note("spinrig pipeline: the T_nut fit did not converge")
         return EXIT_NOT_CONVERGED
@@ -102,9 +106,10 @@ def _pipeline_with_viewer(args: argparse.Namespace) -> PipelineResult:
             result = run_pipeline(args.config, Path(args.out_dir), args.time_scale, args.timeout, args.set,
                                   args.target, viewer.proxy_url(watcher.grpc_port))
             emit(result.to_dict(), format_pipeline(result), args.json)
-            note(f"pipeline: done; the viewer stays open ({watcher.link}); Ctrl-C ends it")
-            with contextlib.suppress(KeyboardInterrupt):
-                watcher.process.wait()
+            if not result.interrupted:
+                note(f"pipeline: done; the viewer stays open ({watcher.link}); Ctrl-C ends it")
+                with contextlib.suppress(KeyboardInterrupt):
+                    watcher.process.wait()
     finally:
         signal.signal(signal.SIGTERM, previous)
     return result

@@ -1,0 +1,20 @@
+"""The analysis on ROS 2: ``analysis_node`` (:mod:`rig_analysis.ros.node`), ``spinrig play`` and
+``spinrig pipeline``.
+
+:func:`analysis_node` is the console script (and ``python -m rig_analysis.ros``): it takes
+SIGINT, SIGTERM and SIGHUP (:mod:`rig_sim.ros.lifecycle`) before it imports the node, so a signal
+at any moment of start-up ends the node cleanly; ``python -m rig_analysis.ros.node`` takes them
+only once its imports (rclpy, SciPy, Rerun: a few seconds on a loaded machine) are done.
+"""
+
+from __future__ import annotations
+
+
+def analysis_node() -> int:
+    """Console script ``analysis_node``."""
+    from rig_sim.ros.lifecycle import Shutdown
+
+    shutdown = Shutdown.install()
+    from rig_analysis.ros.node import main
+
+    return main(shutdown=shutdown)

@@ -6,7 +6,7 @@ replay`` uses; a 10 Hz wall-clock timer flushes the batch into the session. Publ
 ``analysis/nutation`` (one message per window) and ``analysis/tnut`` (the current fit). Names
 (:mod:`rig_sim.interface`) are relative to the node's namespace, so ``__ns:=/lab/rig_a`` follows
 the rig of that namespace (and only its status on the global /diagnostics).
-SIGINT/SIGTERM finalize both files. The EventsExecutor (rclpy.experimental) takes ~3x the
+SIGINT, SIGTERM and SIGHUP finalize both files (see ``main``). The EventsExecutor (rclpy.experimental) takes ~3x the
 message rate of the SingleThreadedExecutor here.
 """
 
@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import faulthandler
 import json
-import signal
 import sys
 import time
 from collections.abc import Callable
@@ -28,10 +27,10 @@ import scipy.optimize  # noqa: F401 - solve_equilibrium needs it on /rig/config:
 from rclpy.clock import Clock
 from rclpy.clock_type import ClockType
 from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException
 from rclpy.experimental.events_executor import EventsExecutor
 from rclpy.node import Node
 from rclpy.publisher import Publisher
+from rclpy.signals import SignalHandlerOptions
 
 from rig_analysis.nutation import NutationSample
 from rig_analysis.recording.mcap import SPINRIG_METADATA, Ros2McapWriter, qos_profile
@@ -44,12 +43,8 @@ from rig_sim.errors import SpinrigError
 from rig_sim.interface import Level, Status, Topic, ns_from_s
 from rig_sim.ros import wire
 from rig_sim.ros.dds import configure_dds
+from rig_sim.ros.lifecycle import POLL_S, Shutdown, remove_dead_segments
 from rig_sim.ros.parameters import NodeParameters, help_text, wants_help
-
-try:
-    from rclpy._rclpy_pybind11 import RCLError
-except ImportError:  # pragma: no cover - layout of other rclpy builds
-    RCLError = RuntimeError
 
 NODE_NAME = "analysis_node"
 EXIT_USAGE = 2
@@ -59,6 +54,9 @@ HELP_SUMMARY = ("The rig's instrument on ROS 2: records the rig's topics (MCAP, 
 PROCESS_PERIOD_S = 0.1
 """Wall-clock period of the batch that moves received messages into the session."""
 FLUSH_PERIOD_S = 0.5
+EXECUTOR_SHUTDOWN_S = 1.0
+PARTIAL_SUFFIX = ".partial"
+"""The summary is written under its name plus this, then renamed."""
 LEVELS = {"converged": Level.OK, "not_yet": Level.WARN, "not_exponential": Level.ERROR}
 
 SUBSCRIBED = (*interface.RIG_TOPICS, interface.DIAGNOSTICS, interface.CLOCK_TOPIC)
@@ -153,7 +151,7 @@ class AnalysisNode(Node):
         for sample in new:
             self._publish_sample(sample)
         if new and self.session.fit is not None:
-            self._publish(self.fit_pub, self.fit_message())
+            self._publish(self.fit_pub, self.fit_message(), flush=True)
             if self.exit_on_converged and self.session.fit.verdict == "converged" and not self.done:
                 self.get_logger().info(f"T_nut converged: {self.session.fit.t_nut_s:.1f} s; shutting down")
                 self.done = True
@@ -179,15 +177,15 @@ class AnalysisNode(Node):
                             self.get_name(), values)
         return interface.diagnostics_message(self.get_clock().now().nanoseconds, [status])
 
-    def _publish(self, publisher: Publisher, data: bytes) -> None:
-        if self.context.ok():
-            try:
-                publisher.publish(data)
-            except RCLError:  # the context was shut down by a signal: keep recording, stop publishing
-                if self.context.ok():
-                    raise
+    def _publish(self, publisher: Publisher, data: bytes, flush: bool = False) -> None:
+        """Record, then publish: what a subscriber got is in the file. ``flush``: hand the file's
+        bytes to the OS first (a fit: once anyone has seen it, it survives a SIGKILL)."""
         if self.mcap is not None and not self.mcap.closed:
             self._record(self.mcap, publisher.topic_name, data)
+            if flush:
+                self.mcap.flush()
+        if self.context.ok():
+            publisher.publish(data)
 
     def finish(self) -> None:
         """Last batch and window, the final fit published (while rclpy is up) and recorded, the
@@ -200,7 +198,9 @@ class AnalysisNode(Node):
             rerun.log_final(session.fit, origin, session.summary_markdown())
         if self.summary_path is not None:
             self.summary_path.parent.mkdir(parents=True, exist_ok=True)
-            self.summary_path.write_text(json.dumps(session.summary().to_dict(), indent=2, default=str) + "\n")
+            partial = self.summary_path.with_name(self.summary_path.name + PARTIAL_SUFFIX)
+            partial.write_text(json.dumps(session.summary().to_dict(), indent=2, default=str) + "\n")
+            partial.replace(self.summary_path)  # atomic: a kill leaves the whole summary or none
 
 
 def _recorded_qos(topic: Topic) -> dict[str, Any]:
@@ -208,20 +208,29 @@ def _recorded_qos(topic: Topic) -> dict[str, Any]:
     return qos_profile(reliability=topic.qos.reliability.value, durability=topic.qos.durability.value)
 
 
-def main(args: list[str] | None = None) -> int:
-    """Console script ``analysis_node``: run until SIGINT/SIGTERM or convergence (exit 0); invalid
-    parameters or unwritable files: an error log line, exit 2; ``-h``/``--help``: print the
-    parameters and exit 0."""
+def main(args: list[str] | None = None, shutdown: Shutdown | None = None) -> int:
+    """Console script ``analysis_node``: run until SIGINT, SIGTERM, SIGHUP or convergence (exit 0);
+    invalid parameters or unwritable files: an error log line, exit 2; ``-h``/``--help``: print
+    the parameters and exit 0. ``shutdown``: the signals' owner if the caller took them already
+    (:func:`rig_analysis.ros.analysis_node`), else one is installed here.
+
+    The end, whatever the moment of the signal: the executor stops taking callbacks (no signal
+    ever raises inside one), the last batch and window go into the session, the final fit is
+    published and recorded and the summary written (:meth:`AnalysisNode.finish`), the MCAP and
+    .rrd files are finalized, and only then is anything of ROS torn down (a crash there cannot
+    cost the files)."""
     argv = sys.argv if args is None else args
+    shutdown = shutdown or Shutdown.install()
     if wants_help(argv):
         print(help_text(NODE_NAME, HELP_SUMMARY, AnalysisSettings().entries()), end="")
         return 0
     faulthandler.enable()  # a crash in native code prints the Python stack
     configure_dds(log=rclpy.logging.get_logger(NODE_NAME).info)
-    rclpy.init(args=argv)
+    remove_dead_segments(log=rclpy.logging.get_logger(NODE_NAME).info)
+    rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
     node = executor = None
-    with ExitStack() as files:  # closes the MCAP and .rrd files whatever happens
-        try:
+    try:
+        with ExitStack() as files:  # closes the MCAP and .rrd files once, whatever happens
             try:
                 node = AnalysisNode(files)
             except (ParameterException, SpinrigError, OSError) as exc:
@@ -229,24 +238,19 @@ def main(args: list[str] | None = None) -> int:
                 return EXIT_USAGE
             executor = EventsExecutor()
             executor.add_node(node)
-            while rclpy.utilities.ok() and not node.done:
-                executor.spin_once(timeout_sec=0.1)
-        except (KeyboardInterrupt, ExternalShutdownException):
-            pass
-        except RCLError:
-            if rclpy.utilities.ok():
-                raise
-        finally:
-            # a second Ctrl-C must not interrupt the finalization
-            signal.signal(signal.SIGINT, signal.SIG_IGN)
-            signal.signal(signal.SIGTERM, signal.SIG_IGN)
+            while not shutdown.requested and not node.done and rclpy.utilities.ok():
+                executor.spin_once(timeout_sec=POLL_S)
+            node.finish()
+        if shutdown.requested:
+            node.get_logger().info(f"{shutdown.name}: files finalized")
+    finally:
+        if executor is not None:
             if node is not None:
-                node.finish()
-            if executor is not None:
-                executor.shutdown(timeout_sec=1.0)
-            if node is not None:
-                node.destroy_node()
-            rclpy.utilities.try_shutdown()
+                executor.remove_node(node)
+            executor.shutdown(timeout_sec=EXECUTOR_SHUTDOWN_S)
+        if node is not None:
+            node.destroy_node()
+        rclpy.utilities.try_shutdown()
     return 0
 
 

@@ -1,9 +1,16 @@
 """``spinrig pipeline``: the rig node and the analysis node in separate processes on localhost
 DDS, accelerated time, until the T_nut fit converges; then the summary of what was recorded
-(printing it is the CLI's job)."""
+(printing it is the CLI's job).
+
+No node outlives the pipeline: each runs in a process group of its own with
+``PR_SET_PDEATHSIG`` (SIGTERM if the pipeline dies, SIGKILL included); a SIGINT, SIGTERM or
+SIGHUP to the pipeline is forwarded to both nodes, which finalize their files, and the pipeline
+returns the summary as far as it got (:attr:`PipelineResult.interrupted` names the signal); a
+node that does not stop within ``STOP_TIMEOUT_S`` is killed."""
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import signal
@@ -22,10 +29,16 @@ from rig_analysis.tnut import DEFAULT_TARGET_REL
 from rig_sim.errors import SpinrigError
 from rig_sim.presets import PRESETS, load_config
 from rig_sim.ros.dds import configure_dds
+from rig_sim.ros.lifecycle import Shutdown, die_with_parent, remove_dead_segments
 
 READY_TIMEOUT_S = 60.0
 STOP_TIMEOUT_S = 10.0
+"""A node still running this long after its stop signal is killed (a clean stop takes ~1 s)."""
+PUMP_JOIN_S = 5.0
+"""Longest wait for a node's log lines after it exited (its pipe then holds at most a few lines)."""
 POLL_S = 0.2
+NODE_MODULES = {"analysis": "rig_analysis.ros", "rig": "rig_sim.ros"}
+"""``python -m`` of each node: its console-script entry, which owns the signals before the imports."""
 
 
 class PipelineError(SpinrigError):
@@ -44,17 +57,22 @@ def _ros_value(value: Any) -> str:
 
 
 class _Child:
-    """A node process whose log lines are echoed with a prefix and scanned for a marker."""
+    """A node process whose log lines are echoed with a prefix and scanned for a marker.
+
+    It runs in a session (and process group) of its own, so a terminal's Ctrl-C reaches only the
+    pipeline, which signals each node once; it gets SIGTERM when the pipeline dies, however it
+    dies (``PR_SET_PDEATHSIG``), so no node outlives the pipeline."""
 
     def __init__(self, name: str, command: list[str], env: dict[str, str], marker: str | None = None) -> None:
         self.name = name
         self.ready = threading.Event()
         self.marker = marker
         self.stopping = False
-        # a session of its own: a terminal Ctrl-C reaches only the pipeline, which signals each node once
         self.proc = subprocess.Popen(command, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                                     text=True, bufsize=1, start_new_session=True)
-        threading.Thread(target=self._pump, daemon=True).start()
+                                     stdin=subprocess.DEVNULL, text=True, bufsize=1, start_new_session=True,
+                                     preexec_fn=die_with_parent())
+        self._pump_thread = threading.Thread(target=self._pump, name=f"pipeline-{name}-log", daemon=True)
+        self._pump_thread.start()
 
     def _pump(self) -> None:
         assert self.proc.stdout is not None  # stdout=PIPE
@@ -64,24 +82,34 @@ class _Child:
             if self.marker and self.marker in line:
                 self.ready.set()
 
-    def wait_ready(self, timeout_s: float) -> bool:
-        """True once the marker was logged; False if the process died or the time ran out."""
+    def wait_ready(self, timeout_s: float, shutdown: Shutdown) -> bool:
+        """True once the marker was logged; False if the process died, the time ran out or a stop
+        was requested."""
         deadline = time.monotonic() + timeout_s
         while not self.ready.wait(POLL_S):
-            if self.proc.poll() is not None or time.monotonic() > deadline:
+            if self.proc.poll() is not None or time.monotonic() > deadline or shutdown.requested:
                 return False
         return True
 
-    def stop(self) -> int:
-        """SIGINT (once), then SIGKILL after STOP_TIMEOUT_S; returns the exit code."""
+    def send(self, signum: int) -> None:
+        """Send ``signum`` to the node's process group, once (later calls do nothing)."""
         if self.proc.poll() is None and not self.stopping:
             self.stopping = True
-            self.proc.send_signal(signal.SIGINT)
-            try:
-                self.proc.wait(STOP_TIMEOUT_S)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait()
+            with contextlib.suppress(ProcessLookupError):  # it exited meanwhile
+                os.killpg(self.proc.pid, signum)
+
+    def stop(self, signum: int = signal.SIGINT) -> int:
+        """Signal (see :meth:`send`), wait, SIGKILL after STOP_TIMEOUT_S; the exit code, once
+        the node's last log line is echoed."""
+        self.send(signum)
+        try:
+            self.proc.wait(STOP_TIMEOUT_S)
+        except subprocess.TimeoutExpired:
+            note(f"pipeline: the {self.name} node did not stop within {STOP_TIMEOUT_S:g} s; killing it")
+            with contextlib.suppress(ProcessLookupError):
+                os.killpg(self.proc.pid, signal.SIGKILL)
+            self.proc.wait()
+        self._pump_thread.join(PUMP_JOIN_S)
         return self.proc.returncode
 
 
@@ -97,15 +125,19 @@ class PipelineResult:
     wall_s: float
     time_scale: float
     """Simulated seconds per wall second."""
+    interrupted: str | None = None
+    """The signal that ended the run early (``SIGINT``, ``SIGTERM``, ``SIGHUP``), else None."""
 
     @property
     def converged(self) -> bool:
         return self.summary.fit is not None and self.summary.fit.verdict == "converged"
 
     def to_dict(self) -> dict[str, Any]:
-        """The summary's keys, then ``mcap``, ``rrd``, ``summary`` (paths), ``wall_s``, ``time_scale``."""
+        """The summary's keys, then ``mcap``, ``rrd``, ``summary`` (paths), ``wall_s``, ``time_scale``,
+        ``interrupted``."""
         return {**self.summary.to_dict(), "mcap": str(self.mcap), "rrd": str(self.rrd),
-                "summary": str(self.summary_path), "wall_s": self.wall_s, "time_scale": self.time_scale}
+                "summary": str(self.summary_path), "wall_s": self.wall_s, "time_scale": self.time_scale,
+                "interrupted": self.interrupted}
 
 
 def run_pipeline(source: str, out_dir: Path, time_scale: float, timeout_s: float,
@@ -130,33 +162,52 @@ def run_pipeline(source: str, out_dir: Path, time_scale: float, timeout_s: float
         if value != base_flat[key]:
             rig_args += ["-p", f"{key}:={_ros_value(value)}"]
     rig_args += ["-p", f"time_scale:={_ros_value(float(time_scale))}"]
-    analysis = _Child("analysis", [sys.executable, "-m", "rig_analysis.ros.node", "--ros-args",
-                                   "-p", "use_sim_time:=true", "-p", f"mcap_path:={mcap}", "-p", f"rrd_path:={rrd}",
-                                   "-p", f"summary_path:={summary_path}", "-p", "exit_on_converged:=true",
-                                   "-p", f"target_rel:={_ros_value(float(target_rel))}",
-                                   *(["-p", f"rerun_connect:={rerun_connect}"] if rerun_connect else [])],
-                      env, marker=READY_MARK)
-    rig = None
+    analysis_args = ["-p", "use_sim_time:=true", "-p", f"mcap_path:={mcap}", "-p", f"rrd_path:={rrd}",
+                     "-p", f"summary_path:={summary_path}", "-p", "exit_on_converged:=true",
+                     "-p", f"target_rel:={_ros_value(float(target_rel))}",
+                     *(["-p", f"rerun_connect:={rerun_connect}"] if rerun_connect else [])]
     start = time.monotonic()
-    try:
-        if not analysis.wait_ready(READY_TIMEOUT_S):
-            raise PipelineError("the analysis node did not come up (see its log above)")
-        rig = _Child("rig", [sys.executable, "-m", "rig_sim.ros.node", "--ros-args", *rig_args], env)
-        note(f"pipeline: {config.name} at time_scale {time_scale:g}; waiting for the T_nut fit to converge")
-        while analysis.proc.poll() is None:
-            if rig.proc.poll() is not None:
-                note("pipeline: the rig node exited before the fit converged")
-                break
-            if time.monotonic() - start > timeout_s:
-                note(f"pipeline: no convergence within {timeout_s:g} s; stopping")
-                break
-            time.sleep(POLL_S)
-    finally:
-        analysis_code = analysis.stop()
-        rig_code = rig.stop() if rig is not None else 0
-    if analysis_code != 0 or rig_code != 0:
-        raise PipelineError(f"node exit codes: analysis {analysis_code}, rig {rig_code}")
+    with Shutdown.install() as shutdown:  # SIGINT, SIGTERM, SIGHUP: forwarded to the nodes, once
+        nodes = {"analysis": _Child("analysis", _node_command("analysis", analysis_args), env, marker=READY_MARK)}
+        try:
+            if not nodes["analysis"].wait_ready(READY_TIMEOUT_S, shutdown):
+                if not shutdown.requested:
+                    raise PipelineError("the analysis node did not come up (see its log above)")
+            else:
+                nodes["rig"] = _Child("rig", _node_command("rig", rig_args), env)
+                note(f"pipeline: {config.name} at time_scale {time_scale:g}; waiting for the T_nut fit to converge")
+                _watch(nodes["analysis"], nodes["rig"], start + timeout_s, shutdown)
+        finally:
+            signum = shutdown.signum or signal.SIGINT
+            for node in nodes.values():  # both at once: each finalizes in parallel
+                node.send(signum)
+            codes = {name: node.stop(signum) for name, node in nodes.items()}
+            remove_dead_segments(log=lambda line: note(f"pipeline: {line}"))  # a node killed after the timeout
+        interrupted = shutdown.name
+    if interrupted is not None:
+        note(f"pipeline: {interrupted}: both nodes stopped (exit codes {codes})")
+        if not summary_path.is_file():
+            raise KeyboardInterrupt  # nothing to show: the CLI's "interrupted", exit 130
+    elif any(codes.values()):
+        raise PipelineError("node exit codes: " + ", ".join(f"{name} {code}" for name, code in codes.items()))
     if not summary_path.is_file():
         raise PipelineError(f"the analysis node wrote no summary to {summary_path}")
     summary = AnalysisSummary.from_dict(json.loads(summary_path.read_text()))
-    return PipelineResult(summary, mcap, rrd, summary_path, time.monotonic() - start, time_scale)
+    return PipelineResult(summary, mcap, rrd, summary_path, time.monotonic() - start, time_scale, interrupted)
+
+
+def _node_command(name: str, ros_args: list[str]) -> list[str]:
+    return [sys.executable, "-m", NODE_MODULES[name], "--ros-args", *ros_args]
+
+
+def _watch(analysis: _Child, rig: _Child, deadline: float, shutdown: Shutdown) -> None:
+    """Until the analysis node exits (it does once its fit has converged), the rig node exits,
+    the deadline [s, monotonic] passes or a stop is requested."""
+    while analysis.proc.poll() is None and not shutdown.requested:
+        if rig.proc.poll() is not None:
+            note("pipeline: the rig node exited before the fit converged")
+            return
+        if time.monotonic() > deadline:
+            note("pipeline: no convergence within the timeout; stopping")
+            return
+        shutdown.sleep(POLL_S)

@@ -1,0 +1,20 @@
+"""The rig on ROS 2: ``rig_node`` (:mod:`rig_sim.ros.node`), its parameters, the wire side of the
+interface, DDS discovery and the process lifecycle.
+
+:func:`rig_node` is the console script (and ``python -m rig_sim.ros``): it takes SIGINT, SIGTERM
+and SIGHUP (:mod:`rig_sim.ros.lifecycle`) before it imports the node, so a signal at any moment
+of start-up ends the node cleanly; ``python -m rig_sim.ros.node`` takes them only once its
+imports (rclpy, NumPy, the model: a few seconds on a loaded machine) are done.
+"""
+
+from __future__ import annotations
+
+
+def rig_node() -> int:
+    """Console script ``rig_node``."""
+    from rig_sim.ros.lifecycle import Shutdown
+
+    shutdown = Shutdown.install()
+    from rig_sim.ros.node import main
+
+    return main(shutdown=shutdown)

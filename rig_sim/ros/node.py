@@ -24,7 +24,6 @@ import gc
 import heapq
 import math
 import operator
-import signal
 import sys
 import threading
 import time
@@ -36,9 +35,10 @@ import rclpy.logging
 import rclpy.utilities
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.exceptions import InvalidHandle, InvalidParameterTypeException, InvalidParameterValueException
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.signals import SignalHandlerOptions
 from std_srvs.srv import Trigger
 
 from rig_sim import interface
@@ -58,6 +58,7 @@ from rig_sim.interface import Level, Status, ns_from_s
 from rig_sim.presets import load_config
 from rig_sim.ros import wire
 from rig_sim.ros.dds import configure_dds
+from rig_sim.ros.lifecycle import POLL_S, Shutdown, remove_dead_segments
 from rig_sim.ros.parameters import NodeParameters, help_text, wants_help
 
 try:
@@ -90,6 +91,9 @@ SWITCH_INTERVAL_S = 5e-4
 """Python's thread switch interval: the publisher waits at most this long for the GIL while the
 physics worker runs (the default 5 ms would dominate the publish jitter)."""
 JOIN_TIMEOUT_S = 2.0
+"""Longest wait for each thread at shutdown [s]; a chunk takes a few ms, so only a hung thread
+(a daemon) is left behind, and the process exits anyway."""
+EXECUTOR_SHUTDOWN_S = 1.0
 
 
 class SimClock:
@@ -394,10 +398,14 @@ def _timing(settings: NodeSettings) -> Timing:
     return Timing(spin_up_s=settings.spin_up_s, release_delay_s=settings.release_delay_s)
 
 
-def main(args: list[str] | None = None) -> int:
-    """Console script ``rig_node``: run until SIGINT/SIGTERM (exit 0); invalid configuration: exit 2;
-    ``-h``/``--help``: print the parameters and exit 0."""
+def main(args: list[str] | None = None, shutdown: Shutdown | None = None) -> int:
+    """Console script ``rig_node``: run until SIGINT, SIGTERM or SIGHUP (exit 0); invalid
+    configuration: exit 2; ``-h``/``--help``: print the parameters and exit 0. ``shutdown``: the
+    signals' owner if the caller took them already (:func:`rig_sim.ros.rig_node`), else one is
+    installed here. A signal at any moment, start-up included, ends the run the same way: the
+    executor stops, the worker and publisher threads are joined, then the node is destroyed."""
     argv = sys.argv if args is None else args
+    shutdown = shutdown or Shutdown.install()
     if wants_help(argv):
         settings = NodeSettings()
         print(help_text(NODE_NAME, HELP_SUMMARY, settings.entries() + load_config(settings.preset).entries()), end="")
@@ -405,34 +413,32 @@ def main(args: list[str] | None = None) -> int:
     sys.setswitchinterval(SWITCH_INTERVAL_S)
     configure_dds(log=rclpy.logging.get_logger(NODE_NAME).info)
     logger = rclpy.logging.get_logger(NODE_NAME)
+    remove_dead_segments(log=logger.info)
     try:
-        rclpy.init(args=argv)
+        rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
     except (RCLError, UnknownROSArgsError) as exc:
         print(f"[ERROR] [{NODE_NAME}]: invalid ROS arguments: {exc}", file=sys.stderr)
         return EXIT_CONFIG
     node = executor = None
     try:
         node = RigNode()
-        node.start()
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        executor.spin()
+        if not shutdown.requested:
+            node.start()
+            executor = SingleThreadedExecutor()
+            executor.add_node(node)
+            while not shutdown.requested and rclpy.utilities.ok():
+                executor.spin_once(timeout_sec=POLL_S)
     except (SpinrigError, InvalidParameterValueException, InvalidParameterTypeException) as exc:
         logger.error(f"invalid configuration: {exc}")
         return EXIT_CONFIG
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except RCLError:  # a wait set invalidated by a signal's shutdown (ros2/rclpy#1166)
-        if rclpy.utilities.ok():
-            raise
     finally:
-        signal.signal(signal.SIGINT, signal.SIG_IGN)  # a second Ctrl-C must not interrupt the shutdown
-        signal.signal(signal.SIGTERM, signal.SIG_IGN)
         if executor is not None:
-            executor.shutdown(timeout_sec=1.0)
+            executor.shutdown(timeout_sec=EXECUTOR_SHUTDOWN_S)
         if node is not None:
             node.close()
         rclpy.utilities.try_shutdown()
+    if shutdown.requested:
+        logger.info(f"{shutdown.name}: stopped")
     return 0
 
 

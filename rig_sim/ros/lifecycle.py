@@ -1,0 +1,177 @@
+"""The one owner of a process's stop signals: SIGINT, SIGTERM and SIGHUP only set a flag.
+
+Python's default SIGINT handler raises KeyboardInterrupt wherever the main thread happens to be
+(inside an executor's callback, an import, an MCAP write), and rclpy's handler also shuts the
+context down under the running callbacks; a SIGHUP (the terminal closed) or a SIGTERM kills a
+plain Python program on the spot. :class:`Shutdown` replaces all three: a signal records its
+number and returns (no exception, no lock, no I/O: a Python handler runs between two bytecodes of
+the main thread, which may hold any lock). The process's loop checks :attr:`Shutdown.requested`
+at least every ``POLL_S``, lets the work in hand finish, then tears down in a fixed order: threads
+joined with a bound, files finalized once, ROS entities destroyed, the context shut down. Further
+signals are counted and ignored, so finalization is never cut short (SIGKILL remains for a
+process that hangs).
+
+Who uses it: both nodes (with ``rclpy.init(..., signal_handler_options=SignalHandlerOptions.NO)``;
+their console scripts take the signals before the nodes' imports, see :mod:`rig_sim.ros`),
+``spinrig pipeline`` (which forwards what it receives to its nodes) and ``spinrig view``.
+Standard library only: the CLI loads it before any ROS import. Child processes get
+:func:`die_with_parent` as ``preexec_fn``.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import ctypes
+import fcntl
+import os
+import re
+import signal
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+from types import FrameType, TracebackType
+from typing import Any
+
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+"""Signals that ask a process to stop cleanly."""
+POLL_S = 0.1
+"""Longest time between two checks of the flag in a waiting loop [s]: the delay between a signal
+and the start of the shutdown."""
+PR_SET_PDEATHSIG = 1
+"""prctl option from <linux/prctl.h>: the signal the child receives when its parent dies."""
+EXIT_INTERRUPTED = 130
+"""Exit code of a command cut short by a signal (128 + SIGINT, the shells' convention)."""
+
+SHM_DIR = Path("/dev/shm")
+FASTDDS_SEGMENT_LOCK = re.compile(r"fastrtps_[0-9a-z]{16}_el")
+"""The lock file of a Fast DDS shared-memory segment: ``fastrtps_<16 random characters>`` (the
+segment, ~0.5 MB) and ``..._el``, which its process holds an exclusive flock on while it lives.
+(Port files, ``fastrtps_port<N>``, are left alone: their names are reused by the next
+participant of the domain, so they do not pile up.)"""
+DEAD_SEGMENT_MIN_AGE_S = 5.0
+"""A segment counts as dead only if its lock file is at least this old [s]: a process creates the
+lock file and locks it at once, so an unlocked one that old belongs to no process."""
+
+_prctl = ctypes.CDLL(None, use_errno=True).prctl if sys.platform.startswith("linux") else None
+"""Looked up here, in the parent: a child between fork and exec must not load libraries."""
+
+
+class Shutdown:
+    """The stop request of this process: the first stop signal received, and how many came.
+
+    Use :meth:`install` once per process (a context manager restores the previous handlers), then
+    test :attr:`requested` in the main loop; :meth:`sleep` waits in steps of ``POLL_S``."""
+
+    def __init__(self) -> None:
+        self.signum: int | None = None
+        """The first stop signal received (None: none yet)."""
+        self.count = 0
+        """Stop signals received in all."""
+        self._previous: dict[int, Any] = {}
+        """Handler of each owned signal before :meth:`install` (what ``signal.signal`` returned)."""
+
+    @classmethod
+    def install(cls, signals: tuple[int, ...] = STOP_SIGNALS) -> Shutdown:
+        """A Shutdown owning ``signals`` from now on (call from the main thread)."""
+        shutdown = cls()
+        for signum in signals:
+            shutdown._previous[signum] = signal.signal(signum, shutdown._on_signal)
+        return shutdown
+
+    def _on_signal(self, signum: int, _frame: FrameType | None) -> None:
+        if self.signum is None:
+            self.signum = signum
+        self.count += 1
+
+    def request(self, signum: int = signal.SIGTERM) -> None:
+        """Ask for the stop from within the process (as that signal would)."""
+        self._on_signal(signum, None)
+
+    @property
+    def requested(self) -> bool:
+        return self.signum is not None
+
+    @property
+    def name(self) -> str | None:
+        """``SIGINT``, ``SIGTERM``, ... of the first signal; None before one came."""
+        return None if self.signum is None else signal.Signals(self.signum).name
+
+    def sleep(self, seconds: float) -> bool:
+        """Wait ``seconds`` or until a stop is requested (within ``POLL_S``); True if it was."""
+        deadline = time.monotonic() + seconds
+        while not self.requested:
+            left = deadline - time.monotonic()
+            if left <= 0.0:
+                return False
+            time.sleep(min(left, POLL_S))
+        return True
+
+    def restore(self) -> None:
+        """Give the signals back to the handlers they had before :meth:`install`."""
+        for signum, handler in self._previous.items():
+            signal.signal(signum, handler)
+        self._previous.clear()
+
+    def __enter__(self) -> Shutdown:
+        return self
+
+    def __exit__(self, _type: type[BaseException] | None, _value: BaseException | None,
+                 _traceback: TracebackType | None) -> None:
+        self.restore()
+
+
+def die_with_parent(signum: int = signal.SIGTERM) -> Callable[[], None]:
+    """A ``preexec_fn`` for a child process (Linux): the child gets ``signum`` when this process
+    dies, however it dies (SIGKILL included); a child whose parent is gone already gets it at once.
+    Call it in the parent (it notes the parent's id)."""
+    parent = os.getpid()
+
+    def in_child() -> None:
+        if _prctl is None:
+            return
+        _prctl(PR_SET_PDEATHSIG, signum)
+        if os.getppid() != parent:  # the parent died before the prctl: nobody would send it
+            os.kill(os.getpid(), signum)
+
+    return in_child
+
+
+def remove_dead_segments(log: Callable[[str], object] | None = None, shm_dir: Path = SHM_DIR,
+                         min_age_s: float = DEAD_SEGMENT_MIN_AGE_S) -> list[str]:
+    """Delete the Fast DDS shared-memory segments whose process is gone (killed by SIGKILL or
+    crashed: a clean exit removes its own, Fast DDS never removes another's); the names removed,
+    and with ``log`` one line saying how many, if any.
+
+    Dead means: the segment's lock file is held by nobody (an exclusive ``flock`` succeeds) and is
+    older than ``min_age_s``; the same test as Fast DDS's ``fastdds shm clean``. The nodes call it
+    before ``rclpy.init``, ``spinrig pipeline`` after its nodes exit."""
+    removed = []
+    now = time.time()
+    for lock in sorted(shm_dir.glob("fastrtps_*_el")):
+        if not FASTDDS_SEGMENT_LOCK.fullmatch(lock.name):
+            continue
+        try:
+            if now - lock.stat().st_mtime < min_age_s or _locked(lock):
+                continue
+        except FileNotFoundError:  # removed meanwhile by its process or another cleaner
+            continue
+        segment = lock.with_name(lock.name.removesuffix("_el"))
+        with contextlib.suppress(FileNotFoundError):
+            segment.unlink()
+        with contextlib.suppress(FileNotFoundError):
+            lock.unlink()
+        removed.append(segment.name)
+    if removed and log is not None:
+        log(f"removed {len(removed)} Fast DDS shared-memory segments left by dead processes in {shm_dir}")
+    return removed
+
+
+def _locked(path: Path) -> bool:
+    """True if some process holds a flock on ``path`` (checked by trying an exclusive one)."""
+    with open(path, "rb") as file:
+        try:
+            fcntl.flock(file, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            return True
+    return False  # closing the file released the trial lock
