@@ -24,11 +24,13 @@ import json
 import math
 import os
 import signal
+import struct
 import subprocess
 import sys
 import tempfile
 import threading
 import time
+from collections import Counter
 from pathlib import Path
 
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
@@ -47,6 +49,7 @@ from std_srvs.srv import Trigger
 
 from rig_analysis.session import READY_MARK
 from rig_sim.interface import RIG_STATUS_NAME
+from rig_sim.presets import PRESETS
 
 NAMESPACE = "/soak"
 REMAPS = ["-r", f"__ns:={NAMESPACE}", "-r", f"/clock:={NAMESPACE}/clock",
@@ -57,7 +60,9 @@ WARM_UP_MIN = 5.0
 """RSS growth is measured after this many minutes."""
 START_TIMEOUT_S = 120.0
 STOP_TIMEOUT_S = 60.0
-MB = 1024.0 * 1024.0
+LONG_GAP_FRAMES = 3
+"""A run of more missing frames than this is reported with its time: independent dropouts at 1 %
+make one of 4 consecutive frames missing about once per 10^8 frames."""
 
 
 def rss_mb(pid: int) -> float:
@@ -165,6 +170,21 @@ def channel_counts(mcap: Path) -> dict[str, int]:
     return {topics[cid]: n for cid, n in summary.statistics.channel_message_counts.items()}
 
 
+def stamp_gaps(mcap: Path, topic: str, period_s: float) -> tuple[Counter[int], list[float]]:
+    """Frames missing between consecutive attitude stamps, as {gap length: count}, and the stamps
+    [s] after which the gaps longer than LONG_GAP_FRAMES are (read from the CDR header of each
+    message: sec int32, nanosec uint32 after the 4-byte encapsulation)."""
+    stamps = []
+    with open(mcap, "rb") as f:
+        for _, _, message in make_reader(f).iter_messages(topics=[topic], log_time_order=False):
+            sec, nanosec = struct.unpack_from("<iI", message.data, 4)
+            stamps.append(sec * 1_000_000_000 + nanosec)
+    t = np.unique(np.array(stamps, dtype=np.int64)) * 1e-9
+    missing = np.round(np.diff(t) / period_s).astype(int) - 1
+    long_gaps = t[:-1][missing > LONG_GAP_FRAMES].tolist()
+    return Counter(missing[missing > 0].tolist()), long_gaps
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--minutes", type=float, default=60.0, help="wall time of the soak")
@@ -246,6 +266,11 @@ def main() -> None:
           f"{attitude_topic} {counts.get(attitude_topic)}; .rrd {rrd.stat().st_size / 1e9:.2f} GB; "
           f"segments {summary['segments']}, last fit: "
           + (f"{summary['fit']['t_nut_s']:.1f} s ({summary['fit']['verdict']})" if summary["fit"] else "none"))
+    gaps, long_gaps = stamp_gaps(mcap, attitude_topic, 1.0 / PRESETS["nominal"].sensor.rate_hz)
+    print("gaps between attitude stamps (missing frames: count): "
+          + ", ".join(f"{k}: {n}" for k, n in sorted(gaps.items())[:8])
+          + f"; {len(long_gaps)} longer than {LONG_GAP_FRAMES}"
+          + (f", after stamps {', '.join(f'{t:.2f}' for t in long_gaps[:10])} s" if long_gaps else ""))
     if not args.keep:
         for path in (mcap, rrd):
             path.unlink(missing_ok=True)

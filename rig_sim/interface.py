@@ -89,6 +89,9 @@ CLOCK_SUBSCRIBER_QOS = QosSpec(Reliability.BEST_EFFORT, Durability.VOLATILE, SEN
 """Requested /clock (to record it): best effort matches any /clock publisher."""
 NUTATION_QOS = QosSpec(Reliability.RELIABLE, Durability.VOLATILE, 100)
 FIT_QOS = QosSpec(Reliability.RELIABLE, Durability.VOLATILE, 10)
+SERVICE_QOS = QosSpec(Reliability.RELIABLE, Durability.VOLATILE, 1000)
+"""Requests a service holds until the node takes them, and its replies until they are delivered:
+with rclpy's default depth of 10, 104 calls at once got 11 replies."""
 
 
 @dataclass(frozen=True)
@@ -142,6 +145,7 @@ class Service:
     name: str
     """``~/`` names are private to the node (``/rig_node/release`` for a node ``rig_node`` at the root)."""
     type_name: str
+    qos: QosSpec = SERVICE_QOS
 
 
 RELEASE = Service("~/release", TRIGGER)

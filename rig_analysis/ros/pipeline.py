@@ -61,7 +61,9 @@ class _Child:
 
     It runs in a session (and process group) of its own, so a terminal's Ctrl-C reaches only the
     pipeline, which signals each node once; it gets SIGTERM when the pipeline dies, however it
-    dies (``PR_SET_PDEATHSIG``), so no node outlives the pipeline."""
+    dies (``PR_SET_PDEATHSIG``), so no node outlives the pipeline. It starts with the stop signals
+    held until its console-script entry has taken them (:func:`die_with_parent`), so a stop sent
+    while it starts up is handled, not a KeyboardInterrupt in an import."""
 
     def __init__(self, name: str, command: list[str], env: dict[str, str], marker: str | None = None) -> None:
         self.name = name
@@ -70,7 +72,7 @@ class _Child:
         self.stopping = False
         self.proc = subprocess.Popen(command, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                                      stdin=subprocess.DEVNULL, text=True, bufsize=1, start_new_session=True,
-                                     preexec_fn=die_with_parent())
+                                     preexec_fn=die_with_parent(hold_stop_signals=True))
         self._pump_thread = threading.Thread(target=self._pump, name=f"pipeline-{name}-log", daemon=True)
         self._pump_thread.start()
 

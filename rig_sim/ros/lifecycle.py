@@ -77,6 +77,7 @@ class Shutdown:
         shutdown = cls()
         for signum in signals:
             shutdown._previous[signum] = signal.signal(signum, shutdown._on_signal)
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, signals)  # held by die_with_parent(hold_stop_signals=True)
         return shutdown
 
     def _on_signal(self, signum: int, _frame: FrameType | None) -> None:
@@ -121,13 +122,20 @@ class Shutdown:
         self.restore()
 
 
-def die_with_parent(signum: int = signal.SIGTERM) -> Callable[[], None]:
+def die_with_parent(signum: int = signal.SIGTERM, hold_stop_signals: bool = False) -> Callable[[], None]:
     """A ``preexec_fn`` for a child process (Linux): the child gets ``signum`` when this process
     dies, however it dies (SIGKILL included); a child whose parent is gone already gets it at once.
-    Call it in the parent (it notes the parent's id)."""
+    Call it in the parent (it notes the parent's id).
+
+    ``hold_stop_signals``: the child starts with the stop signals blocked (the mask survives
+    ``exec``); for a child that calls :meth:`Shutdown.install`, which unblocks them: a stop sent
+    while its interpreter starts up is delivered once its handler is in place, never to Python's
+    default one (a KeyboardInterrupt traceback)."""
     parent = os.getpid()
 
     def in_child() -> None:
+        if hold_stop_signals:
+            signal.pthread_sigmask(signal.SIG_BLOCK, STOP_SIGNALS)
         if _prctl is None:
             return
         _prctl(PR_SET_PDEATHSIG, signum)

@@ -178,7 +178,8 @@ class RigNode(Node):
         """Largest wall time a message waited past its due time since the last diagnostics [s]."""
 
         self._pub_attitude = wire.create_publisher(self, interface.ATTITUDE)
-        self._pub_truth = [wire.create_publisher(self, topic) for topic in interface.TRUTH_TOPICS]
+        self._pub_truth = [wire.create_publisher(self, topic) for topic in interface.TRUTH_TOPICS
+                           if self._publish_truth]
         self._pub_config = wire.create_publisher(self, interface.CONFIG)
         self._pub_diagnostics = wire.create_publisher(self, interface.DIAGNOSTICS)
         self._pub_clock = wire.create_publisher(self, interface.CLOCK_TOPIC) if self._sim_mode else None

@@ -66,4 +66,5 @@ def create_raw_subscription(node: Node, topic: Topic, callback: Callable[[bytes]
 
 
 def create_service(node: Node, service: Service, callback: Callable) -> None:
-    node.create_service(SERVICE_CLASSES[service.type_name], service.name, callback)
+    node.create_service(SERVICE_CLASSES[service.type_name], service.name, callback,
+                        qos_profile=qos_profile(service.qos))

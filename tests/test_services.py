@@ -1,0 +1,36 @@
+"""The rig node's services answer every call (issue 10): a hundred calls at once, from eight
+clients, each get their reply (a refusal is a reply with its reason)."""
+
+from __future__ import annotations
+
+import pytest
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from std_srvs.srv import Trigger
+
+from ros_helpers import NodeProcess, RosProbe, module_command, wait_until
+
+pytestmark = pytest.mark.slow
+CLIENTS = 8
+CALLS_PER_CLIENT = 13
+"""104 calls in flight at once: the load at which rclpy's default service queue (10) answered 26-35."""
+CLIENT_QOS = QoSProfile(depth=CALLS_PER_CLIENT, reliability=ReliabilityPolicy.RELIABLE)
+"""Each client keeps room for all its replies: what is measured is the service's side."""
+START_TIMEOUT_S = 120.0
+ANSWER_TIMEOUT_S = 60.0
+
+
+def test_a_hundred_calls_at_once_get_a_hundred_replies(tmp_path, ros_env):
+    command = module_command("rig_sim.ros", "-r", "__ns:=/services", "-r", "/clock:=/services/clock",
+                             "-r", "/diagnostics:=/services/diagnostics", "-p", "release_delay_s:=-1.0",
+                             "-p", "time_scale:=5.0", "-p", "sensor.rate_hz:=20.0")
+    with NodeProcess(command, ros_env, tmp_path / "rig.log") as node, RosProbe("callers") as probe:
+        clients = [probe.node.create_client(Trigger, "/services/rig_node/release", qos_profile=CLIENT_QOS)
+                   for _ in range(CLIENTS)]
+        assert all(c.wait_for_service(timeout_sec=START_TIMEOUT_S) for c in clients), node.output()
+        futures = [client.call_async(Trigger.Request()) for client in clients for _ in range(CALLS_PER_CLIENT)]
+        answered = wait_until(lambda: all(f.done() for f in futures), ANSWER_TIMEOUT_S)
+        replies = [f.result() for f in futures if f.done()]
+        assert answered, f"{len(replies)} of {len(futures)} calls answered"
+        # the first call that comes after the ramp releases the rig; every other one is refused, with a reason
+        released = [r for r in replies if r.success]
+        assert len(released) <= 1 and all(r.message for r in replies)
