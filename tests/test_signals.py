@@ -45,6 +45,8 @@ from pathlib import Path
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Vector3Stamped
+from mcap.exceptions import EndOfFile
+from mcap.stream_reader import StreamReader
 from rerun.chunk import RrdReader
 
 from rig_analysis.recording.mcap import RecordingError, read_recording
@@ -64,7 +66,7 @@ MOMENTS = int(os.environ.get("SPINRIG_SIGNAL_MOMENTS", "21"))
 """Signals per process (a third of them with each signal)."""
 SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGKILL)
 CLEAN_EXIT = {"rig": 0, "analysis": 0, "view": 0, "pipeline": 130}
-"""Exit code after SIGINT or SIGTERM."""
+"""Exit code after SIGINT, SIGTERM (or SIGHUP)."""
 DEADLINE_S = 240.0
 """Failure guard of every wait (each ends as soon as its event happens; start-up on a loaded
 2-core machine takes seconds)."""
@@ -72,10 +74,14 @@ MAX_DELAY_S = 3.0
 """A moment is a milestone plus a delay drawn uniformly from [0, MAX_DELAY_S] [s]."""
 PAIRS_AT_ONCE = 3
 VIEWS_AT_ONCE = 2
-RIG = {"time_scale": 20.0, "sensor.rate_hz": 50.0, "publish_truth": False, "spin_up_s": 1.0, "release_delay_s": 2.0}
-"""Rig node parameters of the pairs: the first fit about 6 s (wall) after the release, at a load
-both nodes keep up with while the other campaigns run."""
-PIPELINE = ["pipeline", "nominal", "--time-scale", "20", "--set", "sensor.rate_hz=50", "--json"]
+RIG = {"time_scale": 50.0, "sensor.rate_hz": 20.0, "publish_truth": False, "spin_up_s": 1.0, "release_delay_s": 2.0}
+"""Rig node parameters of the pairs: the first fit about 3 s (wall) after the release, 1000
+messages a second."""
+PIPELINE = ["pipeline", "nominal", "--time-scale", "50", "--set", "sensor.rate_hz=20", "--target", "0.0001", "--json"]
+"""The pipeline of the campaign: its fit cannot converge to +-0.01 % within the moments, so it
+runs until the signal."""
+FORWARDED = {"analysis": "files finalized", "rig": "stopped"}
+"""What each node logs once it has stopped on a signal (after the signal's name)."""
 MILESTONES = {
     "rig": ("signals", "publishing", "released"),
     "analysis": ("signals", "ready", "windows", "fit"),
@@ -234,12 +240,14 @@ class Proc:
         expected = -signal.SIGKILL if kill.signum == signal.SIGKILL else CLEAN_EXIT[kill.process]
         if kill.returncode != expected:
             kill.problems.append(f"exit code {kill.returncode}, expected {expected}")
-        deadline = time.monotonic() + DEADLINE_S
-        while (left := pids_of(self.case)) and time.monotonic() < deadline:
-            time.sleep(0.05)  # children that outlive a SIGKILLed parent get SIGTERM (PR_SET_PDEATHSIG)
+        deadline = time.monotonic() + DEADLINE_S  # children of a SIGKILLed parent get SIGTERM (PR_SET_PDEATHSIG)
+        while True:  # (a process whose main thread has exited shows no environment: its sockets tell)
+            left, still = pids_of(self.case), set(sockets) & set(bound_sockets())
+            if not (left or still) or time.monotonic() > deadline:
+                break
+            time.sleep(0.05)
         if left:
             kill.problems.append(f"processes left: {sorted(left)}")
-        still = set(sockets) & set(bound_sockets())
         if still:
             kill.problems.append("sockets left: " + ", ".join(sockets[i] for i in still))
         alive_segments = {name for name in segments if (SHM_DIR / name).exists()}
@@ -276,6 +284,20 @@ def fits_in(recording_path: Path, topic: str) -> list[dict[str, str]]:
     return found
 
 
+def is_empty_prefix(path: Path) -> bool:
+    """True if the file is an MCAP file cut short before its first channel: every record up to the
+    cut is whole (killed before anything was recorded: the header and metadata only)."""
+    with open(path, "rb") as f:
+        try:
+            for _ in StreamReader(f, validate_crcs=True).records:
+                pass
+        except EndOfFile:
+            return True
+        except Exception:  # the mcap library raises several types for damaged records
+            return False
+    return False
+
+
 def check_analysis_files(kill: Kill, mcap: Path, rrd: Path, summary_path: Path, fit_topic: str,
                          clean: bool) -> None:
     """Files readable, finalized after a clean stop of the analysis node, the live fit present if
@@ -292,8 +314,9 @@ def check_analysis_files(kill: Kill, mcap: Path, rrd: Path, summary_path: Path, 
         try:
             recording = read_recording(mcap)
         except RecordingError as exc:
-            kill.problems.append(f"MCAP unreadable: {exc}")
             recording = None
+            if clean or not is_empty_prefix(mcap):
+                kill.problems.append(f"MCAP unreadable: {exc}")
         if recording is not None and clean and not recording.complete:
             kill.problems.append(f"MCAP not finalized after a clean stop: {recording.problem}")
         recorded = fits_in(mcap, fit_topic) if recording is not None else []
@@ -346,7 +369,8 @@ class Campaigns:
         self.lock = threading.Lock()
         rng = random.Random(SEED)
         self.pair_signals = {name: balanced_signals(rng, MOMENTS) for name in ("rig", "analysis")}
-        self.pipeline_signals = balanced_signals(rng, MOMENTS)
+        self.pipeline_signals = [*balanced_signals(rng, MOMENTS), signal.SIGHUP]
+        """MOMENTS with SIGNALS, and one SIGHUP (forwarded like SIGINT and SIGTERM)."""
         self.view_signals = balanced_signals(rng, MOMENTS)
         self.pipeline_fits = probe.record(DiagnosticArray, "/analysis/tnut")
 
@@ -360,7 +384,7 @@ class Campaigns:
                 ThreadPoolExecutor(1) as pipelines:
             futures = [pairs.submit(self.pair, i) for i in range(MOMENTS)]
             futures += [views.submit(self.view, i) for i in range(MOMENTS)]
-            futures += [pipelines.submit(self.pipeline, i) for i in range(MOMENTS)]
+            futures += [pipelines.submit(self.pipeline, i) for i in range(len(self.pipeline_signals))]
             for future in futures:
                 future.result()
 
@@ -454,6 +478,11 @@ class Campaigns:
                     kill.problems.append(f"stdout is not the JSON summary ({exc!r}): {printed[:500]}")
             elif "interrupted" not in proc.err_path.read_text():
                 kill.problems.append("no summary and no 'interrupted' line")
+            log = proc.err_path.read_text()
+            for node, line in FORWARDED.items():  # each node that was started got the same signal
+                said = f"{signal.Signals(kill.signum).name}: {line}"
+                if f"[{node}] " in log and not any(said in x for x in log.splitlines() if x.startswith(f"[{node}] ")):
+                    kill.problems.append(f"the {node} node did not log '{said}'")
         if files[0].exists() or files[2].exists():  # the analysis node had started: stopped by a signal, it finalized
             check_analysis_files(kill, *files, "/analysis/tnut", clean=True)
 
@@ -500,5 +529,6 @@ def report(kills: list[Kill]) -> str:
 def test_any_signal_at_any_moment_stops_cleanly(campaigns, process):
     kills = [k for k in campaigns.kills if k.process == process]
     assert not report(kills), report(kills)
-    sent = [k for k in kills if k.sent]
+    sent = [k for k in kills if k.sent and k.signum in SIGNALS]
     assert len(sent) == MOMENTS and {k.signum for k in sent} == set(SIGNALS)
+    assert process != "pipeline" or any(k.sent and k.signum == signal.SIGHUP for k in kills)

@@ -23,7 +23,8 @@ from typing import Any
 import rclpy
 import rclpy.logging
 import rclpy.utilities
-import scipy.optimize  # noqa: F401 - solve_equilibrium needs it on /rig/config: import it before the callbacks run
+import scipy.optimize  # solve_equilibrium needs it on /rig/config: loaded before any callback runs
+import scipy.stats  # noqa: F401 - estimate_tnut's lazy import, loaded here: no callback waits for an import
 from rclpy.clock import Clock
 from rclpy.clock_type import ClockType
 from rclpy.exceptions import ParameterException

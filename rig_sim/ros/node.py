@@ -9,6 +9,9 @@ A thin adapter around :class:`rig_sim.emulator.phases.RigRun`, with three thread
 - the publisher: sleeps until the next frame falls due and publishes its messages, with
   ``/clock`` and ``/diagnostics``. Nothing is integrated there.
 
+SIGINT, SIGTERM and SIGHUP only set a flag (:mod:`rig_sim.ros.lifecycle`), which the executor's
+loop checks every ``POLL_S``; then the threads are joined and the node destroyed (``main``).
+
 Topics (names, types, QoS and frames: :mod:`rig_sim.interface`; relative to the node's namespace):
 ``rig/attitude`` (the measurement, sent latency_s after its exposure), ``rig/truth/attitude``,
 ``rig/truth/state`` (phi, psi, lambda, theta_nut, each tank's q_x, q_y, q_z [rad]),
