@@ -3,7 +3,8 @@ interface, DDS discovery and the process lifecycle.
 
 :func:`rig_node` is the console script (and ``python -m rig_sim.ros``): it takes SIGINT, SIGTERM
 and SIGHUP (:mod:`rig_sim.ros.lifecycle`) before it imports the node, so a signal at any moment
-of start-up ends the node cleanly; ``python -m rig_sim.ros.node`` takes them only once its
+of start-up ends the node cleanly (but for the interpreter's own first ~0.1 s,
+before this code runs: see docs/nodes-and-topics.md, Stopping); ``python -m rig_sim.ros.node`` takes them only once its
 imports (rclpy, NumPy, the model: a few seconds on a loaded machine) are done.
 """
 
