@@ -38,7 +38,7 @@ import rerun.blueprint as rrb
 
 from rig_analysis.nutation import NutationSample, spin_axis
 from rig_analysis.progress import note
-from rig_analysis.recording.mcap import RecordingError
+from rig_analysis.recording.records import RecordingError
 from rig_analysis.tnut import TnutEstimate
 from rig_sim.config import RigConfig
 from rig_sim.liquid import liquid_body

@@ -1,10 +1,16 @@
-"""One analysis session: the rig's messages in, theta_nut windows and the T_nut fit out.
+"""One analysis session: attitude samples and the rig's messages in, theta_nut windows and the
+T_nut fit out.
 
-Pure Python (no ROS): the analysis node feeds it the CDR bytes it receives, ``spinrig replay``
-feeds it the bytes of a recording in log-time order, in the same kind of batches, so both reach
-the same fit. Bad input never raises: non-finite or zero quaternions, duplicate and out-of-order
-stamps and undecodable messages are dropped and counted. A new release (after the rig's
-``~/reset``) starts a new segment: the windows and the fit start again.
+Pure Python (no ROS). The feeder (:class:`rig_analysis.replay.Batcher`, in the analysis node and
+in ``spinrig replay``) decodes the attitude messages by their type and hands the session samples:
+attitudes (stamps [s], quaternions (w, x, y, z) body -> sensor), or the body rates of an IMU
+without orientation; a table's samples come the same way. The node feeds what it receives, replay
+a recording in log-time order, in the same kind of batches, so both reach the same fit. Bad input
+never raises: non-finite or zero quaternions, duplicate and out-of-order stamps and undecodable
+messages are dropped and counted. A new release (after the rig's ``~/reset``) starts a new
+segment: the windows and the fit start again. Without the rig's diagnostics the release is the
+one given (:class:`ReleaseTime`), else unknown (``release_s`` None: the fit's t = 0 is the first
+sample); without the rig's configuration the sensor period comes from the stamps.
 """
 
 from __future__ import annotations
@@ -16,14 +22,14 @@ from typing import TYPE_CHECKING, Any, Sequence
 
 import numpy as np
 
+from rig_analysis.body_rates import RateNutationEstimator, system_inertia
 from rig_analysis.nutation import DEFAULT_WINDOW_S, NutationEstimator, NutationSample
 from rig_analysis.text import summary_markdown
 from rig_analysis.tnut import DEFAULT_TARGET_REL, TnutEstimate, estimate_tnut
 from rig_sim.config import RigConfig
 from rig_sim.errors import SpinrigError
 from rig_sim.fit import FitResult, fit_exponential
-from rig_sim.interface import (RELEASE_STAMP_KEY, THETA_NUT_JOINT, CdrError, decode_attitude, decode_truth_state,
-                               s_from_ns)
+from rig_sim.interface import RELEASE_STAMP_KEY, THETA_NUT_JOINT, CdrError, decode_truth_state, s_from_ns
 
 if TYPE_CHECKING:
     from rig_analysis.rerun_log import RerunLog
@@ -33,6 +39,12 @@ READY_MARK = "analysis_node ready"
 HISTORY_S = 30.0
 """Accepted attitude kept this long, so that a release reported late (the rig's diagnostics come
 about once per sim second) still sees every frame after it, however the input was batched."""
+PERIOD_SAMPLES = 100
+"""Without the rig's configuration, the sensor period is the median spacing of the first this many
+accepted stamps (1 s at 100 Hz); the frames missing among them are counted once it is known."""
+ATTITUDE = "attitude"
+RATES = "rates"
+"""Input kinds: orientations, or the body rates of an IMU without orientation."""
 
 
 @dataclass
@@ -40,7 +52,7 @@ class InputCounts:
     """What the session accepted and what it dropped, by reason."""
 
     attitude: int = 0
-    """Attitude messages used."""
+    """Attitude samples used (orientations, or body rates)."""
     missing: int = 0
     """Frames absent between consecutive stamps, at the rig's sensor rate: the sensor's own
     dropouts (``sensor.dropout_prob``) plus anything lost on the way."""
@@ -48,7 +60,7 @@ class InputCounts:
     out_of_order: int = 0
     duplicate: int = 0
     undecodable: int = 0
-    """Messages of any topic that could not be decoded."""
+    """Messages of any topic (or rows of a table) that could not be decoded."""
 
     @property
     def dropped(self) -> int:
@@ -63,7 +75,8 @@ class AnalysisSummary:
     and ``spinrig pipeline --json``; ``from_dict`` reads it back."""
 
     config_name: str | None
-    """Name of the rig configuration received on /rig/config (JSON key ``config``)."""
+    """Name of the rig configuration received on /rig/config, else of the one given (JSON key
+    ``config``)."""
     fit: TnutEstimate | None
     truth_t_nut_s: float | None
     """T_nut of the truth theta_nut over the fit's window [s]."""
@@ -101,6 +114,31 @@ class AnalysisSummary:
                    data["sensor_dropout_prob"])
 
 
+@dataclass(frozen=True)
+class ReleaseTime:
+    """A release time the user gives (``--release-time``): a stamp [s] in the data's time base, or,
+    written with a leading ``+``, seconds after the first sample."""
+
+    seconds: float
+    after_first_sample: bool = False
+
+    @classmethod
+    def parse(cls, text: str) -> "ReleaseTime":
+        """``100.5`` (a stamp [s]) or ``+12.5`` (after the first sample)."""
+        relative = text.strip().startswith("+")
+        try:
+            seconds = float(text)
+        except ValueError:
+            raise SpinrigError(f"--release-time {text!r} must be seconds: a stamp (e.g. 1712345678.25) or, "
+                               "with a leading +, after the first sample (e.g. +12.5)") from None
+        if not math.isfinite(seconds) or (relative and seconds < 0.0):
+            raise SpinrigError(f"--release-time {text!r} must be a finite stamp, or +S with S >= 0")
+        return cls(seconds, relative)
+
+    def __str__(self) -> str:
+        return f"+{self.seconds:g} s after the first sample" if self.after_first_sample else f"{self.seconds!r} s"
+
+
 @dataclass
 class AnalysisSession:
     """State of one analysis; feed it with the ``on_*`` methods in arrival order."""
@@ -109,19 +147,38 @@ class AnalysisSession:
     target_rel: float = DEFAULT_TARGET_REL
     rerun: RerunLog | None = None
     config: RigConfig | None = None
+    """The configuration received on rig/config (its sensor rate counts the missing frames)."""
+    given_config: RigConfig | None = None
+    """The rig's configuration given by the user, for data without rig/config: its inertia turns
+    body rates into theta_nut; its [sensor] (the emulator's sensor) is not used."""
+    release_time: ReleaseTime | None = None
+    """A release given by the user: the one segment starts there and the rig's releases are ignored."""
     release_s: float | None = None
-    """Release time of the current segment (stamp seconds), from the rig's diagnostics."""
+    """Release time of the current segment (stamp seconds): the rig's diagnostics, or given."""
     samples: list[NutationSample] = field(default_factory=list)
     counts: InputCounts = field(default_factory=InputCounts)
     fit: TnutEstimate | None = None
     segments: int = 0
     """Releases seen (each starts a new segment)."""
+    ignored_releases: int = 0
+    """Rig releases ignored for the given release_time."""
     truth_t: list[np.ndarray] = field(default_factory=list)
     truth_theta: list[np.ndarray] = field(default_factory=list)
-    _estimator: NutationEstimator | None = None
+    input_kind: str | None = None
+    """``attitude`` or ``rates`` (body rates of an IMU without orientation): the first input's."""
+    estimated_period_s: float | None = None
+    """Without a received configuration: the sensor period, the median spacing of the first
+    PERIOD_SAMPLES accepted stamps."""
+    _estimator: NutationEstimator | RateNutationEstimator | None = None
     _last_stamp: float = -math.inf
+    _first_gaps: list[float] = field(default_factory=list)
     _recent_t: np.ndarray = field(default_factory=lambda: np.empty(0))
-    _recent_q: np.ndarray = field(default_factory=lambda: np.empty((0, 4)))
+    _recent_v: np.ndarray | None = None
+    """Accepted samples of the last HISTORY_S: quaternions (N, 4) or rates (N, 3)."""
+
+    def __post_init__(self) -> None:
+        if self.release_time is not None and not self.release_time.after_first_sample:
+            self._start_segment(self.release_time.seconds)
 
     @property
     def fit_origin_s(self) -> float | None:
@@ -129,6 +186,21 @@ class AnalysisSession:
         if self.release_s is not None:
             return self.release_s
         return self._estimator.t0_s if self._estimator is not None else None
+
+    @property
+    def rig(self) -> RigConfig | None:
+        """The rig's configuration: received, else given."""
+        return self.config or self.given_config
+
+    @property
+    def last_sample_s(self) -> float:
+        """Stamp of the last accepted sample [s] (-inf before any)."""
+        return self._last_stamp
+
+    @property
+    def sensor_period_s(self) -> float | None:
+        """Sensor frame period [s]: the received configuration's, else estimated from the stamps."""
+        return 1.0 / self.config.sensor.rate_hz if self.config is not None else self.estimated_period_s
 
     # ---- inputs ----------------------------------------------------------------------------
 
@@ -145,7 +217,8 @@ class AnalysisSession:
                 self.rerun.log_config(config)
 
     def on_rig_status(self, values: dict[str, str]) -> None:
-        """Key/values of the rig's DiagnosticStatus; a new ``release_stamp`` starts a segment."""
+        """Key/values of the rig's DiagnosticStatus; a new ``release_stamp`` starts a segment
+        (unless a release was given)."""
         try:
             release = float(values.get(RELEASE_STAMP_KEY) or "nan")
         except ValueError:
@@ -153,70 +226,107 @@ class AnalysisSession:
             return
         if not math.isfinite(release) or release == self.release_s:
             return
+        if self.release_time is not None:
+            self.ignored_releases += 1
+            return
+        self._start_segment(release)
+
+    def _start_segment(self, release: float) -> None:
+        """A release at ``release`` [s]: a new segment, its windows from there."""
         self.release_s = release
         self.segments += 1
         self.samples, self.fit = [], None
         self.truth_t, self.truth_theta = [], []
         # windows of the new segment start at the release, whatever arrived before this message
-        self._estimator = NutationEstimator(self.window_s, release)
-        after = self._recent_t >= release
-        self._take(self._estimator.add(self._recent_t[after], self._recent_q[after]))
+        self._estimator = None
+        if self.input_kind is not None:
+            self._estimator = self._new_estimator(release)
+            after = self._recent_t >= release
+            self._take(self._estimator.add(self._recent_t[after], self._recent_v[after]))
         if self.rerun is not None:
             self.rerun.mark_release(release)
             self.rerun.log_event(release, f"motor released (segment {self.segments})")
 
-    def on_attitude(self, blobs: Sequence[bytes]) -> list[NutationSample]:
-        """PoseWithCovarianceStamped CDR messages, in arrival order; returns completed windows."""
-        if not blobs:
-            return []
-        try:
-            batch = decode_attitude(blobs)
-        except CdrError:
-            return self._on_attitude_each(blobs)
-        t = s_from_ns(batch.stamp_ns)
-        q = batch.quaternion
-        keep = np.zeros(len(t), dtype=bool)
+    def _new_estimator(self, t0_s: float) -> NutationEstimator | RateNutationEstimator:
+        if self.input_kind == RATES:
+            return RateNutationEstimator(system_inertia(self.rig), self.window_s, t0_s)
+        return NutationEstimator(self.window_s, t0_s)
+
+    def on_attitude(self, t_s: np.ndarray, quaternions: np.ndarray) -> list[NutationSample]:
+        """Decoded attitude samples in arrival order: stamps [s] (N,) and (w, x, y, z) body ->
+        sensor (N, 4); returns completed windows. Non-finite and zero quaternions are dropped."""
+        q = np.asarray(quaternions, dtype=float).reshape(-1, 4)
         norms = np.linalg.norm(q, axis=1)
-        finite = np.all(np.isfinite(q), axis=1) & (norms > 0.5)
-        period = 1.0 / self.config.sensor.rate_hz if self.config is not None else None
+        valid = np.all(np.isfinite(q), axis=1) & (norms > 0.5)
+        return self._on_samples(ATTITUDE, np.asarray(t_s, dtype=float), q / np.where(valid, norms, 1.0)[:, None],
+                                valid)
+
+    def on_body_rates(self, t_s: np.ndarray, omega: np.ndarray) -> list[NutationSample]:
+        """Body rates of an IMU that gives no orientation, in arrival order: stamps [s] (N,) and
+        rates in the IMU's frame (N, 3) [rad/s] (rig_analysis.body_rates: it needs the rig's
+        configuration for its inertia); returns completed windows. Non-finite rates are dropped."""
+        if self.rig is None:
+            raise SpinrigError("theta_nut from body rates needs the rig's inertia: give the rig's configuration")
+        w = np.asarray(omega, dtype=float).reshape(-1, 3)
+        return self._on_samples(RATES, np.asarray(t_s, dtype=float), w, np.all(np.isfinite(w), axis=1))
+
+    def _on_samples(self, kind: str, t: np.ndarray, values: np.ndarray, valid: np.ndarray) -> list[NutationSample]:
+        if not len(t):
+            return []
+        if self.input_kind is None:
+            self.input_kind = kind
+            self._recent_v = np.empty((0, values.shape[1]))
+        elif kind != self.input_kind:
+            raise SpinrigError(f"a session of {self.input_kind} samples was fed {kind}")
+        keep = self._accept(t, valid & np.isfinite(t))
+        t, values = t[keep], values[keep]
+        self.counts.attitude += len(t)
+        if not len(t):
+            return []
+        if self.release_time is not None and self.release_time.after_first_sample and self.release_s is None:
+            self._start_segment(float(t[0]) + self.release_time.seconds)
+        if self._estimator is None:
+            self._estimator = self._new_estimator(self.release_s if self.release_s is not None else float(t[0]))
+        recent = self._recent_t >= t[-1] - HISTORY_S
+        self._recent_t = np.concatenate([self._recent_t[recent], t])
+        self._recent_v = np.concatenate([self._recent_v[recent], values])
+        if self.rerun is not None and kind == ATTITUDE:
+            self.rerun.log_attitude(t, values)
+        return self._take(self._estimator.add(t, values))
+
+    def _accept(self, t: np.ndarray, valid: np.ndarray) -> np.ndarray:
+        """Which samples to use; counts the dropped ones and the frames missing between stamps."""
+        keep = np.zeros(len(t), dtype=bool)
+        period = self.sensor_period_s
         last = self._last_stamp
         for i in range(len(t)):  # sequential: the same decisions whatever the batch boundaries
-            if not finite[i]:
+            if not valid[i]:
                 self.counts.non_finite += 1
             elif t[i] == last:
                 self.counts.duplicate += 1
             elif t[i] < last:
                 self.counts.out_of_order += 1
             else:
-                if period is not None and math.isfinite(last):
-                    self.counts.missing += max(0, round((t[i] - last) / period) - 1)
+                if math.isfinite(last):
+                    if period is not None:
+                        self.counts.missing += max(0, round((t[i] - last) / period) - 1)
+                    else:
+                        period = self._gap_before_period(float(t[i] - last))
                 keep[i] = True
                 last = t[i]
         self._last_stamp = last
-        t, q = t[keep], q[keep] / norms[keep, None]
-        self.counts.attitude += len(t)
-        if not len(t):
-            return []
-        if self._estimator is None:
-            self._estimator = NutationEstimator(self.window_s, float(t[0]))
-        recent = self._recent_t >= t[-1] - HISTORY_S
-        self._recent_t = np.concatenate([self._recent_t[recent], t])
-        self._recent_q = np.concatenate([self._recent_q[recent], q])
-        if self.rerun is not None:
-            self.rerun.log_attitude(t, q)
-        return self._take(self._estimator.add(t, q))
+        return keep
 
-    def _on_attitude_each(self, blobs: Sequence[bytes]) -> list[NutationSample]:
-        """Fallback for a batch with an undecodable message: decode one by one."""
-        out = []
-        for blob in blobs:
-            try:
-                decode_attitude([blob])
-            except CdrError:
-                self.counts.undecodable += 1
-                continue
-            out += self.on_attitude([blob])
-        return out
+    def _gap_before_period(self, gap: float) -> float | None:
+        """Collect the first gaps until the period can be estimated; then count their missing frames."""
+        self._first_gaps.append(gap)
+        if len(self._first_gaps) < PERIOD_SAMPLES:
+            return None
+        period = float(np.median(self._first_gaps))
+        self.estimated_period_s = period
+        self.counts.missing += sum(max(0, round(g / period) - 1) for g in self._first_gaps)
+        self._first_gaps = []
+        return period
 
     def on_truth_state(self, blobs: Sequence[bytes]) -> None:
         """sensor_msgs/JointState truth (names include theta_nut); bad messages are counted."""
@@ -281,7 +391,7 @@ class AnalysisSession:
         """The fit, the truth fit over the same window and a copy of the input counts, as of now."""
         truth = self.truth_fit()
         return AnalysisSummary(
-            config_name=self.config.name if self.config else None,
+            config_name=self.rig.name if self.rig else None,
             fit=self.fit,
             truth_t_nut_s=truth.t_nut_s if truth else None,
             error_vs_truth=(self.fit.t_nut_s / truth.t_nut_s - 1.0) if truth and self.fit else None,
@@ -297,7 +407,7 @@ class AnalysisSession:
     def missing_fraction(self) -> float | None:
         """Missing frames / expected frames (None before the sensor rate is known)."""
         expected = self.counts.attitude + self.counts.missing
-        return self.counts.missing / expected if self.config is not None and expected else None
+        return self.counts.missing / expected if self.sensor_period_s is not None and expected else None
 
     def summary_markdown(self) -> str:
         """The summary as Markdown, for the Rerun summary panel."""

@@ -54,8 +54,10 @@ def input_lines(summary: AnalysisSummary) -> Lines:
     dropped = ", ".join(f"{reason} {n}" for reason, n in dropped_counts(summary))
     lines = [("attitude messages", f"{counts.attitude} used, dropped: {dropped}")]
     if summary.missing_fraction is not None:
-        lines.append(("frames missing", f"{counts.missing} between stamps ({100 * summary.missing_fraction:.1f} %; "
-                                        f"the sensor drops {100 * summary.sensor_dropout_prob:.1f} %)"))
+        drops = ("" if summary.sensor_dropout_prob is None
+                 else f"; the sensor drops {100 * summary.sensor_dropout_prob:.1f} %")
+        lines.append(("frames missing", f"{counts.missing} between stamps ({100 * summary.missing_fraction:.1f} %"
+                                        f"{drops})"))
     return lines
 
 

@@ -1,13 +1,15 @@
 """The high-rate messages' CDR bytes as NumPy columns: batch decoders and encoders.
 
-The backend of :mod:`rig_sim.interface` for the topics sent at every frame. Decoding 90 000
+The backend of :mod:`rig_sim.interface` for the topics sent at every frame, and of
+:mod:`rig_sim.attitude_types` for the attitude-like messages of other publishers. Decoding 90 000
 messages costs ~25 us each with rclpy and ~5 us with rosbags; these read whole columns at once
-(~10x faster than rosbags). Messages of one type and one length (the frame id and joint names do
-not change) have their fields at fixed offsets, found from the first message of each length; an
-encoder writes the stamp and the float64 fields of N copies of a template message (one that
-rosbags serialized, see ``rig_sim.interface``), so its bytes are rosbags' bytes. Only
-little-endian plain CDR (the ROS 2 default) is accepted. Quaternions are (w, x, y, z) here, as
-everywhere in spinrig; ROS orders them (x, y, z, w) on the wire.
+(~10x faster than rosbags, ``bench/bench_inputs.py``). Messages of one type and one length have
+their fields at fixed offsets, found from the first message of each length (types with a second
+string, ``child_frame_id``, also by the lengths of both strings, read as columns); an encoder
+writes the stamp and the float64 fields of N copies of a template message (one that rosbags
+serialized, see ``rig_sim.interface``), so its bytes are rosbags' bytes. Only little-endian plain
+CDR (the ROS 2 default) is accepted. Quaternions are (w, x, y, z) here, as everywhere in spinrig;
+ROS orders them (x, y, z, w) on the wire.
 """
 
 from __future__ import annotations
@@ -29,9 +31,23 @@ POSE_COVARIANCE_DOUBLES = 3 + 4 + 36
 """PoseWithCovarianceStamped after its header: position, orientation, covariance."""
 POSE_DOUBLES = 3 + 4
 VECTOR3_DOUBLES = 3
+QUATERNION_DOUBLES = 4
+TRANSFORM_DOUBLES = 3 + 4
+"""TransformStamped after its header and child_frame_id: translation, rotation."""
+ODOMETRY_DOUBLES = 3 + 4 + 36 + 6 + 36
+"""nav_msgs/Odometry after its header and child_frame_id: pose, its covariance, twist, its covariance."""
+IMU_DOUBLES = 4 + 9 + 3 + 9 + 3 + 9
+"""sensor_msgs/Imu after its header: orientation, angular_velocity and linear_acceleration, each
+followed by its 3x3 covariance."""
 ORIENTATION_AT = 3
-"""Index of orientation.x among a pose's doubles (after position)."""
+"""Index of orientation.x among a pose's doubles (after position); also of a transform's rotation.x."""
 COVARIANCE_AT = 7
+IMU_ORIENTATION_COVARIANCE_AT = 4
+IMU_ANGULAR_VELOCITY_AT = 4 + 9
+NO_ORIENTATION = -1.0
+"""orientation_covariance[0] of an Imu message that gives no orientation (REP 145)."""
+FRAME_ID_LENGTH_OFFSET = STAMP_OFFSET + 8
+"""header.frame_id's length (uint32, NUL included) follows the stamp in every stamped message."""
 WXYZ_FROM_XYZW = [3, 0, 1, 2]
 XYZW_FROM_WXYZ = [1, 2, 3, 0]
 
@@ -90,10 +106,13 @@ class _Cursor:
         self.string()
 
 
-def _doubles_layout(data: bytes, count: int, type_name: str) -> int:
-    """Offset of the first double of a message that is a header and ``count`` doubles."""
+def _doubles_layout(data: bytes, count: int, type_name: str, child_frame: bool = False) -> int:
+    """Offset of the first double of a message that is a header (and, with ``child_frame``, a
+    string) and ``count`` doubles."""
     cursor = _Cursor(data)
     cursor.header()
+    if child_frame:
+        cursor.string()
     offset, _ = cursor.float64s(0)
     if len(data) != offset + 8 * count:
         raise CdrError(f"{len(data)} bytes is not a {type_name}")
@@ -160,19 +179,139 @@ def _decode_doubles(blobs: Sequence[bytes], total: int, first: int, count: int,
     return stamps, values
 
 
+def _u32_at(raw: np.ndarray, at: np.ndarray) -> np.ndarray:
+    """uint32 of each row at its own byte offset ``at`` (N,); CdrError past the end."""
+    if len(at) and int(at.max()) + 4 > raw.shape[1]:
+        raise CdrError("message too short")
+    return raw[np.arange(len(raw))[:, None], at[:, None] + np.arange(4)].copy().view("<u4")[:, 0]
+
+
+def _child_groups(raw: np.ndarray) -> list[tuple[np.ndarray, int, int]]:
+    """Rows of equal-length messages with a header and a child_frame_id, grouped by the lengths of
+    both strings: (row indices, start and end of the child frame's characters) per group."""
+    frame_len = raw[:, FRAME_ID_LENGTH_OFFSET:FRAME_ID_LENGTH_OFFSET + 4].copy().view("<u4")[:, 0].astype(np.int64)
+    body_end = 12 + frame_len  # body offsets: stamp (8), frame_id length (4), its characters
+    child_at = HEADER_SIZE + (body_end + 3) // 4 * 4
+    child_len = _u32_at(raw, child_at).astype(np.int64)
+    keys, inverse = np.unique(np.column_stack([frame_len, child_len]), axis=0, return_inverse=True)
+    groups = []
+    for k, (frame, child) in enumerate(keys):
+        rows = np.flatnonzero(inverse.ravel() == k)
+        start = int(child_at[rows[0]]) + 4
+        groups.append((rows, start, start + max(int(child) - 1, 0)))  # the NUL is not part of the name
+    return groups
+
+
+def _decode_with_child(blobs: Sequence[bytes], total: int, picks: Sequence[tuple[int, int]],
+                       type_name: str) -> tuple[np.ndarray, list[np.ndarray], np.ndarray]:
+    """Messages that are a header, a child_frame_id and ``total`` doubles: stamps [ns], the
+    (N, count) doubles of each ``(first, count)`` in ``picks``, and the child frame of each (str)."""
+    n = len(blobs)
+    stamps = np.empty(n, dtype=np.int64)
+    values = [np.empty((n, count)) for _, count in picks]
+    child = np.empty(n, dtype=object)
+    for length, indices in _by_length(blobs).items():
+        raw = _rows(blobs, indices, length)
+        for rows, start, end in _child_groups(raw):
+            where = np.asarray(indices)[rows]
+            offset = _doubles_layout(blobs[int(where[0])], total, type_name, child_frame=True)
+            group = raw[rows]
+            stamps[where] = _stamps(group)
+            for out, (first, count) in zip(values, picks, strict=True):
+                out[where] = _doubles(group, offset, first, count)
+            names, inverse = np.unique(group[:, start:end], axis=0, return_inverse=True)
+            text = np.array([bytes(row).decode("utf-8", errors="replace") for row in names], dtype=object)
+            child[where] = text[inverse.ravel()]
+    return stamps, values, child
+
+
 @dataclass(frozen=True)
-class PoseCovarianceBatch:
-    """Decoded geometry_msgs/PoseWithCovarianceStamped messages."""
+class AttitudeBatch:
+    """Decoded attitude-like messages, one row per attitude sample."""
 
     stamp_ns: np.ndarray
+    """(N,) header.stamp [ns]."""
     quaternion: np.ndarray
-    """(N, 4) orientation (w, x, y, z)."""
+    """(N, 4) orientation (w, x, y, z), as sent (not normalised)."""
+    child_frame: np.ndarray | None = None
+    """(N,) child_frame_id (str) of transforms and odometry; None for other types."""
+    angular_velocity: np.ndarray | None = None
+    """(N, 3) sensor_msgs/Imu angular_velocity in the IMU's frame [rad/s]; None for other types."""
+    orientation_known: np.ndarray | None = None
+    """(N,) bool, sensor_msgs/Imu only: False where the message gives no orientation (REP 145:
+    orientation_covariance[0] = -1; or an all-zero quaternion)."""
+
+    def __len__(self) -> int:
+        return len(self.stamp_ns)
+
+    def take(self, rows: np.ndarray) -> "AttitudeBatch":
+        """The rows ``rows`` (indices or a boolean mask)."""
+        def pick(column: np.ndarray | None) -> np.ndarray | None:
+            return None if column is None else column[rows]
+
+        return AttitudeBatch(self.stamp_ns[rows], self.quaternion[rows], pick(self.child_frame),
+                             pick(self.angular_velocity), pick(self.orientation_known))
+
+    @staticmethod
+    def concatenate(batches: Sequence["AttitudeBatch"]) -> "AttitudeBatch":
+        """Rows of ``batches`` in order (all of one message type)."""
+        if not batches:
+            return AttitudeBatch(np.empty(0, dtype=np.int64), np.empty((0, 4)))
+
+        def joined(name: str) -> np.ndarray | None:
+            columns = [getattr(b, name) for b in batches]
+            return None if any(c is None for c in columns) else np.concatenate(columns)
+
+        return AttitudeBatch(np.concatenate([b.stamp_ns for b in batches]),
+                             np.concatenate([b.quaternion for b in batches]), joined("child_frame"),
+                             joined("angular_velocity"), joined("orientation_known"))
 
 
-def decode_pose_covariance(blobs: Sequence[bytes]) -> PoseCovarianceBatch:
-    """Decode PoseWithCovarianceStamped messages; raises CdrError on malformed bytes."""
+def decode_pose_covariance(blobs: Sequence[bytes]) -> AttitudeBatch:
+    """Decode geometry_msgs/PoseWithCovarianceStamped messages; raises CdrError on malformed bytes."""
     stamps, xyzw = _decode_doubles(blobs, POSE_COVARIANCE_DOUBLES, ORIENTATION_AT, 4, "PoseWithCovarianceStamped")
-    return PoseCovarianceBatch(stamps, xyzw[:, WXYZ_FROM_XYZW])
+    return AttitudeBatch(stamps, xyzw[:, WXYZ_FROM_XYZW])
+
+
+def decode_pose_stamped(blobs: Sequence[bytes]) -> AttitudeBatch:
+    """Decode geometry_msgs/PoseStamped messages; raises CdrError on malformed bytes."""
+    stamps, xyzw = _decode_doubles(blobs, POSE_DOUBLES, ORIENTATION_AT, 4, "PoseStamped")
+    return AttitudeBatch(stamps, xyzw[:, WXYZ_FROM_XYZW])
+
+
+def decode_quaternion_stamped(blobs: Sequence[bytes]) -> AttitudeBatch:
+    """Decode geometry_msgs/QuaternionStamped messages; raises CdrError on malformed bytes."""
+    stamps, xyzw = _decode_doubles(blobs, QUATERNION_DOUBLES, 0, 4, "QuaternionStamped")
+    return AttitudeBatch(stamps, xyzw[:, WXYZ_FROM_XYZW])
+
+
+def decode_transform_stamped(blobs: Sequence[bytes]) -> AttitudeBatch:
+    """Decode geometry_msgs/TransformStamped messages (the rotation: the child frame's attitude in
+    the header's frame); raises CdrError on malformed bytes."""
+    stamps, (xyzw,), child = _decode_with_child(blobs, TRANSFORM_DOUBLES, [(ORIENTATION_AT, 4)], "TransformStamped")
+    return AttitudeBatch(stamps, xyzw[:, WXYZ_FROM_XYZW], child_frame=child)
+
+
+def decode_odometry(blobs: Sequence[bytes]) -> AttitudeBatch:
+    """Decode nav_msgs/Odometry messages (pose.pose.orientation); raises CdrError on malformed bytes."""
+    stamps, (xyzw,), child = _decode_with_child(blobs, ODOMETRY_DOUBLES, [(ORIENTATION_AT, 4)], "Odometry")
+    return AttitudeBatch(stamps, xyzw[:, WXYZ_FROM_XYZW], child_frame=child)
+
+
+def decode_imu(blobs: Sequence[bytes]) -> AttitudeBatch:
+    """Decode sensor_msgs/Imu messages: orientation, whether it is given, angular_velocity [rad/s];
+    raises CdrError on malformed bytes."""
+    stamps = np.empty(len(blobs), dtype=np.int64)
+    values = np.empty((len(blobs), 8))
+    for length, indices in _by_length(blobs).items():
+        offset = _doubles_layout(blobs[indices[0]], IMU_DOUBLES, "Imu")
+        raw = _rows(blobs, indices, length)
+        stamps[indices] = _stamps(raw)
+        values[indices, :5] = _doubles(raw, offset, 0, 5)  # orientation (x, y, z, w), orientation_covariance[0]
+        values[indices, 5:] = _doubles(raw, offset, IMU_ANGULAR_VELOCITY_AT, 3)
+    xyzw = values[:, :4]
+    known = (values[:, IMU_ORIENTATION_COVARIANCE_AT] != NO_ORIENTATION) & np.any(xyzw != 0.0, axis=1)
+    return AttitudeBatch(stamps, xyzw[:, WXYZ_FROM_XYZW], angular_velocity=values[:, 5:], orientation_known=known)
 
 
 @dataclass(frozen=True)

@@ -25,7 +25,7 @@ import numpy as np
 from rosbags.typesys import Stores, get_typestore
 
 from rig_sim import cdr
-from rig_sim.cdr import CdrError, JointStateBatch, PoseCovarianceBatch, Vector3Batch
+from rig_sim.cdr import AttitudeBatch, CdrError, JointStateBatch, Vector3Batch
 from rig_sim.errors import SpinrigError
 
 TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
@@ -47,7 +47,8 @@ DIAGNOSTIC_ARRAY = "diagnostic_msgs/msg/DiagnosticArray"
 CLOCK = "rosgraph_msgs/msg/Clock"
 MESSAGE_TYPES = (POSE_COVARIANCE_STAMPED, POSE_STAMPED, JOINT_STATE, VECTOR3_STAMPED, STRING, DIAGNOSTIC_ARRAY,
                  CLOCK)
-"""Every message type spinrig publishes, subscribes, records or plays; nothing else is decoded."""
+"""Every message type spinrig publishes, subscribes, records or plays; nothing else is decoded here
+(the attitude-like types spinrig reads from other publishers: :mod:`rig_sim.attitude_types`)."""
 TRIGGER = "std_srvs/srv/Trigger"
 SERVICE_TYPES = (TRIGGER,)
 
@@ -445,7 +446,7 @@ def decode_status_values(data: bytes, name: str, namespace: str | None = None) -
     return None
 
 
-def decode_attitude(blobs: Sequence[bytes]) -> PoseCovarianceBatch:
+def decode_attitude(blobs: Sequence[bytes]) -> AttitudeBatch:
     """rig/attitude messages, batch-decoded (stamps [ns], quaternions (w, x, y, z)); CdrError on bad bytes."""
     return cdr.decode_pose_covariance(blobs)
 

@@ -3,7 +3,6 @@
 import json
 import math
 import re
-import sys
 import types
 from pathlib import Path
 
@@ -66,9 +65,8 @@ def fake_recording(monkeypatch):
     def install(verdict="converged", message="T_nut known to +-1.7 % over 900 s"):
         fit = types.SimpleNamespace(verdict=verdict, message=message, t_nut_s=310.0, interval_s=(300.0, 321.0),
                                     confidence=0.95)
-        fake = types.ModuleType("rig_analysis.replay")
-        fake.analyze_recording = lambda path: types.SimpleNamespace(fit=fit, config=PRESETS["water_3rps"])
-        monkeypatch.setitem(sys.modules, "rig_analysis.replay", fake)
+        analysis = types.SimpleNamespace(fit=fit, config=PRESETS["water_3rps"], config_recorded=True)
+        monkeypatch.setattr("rig_analysis.replay.analyze_recording", lambda path, rrd_path=None, options=None: analysis)
 
     return install
 

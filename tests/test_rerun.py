@@ -16,7 +16,8 @@ import pytest
 from rerun.chunk import RrdReader
 
 from rig_analysis import rerun_log, viewer
-from rig_analysis.recording.mcap import RecordingError, read_recording
+from rig_analysis.recording.mcap import read_recording
+from rig_analysis.recording.records import RecordingError
 from rig_analysis.replay import analyze_recording, replay_into
 from rig_analysis.rerun_log import DEFAULT_MAX_RATE_HZ, SPATIAL_RATE_HZ, TIMELINE, RerunLog
 from rig_analysis.session import AnalysisSession

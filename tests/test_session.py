@@ -9,7 +9,7 @@ from rig_analysis.session import AnalysisSession
 from recordings_factory import simulate_for_sensor
 from rig_sim.cdr import CdrError, decode_joint_states, decode_pose_covariance
 from rig_sim.interface import (attitude_covariance, joint_state_message, ns_from_s, pose_covariance_message,
-                               pose_covariance_messages)
+                               pose_covariance_messages, s_from_ns)
 from rig_sim.presets import PRESETS
 from rig_sim.emulator.sensor import VisualSensor
 
@@ -42,11 +42,14 @@ def test_pose_decoder_rejects_garbage():
             decode_pose_covariance([bad])
 
 
-def _attitude_blobs(result, t0):
+def _attitude(result, t0):
+    """The rig's attitude messages of a run released at ``t0``, decoded as the feeder does: (t [s], q)."""
     sensor = VisualSensor(result.config.sensor)
     m = sensor.measure(np.arange(len(result.t_s)), result.main_quaternion)
-    return pose_covariance_messages(ns_from_s(m.exposure_s[m.valid] + t0), m.quat[m.valid],
-                                    attitude_covariance(sensor.variance_rad2))
+    blobs = pose_covariance_messages(ns_from_s(m.exposure_s[m.valid] + t0), m.quat[m.valid],
+                                     attitude_covariance(sensor.variance_rad2))
+    batch = decode_pose_covariance(blobs)
+    return s_from_ns(batch.stamp_ns), batch.quaternion
 
 
 def test_a_second_release_starts_a_new_segment():
@@ -54,15 +57,15 @@ def test_a_second_release_starts_a_new_segment():
     session = AnalysisSession()
     session.on_config(result.config.to_toml())
     session.on_rig_status({"release_stamp": "100.0"})
-    first = _attitude_blobs(result, 100.0)
-    for k in range(0, len(first), 500):
-        session.on_attitude(first[k:k + 500])
+    t, q = _attitude(result, 100.0)
+    for k in range(0, len(t), 500):
+        session.on_attitude(t[k:k + 500], q[k:k + 500])
     assert session.segments == 1 and session.fit is not None
-    second = _attitude_blobs(result, 400.0)
-    session.on_attitude(second[:300])  # frames after the release, before its diagnostics arrive
+    t, q = _attitude(result, 400.0)
+    session.on_attitude(t[:300], q[:300])  # frames after the release, before its diagnostics arrive
     session.on_rig_status({"release_stamp": "400.0"})
-    for k in range(300, len(second), 500):
-        session.on_attitude(second[k:k + 500])
+    for k in range(300, len(t), 500):
+        session.on_attitude(t[k:k + 500], q[k:k + 500])
     session.finish()
     assert session.segments == 2
     assert all(s.t_s > 400.0 for s in session.samples)

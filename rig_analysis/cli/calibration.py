@@ -13,6 +13,7 @@ from rig_sim.config import RigConfig
 from rig_sim.presets import load_config
 
 from rig_analysis.cli.common import JSON_HELP, emit, format_done, positive_int
+from rig_analysis.cli.recordings import add_input_arguments, input_options
 from rig_analysis.progress import ProgressLine, note
 from rig_analysis.text import format_interval
 
@@ -39,13 +40,16 @@ def register(add) -> None:
     source.add_argument("--measurement", action="append", metavar="SPIN_RPS:TNUT[:SIGMA]",
                         help="a measurement at a spin rate, TNUT a number or LO..HI (repeatable; two or more "
                              "spin rates also fit k in C* ~ spin^-k, else Eq. 25's k = 1/2 is used)")
-    source.add_argument("--recording", metavar="REC.mcap", help="the T_nut fit of a recorded ground test")
+    source.add_argument("--recording", metavar="RECORDING",
+                        help="the T_nut fit of a recorded ground test (a rosbag2 directory, .mcap, .db3, .csv or .tsv; "
+                             "read as spinrig replay reads it)")
     p.add_argument("--tnut-sigma", type=float, metavar="S", help="standard deviation of --tnut [s]")
     p.add_argument("--cstar-range", metavar="LO:HI",
                    help="C* search range (default 1e-4:0.1, where T_nut falls monotonically with C* for N = 1)")
     p.add_argument("--out", metavar="FILE", help="write the calibration (JSON) for extrapolate --from-calibration")
     _jobs(p, "processes for several measurements")
     _common(p)
+    add_input_arguments(p)
 
     p = add("extrapolate", cmd_extrapolate,
             "predict T_nut of the calibrated system in free space or at another spin rate")
@@ -102,7 +106,7 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
     if args.tnut_sigma is not None and args.tnut is None:
         raise CalibrationError("--tnut-sigma goes with --tnut (--measurement takes SPIN_RPS:TNUT:SIGMA)")
     if args.recording:
-        measurements = [measurement_from_recording(args.recording, config)]
+        measurements = [measurement_from_recording(args.recording, config, input_options(args, config))]
     elif args.tnut is not None:
         measurements = [parse_tnut(args.tnut, args.tnut_sigma)]
     else:

@@ -10,13 +10,17 @@ from typing import TYPE_CHECKING
 
 from rig_analysis.cli.common import JSON_HELP, emit
 from rig_analysis.progress import ProgressLine, note
+from rig_analysis.recording.table import ANGLE_UNITS, TIME_UNITS, TableFormat, parse_columns
 from rig_analysis.text import plain, tnut_lines
 from rig_analysis.tnut import DEFAULT_TARGET_REL
 from rig_sim.errors import SpinrigError
+from rig_sim.presets import load_config
 
 if TYPE_CHECKING:
-    from rig_analysis.replay import ReplayResult
+    from rig_analysis.replay import InputOptions, ReplayResult
     from rig_analysis.ros.pipeline import PipelineResult
+    from rig_analysis.session import ReleaseTime
+    from rig_sim.config import RigConfig
 
 EXIT_NOT_CONVERGED = 1
 PIPELINE_INDENT = "  "
@@ -26,26 +30,87 @@ PIPELINE_INDENT = "  "
 def cmd_replay(args: argparse.Namespace) -> int:
     from rig_analysis.replay import analyze_recording
 
-    result = analyze_recording(args.recording, args.rrd)
+    rig = load_config(args.rig) if args.rig else None
+    result = analyze_recording(args.recording, args.rrd, input_options(args, rig))
     for warning in result.warnings:
         note(f"spinrig replay: warning: {warning}")
-    record = {**result.summary.to_dict(), "recording": str(result.path), "recorded_fit": result.recorded_fit,
-              "rrd": args.rrd, "warnings": result.warnings}
+    record = {**result.summary.to_dict(), "recording": str(result.path),
+              "input": result.source.to_dict() if result.source else None,
+              "release": result.release or None, "recorded_fit": result.recorded_fit, "rrd": args.rrd,
+              "warnings": result.warnings}
     emit(record, format_replay(result, args.rrd), args.json)
     return 0
 
 
 def format_replay(result: ReplayResult, rrd: str | None) -> str:
-    """The recording, the T_nut lines (rig_analysis.text), the live node's last fit, the .rrd written."""
+    """The recording, its input, the release, the T_nut lines (rig_analysis.text), the live node's
+    last fit, the .rrd written."""
     summary = result.summary
-    lines = [("recording", f"{result.path} ({summary.inputs.attitude} attitude messages, "
-                           f"rig: {summary.config_name or 'unknown'})"), *tnut_lines(summary)]
+    rig = summary.config_name or "unknown"
+    if summary.config_name and not result.config_recorded:
+        rig += " (given)"
+    lines = [("recording", f"{result.path} ({summary.inputs.attitude} attitude samples, rig: {rig})")]
+    if result.source is not None:
+        lines.append(("input", result.source.describe()))
+    release = summary.release_stamp_s
+    lines.append(("release", f"{release:.3f} s ({result.release})" if release is not None
+                  else "unknown: the fit starts at the first sample (--release-time gives it)"))
+    lines += tnut_lines(summary)
     if result.recorded_fit:
         lines.append(("live node", f"T_nut {float(result.recorded_fit['t_nut_s']):.1f} s "
                                    f"({result.recorded_fit['verdict']})"))
     if rrd:
         lines.append(("rerun", f"{rrd}   (open: spinrig view {rrd})"))
     return plain(lines)
+
+
+def add_input_arguments(p: argparse.ArgumentParser) -> None:
+    """The options that say how to read a recording's attitude (replay, calibrate --recording)."""
+    group = p.add_argument_group("reading the attitude (docs/recordings.md, 'Inputs')")
+    group.add_argument("--topic", metavar="NAME", help="the attitude topic of a bag (default: the rig's, else the "
+                                                       "only attitude-like topic)")
+    group.add_argument("--child-frame", metavar="FRAME",
+                       help="the child frame of a topic of transforms (tf2_msgs/TFMessage, TransformStamped, Odometry)")
+    group.add_argument("--release-time", metavar="S|+S", type=release_time,
+                       help="the release: a stamp [s], or +S seconds after the first sample (default: the rig's "
+                            "diagnostics, else unknown)")
+    group.add_argument("--columns", metavar="ROLE=COLUMN,...", type=columns,
+                       help="columns of a CSV/TSV table; roles: time (or time_sec, time_nanosec), qw qx qy qz, "
+                            "angle1 angle2 angle3 (with --euler), wx wy wz (body rates); default: by their names")
+    group.add_argument("--euler", metavar="SEQ", help="Euler sequence of angle1..angle3, SciPy's convention: "
+                                                      "ZYX intrinsic, xyz extrinsic")
+    group.add_argument("--time-unit", choices=TIME_UNITS, help="unit of a table's time column (default: its name's "
+                                                                "suffix, else s)")
+    group.add_argument("--angle-unit", choices=ANGLE_UNITS, help="unit of a table's angles and rates (default: "
+                                                                  "their names' suffix, else rad)")
+    group.add_argument("--delimiter", metavar="D", help="a table's delimiter: a character, or tab, comma, semicolon, "
+                                                        "space (default: from the header line)")
+
+
+def columns(text: str) -> dict[str, str]:
+    """argparse type of --columns."""
+    try:
+        return parse_columns(text)
+    except SpinrigError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def release_time(text: str) -> ReleaseTime:
+    """argparse type of --release-time (the session module loads on use: ``spinrig --help`` stays fast)."""
+    from rig_analysis.session import ReleaseTime
+
+    try:
+        return ReleaseTime.parse(text)
+    except SpinrigError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def input_options(args: argparse.Namespace, rig: RigConfig | None) -> InputOptions:
+    """InputOptions from the arguments of :func:`add_input_arguments`."""
+    from rig_analysis.replay import InputOptions
+
+    table = TableFormat(args.columns or {}, args.euler, args.time_unit, args.angle_unit, args.delimiter)
+    return InputOptions(args.topic, args.child_frame, table, rig, args.release_time)
 
 
 def cmd_play(args: argparse.Namespace) -> int:
@@ -124,8 +189,13 @@ def format_pipeline(result: PipelineResult) -> str:
 
 def register(add) -> None:
     """Add this module's subcommands with ``add(name, func, help) -> ArgumentParser``."""
-    p = add("replay", cmd_replay, "analyse an MCAP recording offline (no ROS graph needed)")
-    p.add_argument("recording", metavar="REC.mcap")
+    p = add("replay", cmd_replay, "analyse a recording offline (no ROS graph needed): a rosbag2 directory, "
+                                  ".mcap, .db3, or a CSV/TSV table of attitude samples")
+    p.add_argument("recording", metavar="RECORDING", help="a rosbag2 directory, .mcap, .db3, .csv or .tsv")
+    p.add_argument("--rig", metavar="PRESET_OR_TOML",
+                   help="the rig's configuration, for data without spinrig's /rig/config (a rates-only IMU needs "
+                        "its inertia)")
+    add_input_arguments(p)
     p.add_argument("--rrd", metavar="OUT.rrd", help="also write the analysis to a Rerun file")
     p.add_argument("--json", action="store_true", help=JSON_HELP)
 

@@ -19,7 +19,7 @@ import os
 import re
 import sys
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, BinaryIO, Iterable
 
@@ -28,7 +28,7 @@ from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 
 from rig_analysis import __version__
-from rig_sim.errors import SpinrigError
+from rig_analysis.recording.records import RawMessage, Recording, RecordingError
 
 CHUNK_SIZE = 768 * 1024
 """rosbag2's default chunk size."""
@@ -46,10 +46,6 @@ _TYPE_NAME = re.compile(r"^([a-zA-Z0-9_]+)/(?:msg/)?([a-zA-Z0-9_]+)$")
 _FIELD_TYPE = re.compile(r"(?:^|\n)\s*([a-zA-Z0-9_/]+)(?:\[[^\]]*\])?\s+")
 _PRIMITIVES = {"bool", "byte", "char", "float32", "float64", "int8", "uint8", "int16", "uint16", "int32",
                "uint32", "int64", "uint64", "string", "wstring"}
-
-
-class RecordingError(SpinrigError):
-    """A recording that cannot be opened, read at all, or written."""
 
 
 # ---- message definitions ------------------------------------------------------------------
@@ -260,59 +256,40 @@ class Ros2McapWriter:
 # ---- reader --------------------------------------------------------------------------------
 
 
-@dataclass
-class RawMessage:
-    topic: str
-    log_time_ns: int
-    publish_time_ns: int
-    data: bytes
-
-
-@dataclass
-class Recording:
-    """Everything readable in an MCAP file, messages grouped by topic in file order."""
-
-    path: Path
-    topic_types: dict[str, str] = field(default_factory=dict)
-    messages: dict[str, list[RawMessage]] = field(default_factory=dict)
-    metadata: dict[str, dict[str, str]] = field(default_factory=dict)
-    complete: bool = True
-    problem: str = ""
-    """Why reading stopped early ("" if the file is complete)."""
-
-    def count(self, topic: str) -> int:
-        return len(self.messages.get(topic, []))
-
-
 def read_recording(path: str | Path, topics: Iterable[str] | None = None) -> Recording:
     """Read an MCAP file; damage at any point ends the read there (``complete`` False)."""
     path = Path(path)
-    wanted = set(topics) if topics is not None else None
     try:
         handle: BinaryIO = open(path, "rb")
     except OSError as exc:
         raise RecordingError(f"cannot open {path}: {exc.strerror}") from exc
+    with handle:
+        return read_stream(handle, path, topics)
+
+
+def read_stream(handle: BinaryIO, path: Path, topics: Iterable[str] | None = None) -> Recording:
+    """Read MCAP bytes from ``handle`` (``path`` names them in messages), as :func:`read_recording`."""
+    wanted = set(topics) if topics is not None else None
     recording = Recording(path)
     channels: dict[int, str] = {}
     schemas: dict[int, str] = {}
-    with handle:
-        try:
-            for record in StreamReader(handle, validate_crcs=True, record_size_limit=None).records:
-                if isinstance(record, Schema):
-                    schemas[record.id] = record.name
-                elif isinstance(record, Channel):
-                    channels[record.id] = record.topic
-                    recording.topic_types[record.topic] = schemas.get(record.schema_id, "")
-                elif isinstance(record, Message):
-                    topic = channels.get(record.channel_id)
-                    if topic is not None and (wanted is None or topic in wanted):
-                        recording.messages.setdefault(topic, []).append(
-                            RawMessage(topic, record.log_time, record.publish_time, record.data))
-                elif isinstance(record, Metadata):
-                    recording.metadata[record.name] = dict(record.metadata)
-        except Exception as exc:  # noqa: BLE001 - damage shows as any parser or decompressor error
-            recording.complete = False
-            recording.problem = f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
+    try:
+        for record in StreamReader(handle, validate_crcs=True, record_size_limit=None).records:
+            if isinstance(record, Schema):
+                schemas[record.id] = record.name
+            elif isinstance(record, Channel):
+                channels[record.id] = record.topic
+                recording.topic_types[record.topic] = schemas.get(record.schema_id, "")
+            elif isinstance(record, Message):
+                topic = channels.get(record.channel_id)
+                if topic is not None and (wanted is None or topic in wanted):
+                    recording.messages.setdefault(topic, []).append(
+                        RawMessage(topic, record.log_time, record.publish_time, record.data))
+            elif isinstance(record, Metadata):
+                recording.metadata[record.name] = dict(record.metadata)
+    except Exception as exc:  # noqa: BLE001 - damage shows as any parser or decompressor error
+        recording.complete = False
+        recording.problem = f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
     if not channels and not recording.complete:
         raise RecordingError(f"{path} is not a readable MCAP file ({recording.problem})")
     return recording

@@ -16,7 +16,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
-from rig_analysis.recording.mcap import Recording, read_recording
+from rig_analysis.recording.mcap import read_recording
+from rig_analysis.recording.records import Recording
 from rig_analysis.replay import ReplayError
 from rig_sim import interface
 from rig_sim.interface import QosSpec

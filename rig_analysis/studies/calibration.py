@@ -23,7 +23,7 @@ import math
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable, NoReturn, Sequence
+from typing import TYPE_CHECKING, Any, Callable, NoReturn, Sequence
 
 from scipy.optimize import brentq
 
@@ -35,6 +35,9 @@ from rig_sim.presets import physical_differences
 from rig_sim.simulation import Progress
 
 from rig_analysis.studies.runs import RunRecord, simulate_run
+
+if TYPE_CHECKING:
+    from rig_analysis.replay import InputOptions
 
 CSTAR_RANGE = (1e-4, 0.1)
 """Default search range of C*. For the nominal rig (N = 1) T_nut falls monotonically with C* from
@@ -118,18 +121,23 @@ class Measurement:
         return f"{100 * self.confidence:g} % confidence" if self.confidence is not None else ""
 
 
-def measurement_from_recording(path: str, ground: RigConfig | None = None) -> Measurement:
-    """The converged T_nut fit of a recorded ground test (rig_analysis.replay) as a Measurement at
-    the recorded spin rate, with the fit's confidence interval (95 %) and its confidence; given
-    ``ground``, the recording must be its physical system."""
-    from rig_analysis.replay import analyze_recording
+def measurement_from_recording(path: str, ground: RigConfig | None = None,
+                               options: InputOptions | None = None) -> Measurement:
+    """The converged T_nut fit of a recorded ground test (rig_analysis.replay, read with
+    ``options``) as a Measurement at the rig's spin rate, with the fit's confidence interval (95 %)
+    and its confidence. The rig is the one the recording carries (/rig/config), which must then be
+    ``ground``'s physical system (CALIBRATED_KEYS aside), else ``ground``."""
+    from rig_analysis.replay import InputOptions, analyze_recording
 
-    analysis = analyze_recording(path)
-    if analysis.config is None:
+    if options is None:
+        options = InputOptions(rig=ground)
+    analysis = analyze_recording(path, None, options)
+    recorded = analysis.config if analysis.config_recorded else None
+    if recorded is None and ground is None:
         raise CalibrationError(f"{path} records no rig configuration (/rig/config): its system and spin rate "
-                               "are unknown")
-    if ground is not None:
-        difference = system_difference(analysis.config, ground)
+                               "are unknown; give the rig's configuration")
+    if recorded is not None and ground is not None:
+        difference = system_difference(recorded, ground)
         if difference:
             raise CalibrationError(f"{path} was recorded on another system than {ground.name!r}: {difference}")
     fit = analysis.fit
@@ -139,8 +147,8 @@ def measurement_from_recording(path: str, ground: RigConfig | None = None) -> Me
         raise CalibrationError(f"the T_nut fit of {path} is {fit.verdict} ({fit.message}): "
                                "calibrate only to a converged fit")
     lo, hi = fit.interval_s
-    return Measurement(fit.t_nut_s, interval_s=(lo, hi), spin_rps=analysis.config.run.spin_rps,
-                       confidence=fit.confidence)
+    rig = recorded or ground
+    return Measurement(fit.t_nut_s, interval_s=(lo, hi), spin_rps=rig.run.spin_rps, confidence=fit.confidence)
 
 
 def parse_tnut(text: str, sigma_s: float | None = None, spin_rps: float | None = None) -> Measurement:
