@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import importlib
 import os
-from typing import TYPE_CHECKING, Any, Sequence
+from typing import TYPE_CHECKING, Any, Mapping, Sequence
 
 if TYPE_CHECKING:
     import numpy as np
@@ -82,21 +82,48 @@ def _config(source: RigConfig | str | os.PathLike[str]) -> RigConfig:
     return source if isinstance(source, RigConfig) else load_config(source)
 
 
-def analyse(path: str | os.PathLike[str], rrd_path: str | os.PathLike[str] | None = None) -> ReplayResult:
-    """Analyse an MCAP recording offline, exactly as the live analysis node did (``spinrig replay``).
+def analyse(path: str | os.PathLike[str], rrd_path: str | os.PathLike[str] | None = None, *,
+            topic: str | None = None, child_frame: str | None = None,
+            rig: RigConfig | str | os.PathLike[str] | None = None, release_time: float | str | None = None,
+            columns: Mapping[str, str] | str | None = None, euler: str | None = None, time_unit: str | None = None,
+            angle_unit: str | None = None, delimiter: str | None = None) -> ReplayResult:
+    """Analyse a recorded attitude offline, exactly as the live analysis node does (``spinrig replay``).
 
-    The recorded messages go through the same analysis session as in ``analysis_node``, in
-    log-time order: θ_nut from ``/rig/attitude`` alone over 4 s windows, then the T_nut fit
-    (Eq. 18) with its data-chosen start, 95 % interval and verdict. The truth topics, if
-    recorded, are used for comparison only.
+    The attitude samples go through the same analysis session as in ``analysis_node``, in
+    log-time order: θ_nut from the attitude alone over 4 s windows (or from the body rates of an
+    IMU that gives no orientation, with the rig's inertia), then the T_nut fit (Eq. 18) with its
+    data-chosen start, 95 % interval and verdict. spinrig's truth topics, if recorded, are used for
+    comparison only. Inputs, message types, columns and units: docs/recordings.md.
 
     Parameters
     ----------
     path : str or path-like
-        The ``.mcap`` file (rosbag2 layout, as ``analysis_node`` or ``spinrig pipeline`` write
-        it). A damaged file is analysed up to the damage, with a warning.
+        A rosbag2 bag directory (MCAP or sqlite3 storage, split or compressed), a ``.mcap`` (rosbag2,
+        spinrig, ``rosbags`` or ``mcap_ros2``), a ``.db3``, or a CSV/TSV table with a header row. A
+        damaged file is analysed up to the damage, with a warning.
     rrd_path : str or path-like, optional
         Also write the analysis as a Rerun log to this ``.rrd`` file.
+    topic : str, optional
+        The attitude topic of a bag; default: spinrig's rig attitude, else the bag's one
+        attitude-like topic (PoseWithCovarianceStamped, PoseStamped, QuaternionStamped,
+        TransformStamped, tf2_msgs/TFMessage, nav_msgs/Odometry, sensor_msgs/Imu).
+    child_frame : str, optional
+        The child frame of a topic of transforms; default: its only one.
+    rig : RigConfig, str or path-like, optional
+        The rig's configuration (preset name or TOML path) for data that carries none (spinrig's
+        recordings carry theirs on ``/rig/config``); a rates-only IMU needs it (its inertia).
+    release_time : float or str, optional
+        The release: a stamp [s] in the data's time base, or ``"+S"``, S seconds after the first
+        sample; default: the rig's diagnostics, else unknown (the fit's t = 0 is the first sample).
+    columns : mapping or str, optional
+        A table's columns, role -> column (or ``"time=t,qw=q0,..."``); roles ``time`` (or
+        ``time_sec``, ``time_nanosec``), ``qw qx qy qz``, ``angle1 angle2 angle3``, ``wx wy wz``;
+        default: found by their common names.
+    euler : str, optional
+        Euler sequence of angle1..angle3, SciPy's convention (``"ZYX"`` intrinsic, ``"xyz"`` extrinsic).
+    time_unit, angle_unit, delimiter : str, optional
+        A table's time unit (``s``, ``ms``, ``us``, ``ns``), angle unit (``rad``, ``deg``) and
+        delimiter; default: from the column names and the header line.
 
     Returns
     -------
@@ -104,15 +131,17 @@ def analyse(path: str | os.PathLike[str], rrd_path: str | os.PathLike[str] | Non
         ``fit`` (a TnutEstimate, or None with too few windows: ``verdict`` ``converged`` /
         ``not_yet`` / ``not_exponential``, ``t_nut_s`` [s], ``interval_s`` [s], ``confidence``,
         ``c_deg`` [deg], ``fit_start_s`` and ``fit_end_s`` [s after release]); ``config`` (the
-        rig's RigConfig from ``/rig/config``, or None); ``summary`` (an AnalysisSummary: the fit,
-        ``truth_t_nut_s`` fitted to the truth over the same window, input counts,
-        ``missing_fraction``); ``recorded_fit`` (the last fit the live node published, as
-        strings); ``warnings`` (damage, dropped or lost messages).
+        rig's RigConfig: recorded, else given, else None); ``source`` (container, topic, type,
+        child frame); ``summary`` (an AnalysisSummary: the fit, ``truth_t_nut_s`` fitted to the
+        truth over the same window, input counts, ``missing_fraction``); ``recorded_fit`` (the
+        last fit the live node published, as strings); ``warnings`` (damage, dropped or lost
+        messages).
 
     Raises
     ------
     ReplayError
-        The file holds no readable MCAP data or no ``/rig/attitude`` messages.
+        The file is not a readable recording, holds no attitude, or the choice of topic or child
+        frame is ambiguous; the message lists the candidates.
 
     Examples
     --------
@@ -121,9 +150,19 @@ def analyse(path: str | os.PathLike[str], rrd_path: str | os.PathLike[str] | Non
     >>> replay.fit.verdict, round(replay.fit.t_nut_s, 1)
     ('converged', 311.1)
     """
-    from rig_analysis.replay import analyze_recording
+    from rig_analysis.recording.table import TableFormat, parse_columns
+    from rig_analysis.replay import InputOptions, analyze_recording
+    from rig_analysis.session import ReleaseTime
 
-    return analyze_recording(path, rrd_path)
+    if isinstance(columns, str):
+        columns = parse_columns(columns)
+    if isinstance(release_time, str):
+        release_time = ReleaseTime.parse(release_time)
+    elif release_time is not None:
+        release_time = ReleaseTime(float(release_time))
+    table = TableFormat(dict(columns or {}), euler, time_unit, angle_unit, delimiter)
+    options = InputOptions(topic, child_frame, table, _config(rig) if rig is not None else None, release_time)
+    return analyze_recording(path, rrd_path, options)
 
 
 def calibrate(ground: RigConfig | str | os.PathLike[str], measured: Measurement | float | Sequence[Measurement], *,

@@ -1,7 +1,8 @@
-"""Build MCAP recordings in tests: what the rig node publishes, from a simulation (no ROS graph).
+"""Build MCAP recordings in tests: what the rig node publishes, from a simulation (no ROS graph);
+and the simulated truth that other writers (rosbags, mcap_ros2, csv) record in the input tests.
 
-The messages come from rig_sim.interface's builders, the rig node's own, so a change of the wire
-format reaches the analysis tests."""
+The rig's messages come from rig_sim.interface's builders, the rig node's own, so a change of the
+wire format reaches the analysis tests."""
 
 from __future__ import annotations
 
@@ -12,6 +13,7 @@ from rig_sim import interface
 from rig_sim.config import RigConfig
 from rig_sim.emulator.sensor import VisualSensor
 from rig_sim.interface import Level, Status, ns_from_s
+from rig_sim.fit import fit_exponential
 from rig_sim.simulation import SimulationResult, simulate
 
 T0_S = 100.0
@@ -55,6 +57,11 @@ def write_rig_recording(path, result: SimulationResult, attitude_hook=None, trut
                             ns_from_s(t + config.sensor.latency_s).tolist(), strict=True):
         writer.write(attitude_topic, data, log_ns)
     if truth:
+        truth_topic = interface.TRUTH_ATTITUDE.resolve(namespace)
+        writer.add_topic(truth_topic, interface.TRUTH_ATTITUDE.type_name)
+        stamps = ns_from_s(result.t_s + T0_S)
+        for data, log_ns in zip(interface.pose_messages(stamps, result.main_quaternion), stamps.tolist(), strict=True):
+            writer.write(truth_topic, data, log_ns)
         state_topic = interface.TRUTH_STATE.resolve(namespace)
         writer.add_topic(state_topic, interface.TRUTH_STATE.type_name)
         names = interface.joint_names(n for n, _ in config.numbered_tanks())
@@ -66,3 +73,25 @@ def write_rig_recording(path, result: SimulationResult, attitude_hook=None, trut
             writer.write(state_topic, data, log_ns)
     writer.close()
     return len(t)
+
+
+def measured_attitude(result: SimulationResult, t0_s: float = T0_S) -> tuple[np.ndarray, np.ndarray]:
+    """The visual sensor's samples of a run (stamps t0_s + exposure [s], quaternions (w, x, y, z)
+    body -> rig_world), as the rig node measures them: noise, dropouts and all."""
+    m = VisualSensor(result.config.sensor).measure(np.arange(len(result.t_s)), result.main_quaternion)
+    return m.exposure_s[m.valid] + t0_s, m.quat[m.valid]
+
+
+def measured_rates(result: SimulationResult, noise_rad_s: float, seed: int = 0,
+                   t0_s: float = T0_S) -> tuple[np.ndarray, np.ndarray]:
+    """A gyro's samples of a run: the main body's rates omega_1_B [rad/s] at the sensor's frames
+    (the same stamps and dropouts as :func:`measured_attitude`) plus white noise of ``noise_rad_s``
+    per axis."""
+    m = VisualSensor(result.config.sensor).measure(np.arange(len(result.t_s)), result.main_quaternion)
+    omega = result.states[:, result.model.state.omega_1_B][m.valid]
+    return m.exposure_s[m.valid] + t0_s, omega + noise_rad_s * np.random.default_rng(seed).standard_normal(omega.shape)
+
+
+def truth_t_nut(result: SimulationResult, fit) -> float:
+    """T_nut of the truth theta_nut over a fit's window (the run starts at the release)."""
+    return fit_exponential(result.t_s, result.theta_nut_rad, fit.fit_start_s, fit.fit_end_s).t_nut_s

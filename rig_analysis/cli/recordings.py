@@ -19,7 +19,6 @@ from rig_sim.presets import load_config
 if TYPE_CHECKING:
     from rig_analysis.replay import InputOptions, ReplayResult
     from rig_analysis.ros.pipeline import PipelineResult
-    from rig_analysis.session import ReleaseTime
     from rig_sim.config import RigConfig
 
 EXIT_NOT_CONVERGED = 1
@@ -71,10 +70,10 @@ def add_input_arguments(p: argparse.ArgumentParser) -> None:
                                                        "only attitude-like topic)")
     group.add_argument("--child-frame", metavar="FRAME",
                        help="the child frame of a topic of transforms (tf2_msgs/TFMessage, TransformStamped, Odometry)")
-    group.add_argument("--release-time", metavar="S|+S", type=release_time,
+    group.add_argument("--release-time", metavar="S|+S",
                        help="the release: a stamp [s], or +S seconds after the first sample (default: the rig's "
                             "diagnostics, else unknown)")
-    group.add_argument("--columns", metavar="ROLE=COLUMN,...", type=columns,
+    group.add_argument("--columns", metavar="ROLE=COLUMN,...",
                        help="columns of a CSV/TSV table; roles: time (or time_sec, time_nanosec), qw qx qy qz, "
                             "angle1 angle2 angle3 (with --euler), wx wy wz (body rates); default: by their names")
     group.add_argument("--euler", metavar="SEQ", help="Euler sequence of angle1..angle3, SciPy's convention: "
@@ -87,30 +86,14 @@ def add_input_arguments(p: argparse.ArgumentParser) -> None:
                                                         "space (default: from the header line)")
 
 
-def columns(text: str) -> dict[str, str]:
-    """argparse type of --columns."""
-    try:
-        return parse_columns(text)
-    except SpinrigError as exc:
-        raise argparse.ArgumentTypeError(str(exc)) from None
-
-
-def release_time(text: str) -> ReleaseTime:
-    """argparse type of --release-time (the session module loads on use: ``spinrig --help`` stays fast)."""
-    from rig_analysis.session import ReleaseTime
-
-    try:
-        return ReleaseTime.parse(text)
-    except SpinrigError as exc:
-        raise argparse.ArgumentTypeError(str(exc)) from None
-
-
 def input_options(args: argparse.Namespace, rig: RigConfig | None) -> InputOptions:
     """InputOptions from the arguments of :func:`add_input_arguments`."""
     from rig_analysis.replay import InputOptions
+    from rig_analysis.session import ReleaseTime
 
-    table = TableFormat(args.columns or {}, args.euler, args.time_unit, args.angle_unit, args.delimiter)
-    return InputOptions(args.topic, args.child_frame, table, rig, args.release_time)
+    table = TableFormat(parse_columns(args.columns or ""), args.euler, args.time_unit, args.angle_unit, args.delimiter)
+    release = ReleaseTime.parse(args.release_time) if args.release_time is not None else None
+    return InputOptions(args.topic, args.child_frame, table, rig, release)
 
 
 def cmd_play(args: argparse.Namespace) -> int:

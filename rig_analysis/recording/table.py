@@ -57,10 +57,10 @@ DELIMITER_NAMES = {"comma": ",", "tab": "\t", "\\t": "\t", "semicolon": ";", "pi
                    "whitespace": None}
 """Names ``--delimiter`` accepts besides a single character (None: runs of whitespace)."""
 SNIFFED = (",", "\t", ";", "|")
-MIN_SPACING_S = 1e-6
+MIN_SPACING_S = 1e-4
 MAX_SPACING_S = 1.0
-"""A median sample spacing outside these [s] means a wrong time unit: 1 MHz is no attitude
-logger, and below 1 Hz a 4 s window holds too few samples for any estimate."""
+"""A median sample spacing outside these [s] means a wrong time unit: no attitude logger runs
+faster than 10 kHz, and below 1 Hz a 4 s window holds too few samples for any estimate."""
 
 _TIME_NAMES = {"t", "time", "timestamp", "stamp", "ts", "%time", "header_stamp", "field_header_stamp",
                "time_stamp", "sample_time"}
@@ -103,9 +103,9 @@ class TableFormat:
             raise TableError(f"--time-unit {self.time_unit!r} must be one of {', '.join(TIME_UNITS)}")
         if self.angle_unit is not None and self.angle_unit not in ANGLE_UNITS:
             raise TableError(f"--angle-unit {self.angle_unit!r} must be one of {', '.join(ANGLE_UNITS)}")
-        if self.euler is not None and not re.fullmatch(r"[xyz]{3}|[XYZ]{3}", self.euler):
-            raise TableError(f"--euler {self.euler!r} must be three axes, upper case (intrinsic, e.g. ZYX) or "
-                             "lower case (extrinsic, e.g. xyz)")
+        if self.euler is not None and not re.fullmatch(r"(?!.*(.)\1)([xyz]{3}|[XYZ]{3})", self.euler):
+            raise TableError(f"--euler {self.euler!r} must be three axes, no axis twice in a row, upper case "
+                             "(intrinsic, e.g. ZYX) or lower case (extrinsic, e.g. xyz)")
 
 
 def parse_columns(text: str) -> dict[str, str]:
@@ -267,8 +267,13 @@ def _kind(header: _Header, fmt: TableFormat, explicit: dict[str, int], path: Pat
                 raise TableError(f"{path}: --columns names Euler angles: give their sequence with --euler SEQ "
                                  "(e.g. ZYX intrinsic, xyz extrinsic)")
             return _Kind(name, roles, fmt.euler if name == "euler" else None)
-    if all(_auto(header, role, path) is not None for role in QUATERNION):
+    found = [role for role in QUATERNION if _auto(header, role, path) is not None]
+    if found == list(QUATERNION):
         return _Kind("quaternion", QUATERNION)
+    if found:
+        missing = [role for role in QUATERNION if role not in found]
+        raise TableError(f"{path}: no column for {', '.join(missing)} (found {', '.join(found)}; columns: "
+                         f"{', '.join(header.names)}): name it with --columns {missing[0]}=COLUMN")
     for names, default in _EULER_FAMILIES:
         if all(header.find(n, _angle_matcher(n), path) is not None for n in names):
             return _Kind("euler", ANGLES, fmt.euler or default, names)

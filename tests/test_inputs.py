@@ -1,0 +1,432 @@
+"""Real rig data in (issue 9): every input kind, written by a writer independent of spinrig
+(``rosbags``' rosbag2 Writer with MCAP and sqlite3 storage, ``mcap_ros2``, the csv module) from a
+simulated truth, gives T_nut within 3 % of the truth fit, and the same T_nut (to 0.1 %) whichever
+container or message type carries the same samples. None of these recordings has spinrig's
+/rig/config or diagnostics: the rig is unknown, the release too (the fit starts at the first sample,
+which is the release here), and the sensor rate comes from the stamps."""
+
+from __future__ import annotations
+
+import csv
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+from mcap_ros2.writer import Writer as McapRos2Writer
+from rosbags.rosbag2 import StoragePlugin, Writer as RosbagsWriter
+from rosbags.typesys import Stores, get_typestore
+from scipy.spatial.transform import Rotation
+
+from rig_analysis.cli.main import main
+from rig_analysis.recording.mcap import message_definition
+from rig_analysis.replay import InputOptions, ReplayError, analyze_recording
+from rig_analysis.session import ReleaseTime
+from rig_sim.presets import PRESETS
+from recordings_factory import measured_attitude, measured_rates, simulate_for_sensor, truth_t_nut
+
+pytestmark = pytest.mark.slow
+
+STORE = get_typestore(Stores.ROS2_JAZZY)
+T = STORE.types
+TOPIC = "/vicon/rig/pose"
+CHILD = "rig_marker"
+SAME_RTOL = 1e-3
+"""The same samples in another container or message type: the same T_nut to 0.1 %."""
+TRUTH_RTOL = 0.03
+GYRO_NOISE_RAD_S = 2e-3
+"""White noise of a MEMS gyro at 100 Hz (0.11 deg/s per axis)."""
+
+
+@pytest.fixture(scope="module")
+def run():
+    return simulate_for_sensor(PRESETS["nominal"], 240.0)
+
+
+@pytest.fixture(scope="module")
+def samples(run):
+    return measured_attitude(run)
+
+
+# ---- independent writers -------------------------------------------------------------------
+
+
+def _header(ns: int, frame: str = "world"):
+    return T["std_msgs/msg/Header"](stamp=T["builtin_interfaces/msg/Time"](sec=ns // 10**9, nanosec=ns % 10**9),
+                                    frame_id=frame)
+
+
+def _quaternion(q):
+    w, x, y, z = (float(v) for v in q)
+    return T["geometry_msgs/msg/Quaternion"](x=x, y=y, z=z, w=w)
+
+
+def _vector(v=(0.0, 0.0, 0.0)):
+    return T["geometry_msgs/msg/Vector3"](x=float(v[0]), y=float(v[1]), z=float(v[2]))
+
+
+def _pose(q):
+    return T["geometry_msgs/msg/Pose"](position=T["geometry_msgs/msg/Point"](x=0.0, y=0.0, z=0.0),
+                                       orientation=_quaternion(q))
+
+
+def _transform(ns: int, q, child: str):
+    return T["geometry_msgs/msg/TransformStamped"](
+        header=_header(ns), child_frame_id=child,
+        transform=T["geometry_msgs/msg/Transform"](translation=_vector((0.1, 0.2, 0.3)), rotation=_quaternion(q)))
+
+
+def _imu(ns: int, q, rates=(0.0, 0.0, 0.0), orientation: bool = True):
+    covariance = np.zeros(9)
+    if not orientation:
+        covariance[0] = -1.0  # REP 145: no orientation estimate
+    return T["sensor_msgs/msg/Imu"](header=_header(ns, "imu"), orientation=_quaternion(q if orientation else np.zeros(4)),
+                                    orientation_covariance=covariance, angular_velocity=_vector(rates),
+                                    angular_velocity_covariance=np.zeros(9), linear_acceleration=_vector((0, 0, 9.81)),
+                                    linear_acceleration_covariance=np.zeros(9))
+
+
+def rosbags_message(type_name: str, ns: int, q):
+    """One message of ``type_name`` carrying attitude q (w, x, y, z) at stamp ``ns``, as rosbags builds it."""
+    if type_name == "geometry_msgs/msg/PoseStamped":
+        return T[type_name](header=_header(ns), pose=_pose(q))
+    if type_name == "geometry_msgs/msg/PoseWithCovarianceStamped":
+        return T[type_name](header=_header(ns), pose=T["geometry_msgs/msg/PoseWithCovariance"](
+            pose=_pose(q), covariance=np.eye(6).ravel() * 1e-6))
+    if type_name == "geometry_msgs/msg/QuaternionStamped":
+        return T[type_name](header=_header(ns), quaternion=_quaternion(q))
+    if type_name == "geometry_msgs/msg/TransformStamped":
+        return _transform(ns, q, CHILD)
+    if type_name == "tf2_msgs/msg/TFMessage":  # the marker and another body, as /tf carries them
+        return T[type_name](transforms=[_transform(ns, (1.0, 0.0, 0.0, 0.0), "camera"), _transform(ns, q, CHILD)])
+    if type_name == "sensor_msgs/msg/Imu":
+        return _imu(ns, q)
+    raise AssertionError(type_name)
+
+
+def write_rosbags(folder: Path, messages: dict[str, tuple[str, list]], storage: StoragePlugin) -> Path:
+    """A rosbag2 bag directory written by rosbags: topic -> (type, [(stamp_ns, message)])."""
+    with RosbagsWriter(folder, version=9, storage_plugin=storage) as writer:
+        for topic, (type_name, stamped) in messages.items():
+            connection = writer.add_connection(topic, type_name, typestore=STORE)
+            for ns, message in stamped:
+                writer.write(connection, ns, STORE.serialize_cdr(message, type_name))
+    return folder
+
+
+def attitude_bag(folder: Path, t, q, type_name: str, storage: StoragePlugin, topic: str = TOPIC) -> Path:
+    stamps = np.round(t * 1e9).astype(np.int64).tolist()
+    return write_rosbags(folder, {topic: (type_name, [(ns, rosbags_message(type_name, ns, qk))
+                                                      for ns, qk in zip(stamps, q, strict=True)])}, storage)
+
+
+def write_mcap_ros2(path: Path, t, q, type_name: str) -> Path:
+    """A bare .mcap written by mcap_ros2 (its own CDR encoder; ROS 1 style schema names)."""
+    short = type_name.replace("/msg/", "/")
+    with open(path, "wb") as f:
+        writer = McapRos2Writer(f)
+        schema = writer.register_msgdef(short, message_definition(type_name))
+        for tk, qk in zip(t, q, strict=True):
+            ns = int(round(tk * 1e9))
+            header = {"stamp": {"sec": ns // 10**9, "nanosec": ns % 10**9}, "frame_id": "world"}
+            w, x, y, z = (float(v) for v in qk)
+            pose = {"position": {"x": 0.0, "y": 0.0, "z": 0.0}, "orientation": {"x": x, "y": y, "z": z, "w": w}}
+            if short == "nav_msgs/Odometry":
+                zero = {"x": 0.0, "y": 0.0, "z": 0.0}
+                message = {"header": header, "child_frame_id": CHILD, "pose": {"pose": pose, "covariance": [0.0] * 36},
+                           "twist": {"twist": {"linear": zero, "angular": zero}, "covariance": [0.0] * 36}}
+            else:
+                message = {"header": header, "pose": {"pose": pose, "covariance": [0.0] * 36}}
+            writer.write_message(TOPIC, schema, message, log_time=ns, publish_time=ns)
+        writer.finish()
+    return path
+
+
+def write_table(path: Path, header: list[str], rows, delimiter: str = ",") -> Path:
+    with open(path, "w", newline="") as f:
+        out = csv.writer(f, delimiter=delimiter)
+        out.writerow(header)
+        out.writerows(rows)
+    return path
+
+
+def euler_rows(t, q, sequence: str, degrees: bool):
+    angles = Rotation.from_quat(q[:, [1, 2, 3, 0]]).as_euler(sequence, degrees=degrees)
+    return [[repr(float(tk)), *(repr(float(a)) for a in row)] for tk, row in zip(t, angles, strict=True)]
+
+
+# ---- the matrix ----------------------------------------------------------------------------
+
+
+def _pose_mcap_bag(tmp, t, q):
+    return attitude_bag(tmp / "pose_mcap", t, q, "geometry_msgs/msg/PoseStamped", StoragePlugin.MCAP)
+
+
+def _pose_sqlite_bag(tmp, t, q):
+    return attitude_bag(tmp / "pose_sqlite", t, q, "geometry_msgs/msg/PoseStamped", StoragePlugin.SQLITE3)
+
+
+def _bare_db3(tmp, t, q):
+    bag = attitude_bag(tmp / "bare_db3", t, q, "geometry_msgs/msg/QuaternionStamped", StoragePlugin.SQLITE3)
+    return next(bag.glob("*.db3"))
+
+
+def _bare_rosbags_mcap(tmp, t, q):
+    bag = attitude_bag(tmp / "bare_mcap", t, q, "geometry_msgs/msg/PoseWithCovarianceStamped", StoragePlugin.MCAP)
+    return next(bag.glob("*.mcap"))
+
+
+def _split_sqlite_bag(tmp, t, q):
+    """A split bag (two storage files, one metadata.yaml), as rosbag2's --max-bag-duration makes."""
+    half = len(t) // 2
+    parts = [attitude_bag(tmp / f"part{k}", t[s], q[s], "geometry_msgs/msg/PoseStamped", StoragePlugin.SQLITE3)
+             for k, s in enumerate((slice(0, half), slice(half, None)))]
+    bag = tmp / "split"
+    bag.mkdir()
+    names = []
+    for k, part in enumerate(parts):
+        names.append(f"split_{k}.db3")
+        shutil.copy(next(part.glob("*.db3")), bag / names[-1])
+    meta = yaml.safe_load((parts[0] / "metadata.yaml").read_text())
+    meta["rosbag2_bagfile_information"]["relative_file_paths"] = names
+    (bag / "metadata.yaml").write_text(yaml.safe_dump(meta))
+    return bag
+
+
+def _transform_bag(tmp, t, q):
+    return attitude_bag(tmp / "transform", t, q, "geometry_msgs/msg/TransformStamped", StoragePlugin.MCAP)
+
+
+def _imu_bag(tmp, t, q):
+    return attitude_bag(tmp / "imu", t, q, "sensor_msgs/msg/Imu", StoragePlugin.SQLITE3)
+
+
+def _mcap_ros2_pose(tmp, t, q):
+    return write_mcap_ros2(tmp / "mcap_ros2_pose.mcap", t, q, "geometry_msgs/msg/PoseWithCovarianceStamped")
+
+
+def _mcap_ros2_odometry(tmp, t, q):
+    return write_mcap_ros2(tmp / "mcap_ros2_odometry.mcap", t, q, "nav_msgs/msg/Odometry")
+
+
+def _csv_wxyz(tmp, t, q):
+    rows = [[repr(float(tk)), *(repr(float(v)) for v in qk)] for tk, qk in zip(t, q, strict=True)]
+    return write_table(tmp / "camera.csv", ["timestamp", "qw", "qx", "qy", "qz"], rows)
+
+
+def _tsv_euler_deg(tmp, t, q):
+    return write_table(tmp / "camera.tsv", ["time [s]", "yaw [deg]", "pitch [deg]", "roll [deg]"],
+                       euler_rows(t, q, "ZYX", degrees=True), delimiter="\t")
+
+
+CASES = {
+    "rosbag2 dir, mcap storage, PoseStamped": (_pose_mcap_bag, {}),
+    "rosbag2 dir, sqlite3 storage, PoseStamped": (_pose_sqlite_bag, {}),
+    "split rosbag2 dir, 2 sqlite3 files": (_split_sqlite_bag, {}),
+    "bare .db3, QuaternionStamped": (_bare_db3, {}),
+    "bare .mcap by rosbags, PoseWithCovarianceStamped": (_bare_rosbags_mcap, {}),
+    "bare .mcap by mcap_ros2, PoseWithCovarianceStamped": (_mcap_ros2_pose, {}),
+    "mcap_ros2, nav_msgs/Odometry": (_mcap_ros2_odometry, {}),
+    "TransformStamped": (_transform_bag, {}),
+    "sensor_msgs/Imu orientation": (_imu_bag, {}),
+    "CSV, quaternion w-x-y-z": (_csv_wxyz, {}),
+    "TSV, Euler ZYX in degrees": (_tsv_euler_deg, {}),
+}
+
+
+@pytest.fixture(scope="module")
+def reference(samples, tmp_path_factory):
+    t, q = samples
+    return analyze_recording(_pose_mcap_bag(tmp_path_factory.mktemp("reference"), t, q))
+
+
+@pytest.mark.parametrize("case", list(CASES))
+def test_every_input_kind_gives_the_truth_and_the_same_t_nut(case, samples, run, reference, tmp_path):
+    make, options = CASES[case]
+    t, q = samples
+    result = analyze_recording(make(tmp_path, t, q), None, InputOptions(**options))
+    assert result.config is None and result.release == ""
+    assert result.fit.verdict == "converged"
+    assert result.fit.t_nut_s == pytest.approx(truth_t_nut(run, result.fit), rel=TRUTH_RTOL)
+    assert result.fit.t_nut_s == pytest.approx(reference.fit.t_nut_s, rel=SAME_RTOL)
+    assert result.summary.inputs.attitude == len(t) and result.summary.inputs.dropped == 0
+    assert not result.warnings
+
+
+def test_the_reference_is_the_truth(reference, run, samples):
+    """Sanity of the matrix: its reference converges on the truth, with the sensor's missing frames
+    counted at the rate the stamps give (no rig configuration)."""
+    assert reference.fit.t_nut_s == pytest.approx(truth_t_nut(run, reference.fit), rel=TRUTH_RTOL)
+    assert reference.source.topic == TOPIC and reference.source.type_name == "geometry_msgs/msg/PoseStamped"
+    t, _ = samples
+    period = 1.0 / run.config.sensor.rate_hz
+    expected_missing = int(np.sum(np.round(np.diff(t) / period) - 1))
+    assert expected_missing > 0  # the sensor's own dropouts
+    assert reference.summary.inputs.missing == expected_missing
+    assert reference.summary.missing_fraction == pytest.approx(expected_missing / (len(t) + expected_missing))
+
+
+def test_tf_topic_needs_its_child_frame(samples, tmp_path, capsys, reference):
+    t, q = samples
+    bag = attitude_bag(tmp_path / "tf", t, q, "tf2_msgs/msg/TFMessage", StoragePlugin.SQLITE3, topic="/tf")
+    assert main(["replay", str(bag)]) == 2
+    err = one_line_error(capsys)
+    assert "/tf holds the transforms of 2 child frames: camera" in err and CHILD in err and "--child-frame" in err
+    result = analyze_recording(bag, None, InputOptions(child_frame=CHILD))
+    assert result.source.child_frame == CHILD
+    assert result.fit.t_nut_s == pytest.approx(reference.fit.t_nut_s, rel=SAME_RTOL)
+    assert main(["replay", str(bag), "--child-frame", "nope"]) == 2
+    assert "has no child frame 'nope' (child frames: camera" in one_line_error(capsys)
+
+
+def test_rates_only_imu_gives_theta_from_the_rates_and_the_inertia(run, tmp_path, capsys):
+    """An IMU without orientation (REP 145): theta_nut from H_B = I_sys omega_B, the inertia from
+    the rig's configuration, in a bag and in a CSV of the same samples."""
+    t, omega = measured_rates(run, GYRO_NOISE_RAD_S)
+    stamps = np.round(t * 1e9).astype(np.int64).tolist()
+    bag = write_rosbags(tmp_path / "gyro", {"/imu/data": ("sensor_msgs/msg/Imu", [
+        (ns, _imu(ns, None, w, orientation=False)) for ns, w in zip(stamps, omega, strict=True)])}, StoragePlugin.MCAP)
+    assert main(["replay", str(bag)]) == 2
+    err = one_line_error(capsys)
+    assert "gives body rates only" in err and "--rig" in err
+    from_bag = analyze_recording(bag, None, InputOptions(rig=PRESETS["nominal"]))
+    assert from_bag.source.kind == "rates" and from_bag.config.name == "nominal" and not from_bag.config_recorded
+    assert from_bag.fit.verdict == "converged"
+    assert from_bag.fit.t_nut_s == pytest.approx(truth_t_nut(run, from_bag.fit), rel=TRUTH_RTOL)
+    rows = [[repr(float(tk)), *(repr(float(v)) for v in np.degrees(w))] for tk, w in zip(t, omega, strict=True)]
+    table = write_table(tmp_path / "gyro.csv", ["t", "gyro_x [deg/s]", "gyro_y [deg/s]", "gyro_z [deg/s]"], rows)
+    from_csv = analyze_recording(table, None, InputOptions(rig=PRESETS["nominal"]))
+    assert from_csv.source.kind == "rates"
+    assert from_csv.fit.t_nut_s == pytest.approx(from_bag.fit.t_nut_s, rel=SAME_RTOL)
+
+
+def test_an_imu_tilted_on_the_body_is_aligned_by_its_mean_rate(run, tmp_path):
+    """A gyro mounted 2 deg off the body's axes (any yaw would change the transverse inertia it
+    sees; this one is tilted only): the mean-rate alignment takes the tilt out."""
+    t, omega = measured_rates(run, GYRO_NOISE_RAD_S)
+    tilted = omega @ Rotation.from_euler("x", 2.0, degrees=True).as_matrix().T
+    rows = [[repr(float(tk)), *(repr(float(v)) for v in w)] for tk, w in zip(t, tilted, strict=True)]
+    table = write_table(tmp_path / "tilted.csv", ["t", "wx", "wy", "wz"], rows)
+    result = analyze_recording(table, None, InputOptions(rig=PRESETS["nominal"]))
+    assert result.fit.t_nut_s == pytest.approx(truth_t_nut(run, result.fit), rel=TRUTH_RTOL)
+
+
+def test_release_given_as_a_stamp_or_after_the_first_sample(samples, tmp_path, reference):
+    """20 s of spin-up before the release (held upright, spinning about Z): with the release given,
+    absolute or relative, the fit is that of the data from the release on."""
+    t, q = samples
+    spin = 2 * np.pi * PRESETS["nominal"].run.spin_rps
+    t_before = t[0] - 20.0 + np.arange(2000) * 0.01
+    q_before = np.column_stack([np.cos(spin * t_before / 2), np.zeros((2000, 2)), np.sin(spin * t_before / 2)])
+    bag = attitude_bag(tmp_path / "from_spin_up", np.concatenate([t_before, t]), np.concatenate([q_before, q]),
+                       "geometry_msgs/msg/PoseStamped", StoragePlugin.SQLITE3)
+    for given in (ReleaseTime(float(t[0])), ReleaseTime(20.0, after_first_sample=True)):
+        result = analyze_recording(bag, None, InputOptions(release_time=given))
+        assert result.release == "given" and result.summary.release_stamp_s == pytest.approx(t[0])
+        assert result.fit.t_nut_s == pytest.approx(reference.fit.t_nut_s, rel=SAME_RTOL)
+    with pytest.raises(ReplayError, match="is after the last sample"):
+        analyze_recording(bag, None, InputOptions(release_time=ReleaseTime(float(t[-1]) + 1.0)))
+
+
+# ---- choosing the topic --------------------------------------------------------------------
+
+
+def one_line_error(capsys) -> str:
+    """The stderr of a command that exited 2: one line, ``spinrig CMD: error: ...``, no traceback."""
+    err = capsys.readouterr().err
+    lines = [line for line in err.splitlines() if line.strip()]
+    assert len(lines) == 1 and "Traceback" not in err, err
+    assert lines[0].startswith("spinrig ") and ": error: " in lines[0]
+    return lines[0]
+
+
+def _short(t, q):
+    keep = slice(0, 200)
+    return t[keep], q[keep]
+
+
+def test_two_candidate_topics_need_topic(samples, tmp_path, capsys):
+    t, q = _short(*samples)
+    stamps = np.round(t * 1e9).astype(np.int64).tolist()
+    bag = write_rosbags(tmp_path / "two", {
+        "/vicon/rig/pose": ("geometry_msgs/msg/PoseStamped", [(ns, rosbags_message(
+            "geometry_msgs/msg/PoseStamped", ns, qk)) for ns, qk in zip(stamps, q, strict=True)]),
+        "/imu/data": ("sensor_msgs/msg/Imu", [(ns, _imu(ns, qk)) for ns, qk in zip(stamps, q, strict=True)]),
+    }, StoragePlugin.SQLITE3)
+    assert main(["replay", str(bag)]) == 2
+    err = one_line_error(capsys)
+    assert "has 2 attitude-like topics: /imu/data (sensor_msgs/msg/Imu, 200 messages), /vicon/rig/pose " \
+           "(geometry_msgs/msg/PoseStamped, 200 messages); choose one with --topic" in err
+    result = analyze_recording(bag, None, InputOptions(topic="/imu/data"))
+    assert result.source.topic == "/imu/data" and result.summary.inputs.attitude == 200
+    assert main(["replay", str(bag), "--topic", "/nope"]) == 2
+    assert "has no topic /nope (attitude-like topics: /imu/data" in one_line_error(capsys)
+
+
+def test_a_bag_without_attitude_like_topic_exits_2(tmp_path, capsys):
+    bag = write_rosbags(tmp_path / "none", {
+        "/chatter": ("std_msgs/msg/String", [(10**9 * k, T["std_msgs/msg/String"](data="hi")) for k in range(3)]),
+        "/tf_static": ("tf2_msgs/msg/TFMessage", [(10**9, rosbags_message("tf2_msgs/msg/TFMessage", 10**9,
+                                                                            (1.0, 0.0, 0.0, 0.0)))]),
+    }, StoragePlugin.MCAP)
+    assert main(["replay", str(bag)]) == 2
+    err = one_line_error(capsys)
+    assert "no other attitude-like topic (topics: /chatter (std_msgs/msg/String, 3 messages), /tf_static" in err
+    assert "attitude-like types: geometry_msgs/msg/PoseWithCovarianceStamped" in err
+    assert main(["replay", str(bag), "--topic", "/chatter"]) == 2
+    assert "/chatter has type 'std_msgs/msg/String', which carries no attitude" in one_line_error(capsys)
+
+
+def test_the_truth_attitude_of_a_spinrig_recording_can_be_chosen(tmp_path, run):
+    """spinrig's own recording: the rig's attitude by default (the truth topics are no candidates),
+    the truth attitude (PoseStamped) when named."""
+    from recordings_factory import write_rig_recording
+
+    path = tmp_path / "rig.mcap"
+    write_rig_recording(path, run)
+    rig = analyze_recording(path)
+    assert rig.source.topic == "/rig/attitude" and rig.config_recorded and rig.release == "rig diagnostics"
+    truth = analyze_recording(path, None, InputOptions(topic="/rig/truth/attitude"))
+    assert truth.source.type_name == "geometry_msgs/msg/PoseStamped"
+    assert truth.fit.t_nut_s == pytest.approx(truth.summary.truth_t_nut_s, rel=0.01)
+
+
+# ---- calibrate MYRIG.toml --recording DATA -------------------------------------------------
+
+
+def test_calibrate_takes_the_rig_from_the_toml_when_the_data_has_none(samples, tmp_path, capsys, reference):
+    from rig_analysis.studies.calibration import CalibrationError, measurement_from_recording
+
+    t, q = samples
+    data = _bare_db3(tmp_path, t, q)
+    toml = tmp_path / "myrig.toml"
+    toml.write_text('preset = "nominal"\nname = "myrig"\n\n[friction]\ncstar_a = 4e-3\ncstar_s = 4e-3\n')
+    with pytest.raises(CalibrationError, match="records no rig configuration .*; give the rig's configuration"):
+        measurement_from_recording(str(data))
+    assert main(["calibrate", str(toml), "--recording", str(data), "--duration", "600", "--json"]) == 0
+    out = capsys.readouterr().out
+    import json
+
+    point = json.loads(out)["points"][0]
+    assert point["measured_t_nut_s"] == reference.fit.t_nut_s and point["spin_rps"] == 2.0
+    assert point["t_nut_s"] == pytest.approx(reference.fit.t_nut_s, rel=2e-3)  # the search's tolerance
+
+
+def test_calibrate_refuses_only_physical_conflicts_and_names_the_keys(run, tmp_path, capsys):
+    """The recording carries its rig (nominal): a TOML that differs in C* (what is calibrated)
+    or the sensor (not the system) is the same rig; one with another fill is not."""
+    from recordings_factory import write_rig_recording
+
+    from rig_analysis.studies.calibration import measurement_from_recording
+
+    path = tmp_path / "rig.mcap"
+    write_rig_recording(path, run, truth=False)
+    same = PRESETS["nominal"].replace({"friction.cstar_a": 3e-3, "friction.cstar_s": 3e-3, "sensor.noise_deg": (0.5, 0.5, 0.5)})
+    measured = measurement_from_recording(str(path), same)
+    assert measured.spin_rps == 2.0 and measured.confidence == 0.95
+    toml = tmp_path / "fuller.toml"
+    toml.write_text('preset = "nominal"\n\n[tank2]\nfill_height_m = 0.09\n\n[tank3]\nfill_height_m = 0.09\n')
+    assert main(["calibrate", str(toml), "--recording", str(path)]) == 2
+    err = one_line_error(capsys)
+    assert "was recorded on another system than 'fuller': tank2.fill_height_m, tank3.fill_height_m differ" in err
