@@ -1,0 +1,155 @@
+"""Inputs benchmark: prints figures, asserts nothing (these machines are shared and noisy).
+
+    python bench/bench_inputs.py [--repeat N]
+
+1. Replay + fit of a 15-minute, 100 Hz run of the nominal rig in each container: the MCAP file
+   the analysis node records, a rosbag2 directory with sqlite3 storage (written by rosbags, the
+   same messages), and a CSV table of the same samples; the median of N runs each, after a warm-up,
+   and each container's time against MCAP's.
+2. The batch decoders of rig_sim.cdr against rosbags' deserializer, per attitude-like type: the
+   measured reason for decoding the fixed-layout types with NumPy.
+3. The sqlite3 reader against rosbags' reader (rosbags.rosbag2.Reader) on the same .db3.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+
+from recordings_factory import measured_attitude, simulate_for_sensor, write_rig_recording  # noqa: E402
+
+from rig_analysis.recording.mcap import read_recording  # noqa: E402
+from rig_analysis.recording.records import RawMessage  # noqa: E402
+from rig_analysis.recording.sqlite import read_db3  # noqa: E402
+from rig_analysis.replay import analyze_recording  # noqa: E402
+from rig_sim import attitude_types, interface  # noqa: E402
+from rig_sim.presets import PRESETS  # noqa: E402
+
+RUN_S = 900.0
+DECODED = 90_000
+"""Messages per decoder timing (15 minutes at 100 Hz)."""
+ROSBAGS_SAMPLE = 10_000
+"""rosbags decodes this many (then scaled to DECODED): it is the slow one."""
+
+
+def timed(func, repeat: int) -> tuple[float, object]:
+    """Median wall time [s] of ``repeat`` calls after one warm-up, and the last result."""
+    result = func()
+    times = []
+    for _ in range(repeat):
+        start = time.perf_counter()
+        result = func()
+        times.append(time.perf_counter() - start)
+    return statistics.median(times), result
+
+
+def make_inputs(folder: Path) -> dict[str, Path]:
+    """The same 15-minute attitude in the three containers."""
+    from rosbags.rosbag2 import StoragePlugin, Writer
+
+    result = simulate_for_sensor(PRESETS["nominal"], RUN_S)
+    mcap = folder / "run.mcap"
+    count = write_rig_recording(mcap, result, truth=False)
+    recording = read_recording(mcap)
+    bag = folder / "run_sqlite3"
+    with Writer(bag, version=9, storage_plugin=StoragePlugin.SQLITE3) as writer:
+        for topic, messages in recording.messages.items():
+            connection = writer.add_connection(topic, recording.topic_types[topic], typestore=interface.TYPESTORE)
+            for message in messages:
+                writer.write(connection, message.log_time_ns, message.data)
+    t, q = measured_attitude(result)
+    table = folder / "run.csv"
+    with open(table, "w", newline="") as f:
+        out = csv.writer(f)
+        out.writerow(["t", "qw", "qx", "qy", "qz"])
+        out.writerows([repr(float(tk)), *(repr(float(v)) for v in qk)] for tk, qk in zip(t, q, strict=True))
+    sizes = ", ".join(f"{p.name} {sum(f.stat().st_size for f in ([p] if p.is_file() else p.iterdir())) / 1e6:.1f} MB"
+                      for p in (mcap, bag, table))
+    print(f"made a {RUN_S / 60:.0f}-minute run: {count} attitude messages ({sizes})")
+    return {"MCAP": mcap, "sqlite3": bag, "CSV": table}
+
+
+def bench_containers(inputs: dict[str, Path], repeat: int) -> None:
+    print(f"\nreplay + fit, median of {repeat} (read, decode, windows, fit):")
+    reference = None
+    for name, path in inputs.items():
+        wall, replay = timed(lambda path=path: analyze_recording(path), repeat)
+        reference = reference or wall
+        print(f"  {name:<8} {wall:5.2f} s  ({wall / reference:.2f}x MCAP)  T_nut = {replay.fit.t_nut_s:.2f} s "
+              f"({replay.fit.verdict}, {replay.summary.inputs.attitude} samples)")
+
+
+def _samples(count: int) -> tuple[np.ndarray, np.ndarray]:
+    rng = np.random.default_rng(0)
+    q = rng.standard_normal((count, 4))
+    return np.arange(count, dtype=np.int64) * 10_000_000, q / np.linalg.norm(q, axis=1, keepdims=True)
+
+
+def _messages(type_name: str, count: int) -> list[bytes]:
+    """``count`` messages of ``type_name`` (serialized by rosbags)."""
+    stamps, q = _samples(count)
+    if type_name == interface.POSE_COVARIANCE_STAMPED:
+        return interface.pose_covariance_messages(stamps, q, np.zeros(36))
+    if type_name == interface.POSE_STAMPED:
+        return interface.pose_messages(stamps, q)
+    t = interface.TYPESTORE.types
+    header = t["std_msgs/msg/Header"](stamp=t["builtin_interfaces/msg/Time"](sec=1, nanosec=0), frame_id="imu")
+    zero = t["geometry_msgs/msg/Vector3"](x=0.0, y=0.0, z=0.0)
+    imu = t[attitude_types.IMU](header=header, orientation=t["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=0.0, w=1.0),
+                                orientation_covariance=np.zeros(9), angular_velocity=zero,
+                                angular_velocity_covariance=np.zeros(9), linear_acceleration=zero,
+                                linear_acceleration_covariance=np.zeros(9))
+    return [bytes(interface.TYPESTORE.serialize_cdr(imu, attitude_types.IMU))] * count
+
+
+def bench_decoders() -> None:
+    print(f"\ndecoding {DECODED} messages (rosbags timed on {ROSBAGS_SAMPLE}, scaled):")
+    for type_name in (interface.POSE_COVARIANCE_STAMPED, interface.POSE_STAMPED, attitude_types.IMU):
+        blobs = _messages(type_name, DECODED)
+        kind = attitude_types.attitude_type(type_name)
+        start = time.perf_counter()
+        kind.batch(blobs)
+        numpy_s = time.perf_counter() - start
+        start = time.perf_counter()
+        for blob in blobs[:ROSBAGS_SAMPLE]:
+            kind.samples(interface.TYPESTORE.deserialize_cdr(blob, type_name))
+        rosbags_s = (time.perf_counter() - start) * DECODED / ROSBAGS_SAMPLE
+        print(f"  {type_name:<45} NumPy {numpy_s:6.3f} s   rosbags {rosbags_s:6.3f} s   ({rosbags_s / numpy_s:.0f}x)")
+
+
+def bench_sqlite(bag: Path, repeat: int) -> None:
+    from rosbags.rosbag2 import Reader
+
+    db3 = next(bag.glob("*.db3"))
+
+    def with_rosbags() -> list[RawMessage]:  # the same work: every message as a RawMessage
+        with Reader(bag) as reader:
+            return [RawMessage(c.topic, stamp, stamp, data) for c, stamp, data in reader.messages()]
+
+    ours, _ = timed(lambda: read_db3(db3), repeat)
+    theirs, _ = timed(with_rosbags, repeat)
+    print(f"\nreading the .db3: rig_analysis.recording.sqlite {ours:.3f} s, rosbags' Reader {theirs:.3f} s")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--repeat", type=int, default=3, metavar="N", help="timed runs per container (median)")
+    args = parser.parse_args()
+    with tempfile.TemporaryDirectory(prefix="spinrig-bench-") as tmp:
+        inputs = make_inputs(Path(tmp))
+        bench_containers(inputs, args.repeat)
+        bench_decoders()
+        bench_sqlite(inputs["sqlite3"], args.repeat)
+
+
+if __name__ == "__main__":
+    main()
