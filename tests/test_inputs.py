@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 import yaml
 from mcap_ros2.writer import Writer as McapRos2Writer
-from rosbags.rosbag2 import StoragePlugin, Writer as RosbagsWriter
+from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin, Writer as RosbagsWriter
 from rosbags.typesys import Stores, get_typestore
 from scipy.spatial.transform import Rotation
 
@@ -105,9 +105,13 @@ def rosbags_message(type_name: str, ns: int, q):
     raise AssertionError(type_name)
 
 
-def write_rosbags(folder: Path, messages: dict[str, tuple[str, list]], storage: StoragePlugin) -> Path:
+def write_rosbags(folder: Path, messages: dict[str, tuple[str, list]], storage: StoragePlugin,
+                  compression: CompressionMode | None = None) -> Path:
     """A rosbag2 bag directory written by rosbags: topic -> (type, [(stamp_ns, message)])."""
-    with RosbagsWriter(folder, version=9, storage_plugin=storage) as writer:
+    writer = RosbagsWriter(folder, version=9, storage_plugin=storage)
+    if compression is not None:
+        writer.set_compression(compression, CompressionFormat.ZSTD)
+    with writer:
         for topic, (type_name, stamped) in messages.items():
             connection = writer.add_connection(topic, type_name, typestore=STORE)
             for ns, message in stamped:
@@ -115,10 +119,12 @@ def write_rosbags(folder: Path, messages: dict[str, tuple[str, list]], storage: 
     return folder
 
 
-def attitude_bag(folder: Path, t, q, type_name: str, storage: StoragePlugin, topic: str = TOPIC) -> Path:
+def attitude_bag(folder: Path, t, q, type_name: str, storage: StoragePlugin, topic: str = TOPIC,
+                 compression: CompressionMode | None = None) -> Path:
     stamps = np.round(t * 1e9).astype(np.int64).tolist()
     return write_rosbags(folder, {topic: (type_name, [(ns, rosbags_message(type_name, ns, qk))
-                                                      for ns, qk in zip(stamps, q, strict=True)])}, storage)
+                                                      for ns, qk in zip(stamps, q, strict=True)])}, storage,
+                         compression)
 
 
 def write_mcap_ros2(path: Path, t, q, type_name: str) -> Path:
@@ -252,6 +258,32 @@ def test_every_input_kind_gives_the_truth_and_the_same_t_nut(case, samples, run,
     assert result.fit.t_nut_s == pytest.approx(reference.fit.t_nut_s, rel=SAME_RTOL)
     assert result.summary.inputs.attitude == len(t) and result.summary.inputs.dropped == 0
     assert not result.warnings
+
+
+@pytest.mark.parametrize("storage, compression", [
+    (StoragePlugin.MCAP, CompressionMode.FILE), (StoragePlugin.SQLITE3, CompressionMode.FILE),
+    (StoragePlugin.MCAP, CompressionMode.MESSAGE), (StoragePlugin.SQLITE3, CompressionMode.MESSAGE),
+    (StoragePlugin.MCAP, CompressionMode.STORAGE),
+], ids=lambda v: v.name.lower())
+def test_compressed_bags(storage, compression, samples, reference, tmp_path):
+    """rosbag2's --compression-mode file (each storage file .zstd), message, and MCAP's own chunks."""
+    t, q = samples
+    bag = attitude_bag(tmp_path / "bag", t, q, "geometry_msgs/msg/PoseStamped", storage, compression=compression)
+    result = analyze_recording(bag)
+    assert result.fit.t_nut_s == pytest.approx(reference.fit.t_nut_s, rel=SAME_RTOL)
+    assert result.summary.inputs.attitude == len(t) and not result.summary.inputs.dropped
+    if compression == CompressionMode.FILE:
+        assert result.source.container.endswith("1 file)") and any(bag.glob("*.zstd"))
+
+
+def test_a_bag_without_metadata_yaml_is_read_from_its_storage_files(samples, reference, tmp_path):
+    """A recorder killed before it closed the bag leaves no metadata.yaml."""
+    t, q = samples
+    bag = attitude_bag(tmp_path / "unclosed", t, q, "geometry_msgs/msg/PoseStamped", StoragePlugin.MCAP)
+    (bag / "metadata.yaml").unlink()
+    result = analyze_recording(bag)
+    assert "no metadata.yaml: read the storage files found (1)" in result.source.container
+    assert result.fit.t_nut_s == pytest.approx(reference.fit.t_nut_s, rel=SAME_RTOL)
 
 
 def test_the_reference_is_the_truth(reference, run, samples):

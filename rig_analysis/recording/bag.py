@@ -48,7 +48,7 @@ def read_bag_directory(path: str | Path, topics: Iterable[str] | None = None) ->
         if not files:
             raise RecordingError(f"{path} is a directory without {METADATA_FILE} or storage files (.mcap, .db3): "
                                  "not a rosbag2 bag")
-        notes.append(f"no {METADATA_FILE}: read the {len(files)} storage files found")
+        notes.append(f"no {METADATA_FILE}: read the storage files found ({len(files)})")
         per_message = False
     else:
         files = [path / name for name in _relative_paths(info, path)]
