@@ -26,7 +26,7 @@ from rig_analysis.recording.mcap import SPINRIG_METADATA
 from rig_analysis.recording.records import Recording, RecordingError
 from rig_analysis.recording.sources import choose_attitude_topic, open_source
 from rig_analysis.recording.table import Table, TableFormat
-from rig_analysis.session import ATTITUDE, RATES, AnalysisSession, AnalysisSummary, ReleaseTime
+from rig_analysis.session import AnalysisSession, AnalysisSummary, InputKind, ReleaseTime
 from rig_analysis.text import dropped_counts
 from rig_analysis.tnut import TnutEstimate
 from rig_sim import attitude_types, interface
@@ -77,14 +77,13 @@ class InputSource:
     """None for a table."""
     type_name: str | None
     child_frame: str | None
-    kind: str
-    """``attitude`` or ``rates`` (body rates of an IMU without orientation)."""
+    kind: InputKind
     columns: dict[str, str] | None = None
     """Role -> column of a table."""
 
     def describe(self) -> str:
         """``/vicon/rig/pose (geometry_msgs/msg/PoseStamped) in a rosbag2 directory (...)``."""
-        what = " body rates" if self.kind == RATES else ""
+        what = " body rates" if self.kind == InputKind.RATES else ""
         if self.topic is None:
             return f"{self.container}{what}"
         child = f" child frame {self.child_frame}" if self.child_frame else ""
@@ -285,7 +284,7 @@ def _analyze_bag(recording: Recording, options: InputOptions, rerun) -> tuple[An
     recorded = recorded_config(recording, namespace)
     given = _given_rig(recorded, options.rig, path, warnings)
     kind = _kind_of(recording, topic, type_name)
-    if kind == RATES and recorded is None and given is None:
+    if kind == InputKind.RATES and recorded is None and given is None:
         raise ReplayError(f"{path}: {topic} ({type_name}) gives body rates only (no orientation): theta_nut from "
                           "rates needs the rig's inertia: give the rig's configuration (--rig PRESET_OR_TOML)")
     session = AnalysisSession(rerun=rerun, given_config=given, release_time=options.release_time,
@@ -326,15 +325,15 @@ def _child_frame(recording: Recording, topic: str, type_name: str, wanted: str |
     return str(frames[0])
 
 
-def _kind_of(recording: Recording, topic: str, type_name: str) -> str:
+def _kind_of(recording: Recording, topic: str, type_name: str) -> InputKind:
     """``rates`` for an IMU whose first decodable message gives no orientation, else ``attitude``."""
     if not attitude_types.attitude_type(type_name).rates:
-        return ATTITUDE
+        return InputKind.ATTITUDE
     for message in recording.messages[topic]:
         batch, _ = attitude_types.decode(type_name, [message.data])
         if len(batch):
-            return RATES if not batch.orientation_known[0] else ATTITUDE
-    return ATTITUDE
+            return InputKind.RATES if not batch.orientation_known[0] else InputKind.ATTITUDE
+    return InputKind.ATTITUDE
 
 
 def _given_rig(recorded: RigConfig | None, given: RigConfig | None, path: Path, warnings: list[str]) -> RigConfig | None:
@@ -352,14 +351,14 @@ def _analyze_table(table: Table, options: InputOptions, rerun) -> tuple[Analysis
                                                                          list[str]]:
     if options.topic is not None or options.child_frame is not None:
         raise ReplayError(f"{table.path} is a table: --topic and --child-frame are for bags")
-    kind = RATES if table.rates is not None else ATTITUDE
-    if kind == RATES and options.rig is None:
+    kind = InputKind.RATES if table.rates is not None else InputKind.ATTITUDE
+    if kind == InputKind.RATES and options.rig is None:
         raise ReplayError(f"{table.path} holds body rates only ({', '.join(table.columns.values())}): theta_nut from "
                           "rates needs the rig's inertia: give the rig's configuration (--rig PRESET_OR_TOML)")
     session = AnalysisSession(rerun=rerun, given_config=options.rig, release_time=options.release_time)
     session.counts.undecodable += table.bad_rows
-    values = table.rates if kind == RATES else table.quaternion
-    feed = session.on_body_rates if kind == RATES else session.on_attitude
+    values = table.rates if kind == InputKind.RATES else table.quaternion
+    feed = session.on_body_rates if kind == InputKind.RATES else session.on_attitude
     span = float(np.nanmax(table.t_s) - np.nanmin(table.t_s)) if len(table.t_s) else 0.0
     for rows in np.array_split(np.arange(len(table.t_s)), max(1, math.ceil(span / BATCH_S))):
         feed(table.t_s[rows], values[rows])

@@ -18,6 +18,7 @@ from __future__ import annotations
 import math
 import tomllib
 from dataclasses import asdict, dataclass, field, replace
+from enum import StrEnum
 from typing import TYPE_CHECKING, Any, Sequence
 
 import numpy as np
@@ -42,9 +43,15 @@ about once per sim second) still sees every frame after it, however the input wa
 PERIOD_SAMPLES = 100
 """Without the rig's configuration, the sensor period is the median spacing of the first this many
 accepted stamps (1 s at 100 Hz); the frames missing among them are counted once it is known."""
-ATTITUDE = "attitude"
-RATES = "rates"
-"""Input kinds: orientations, or the body rates of an IMU without orientation."""
+
+
+class InputKind(StrEnum):
+    """What a session's attitude input is."""
+
+    ATTITUDE = "attitude"
+    """Orientations (quaternions)."""
+    RATES = "rates"
+    """The body rates of an IMU that gives no orientation."""
 
 
 @dataclass
@@ -164,8 +171,8 @@ class AnalysisSession:
     """Rig releases ignored for the given release_time."""
     truth_t: list[np.ndarray] = field(default_factory=list)
     truth_theta: list[np.ndarray] = field(default_factory=list)
-    input_kind: str | None = None
-    """``attitude`` or ``rates`` (body rates of an IMU without orientation): the first input's."""
+    input_kind: InputKind | None = None
+    """The first input's kind; every later input must be of it."""
     estimated_period_s: float | None = None
     """Without a received configuration: the sensor period, the median spacing of the first
     PERIOD_SAMPLES accepted stamps."""
@@ -248,7 +255,7 @@ class AnalysisSession:
             self.rerun.log_event(release, f"motor released (segment {self.segments})")
 
     def _new_estimator(self, t0_s: float) -> NutationEstimator | RateNutationEstimator:
-        if self.input_kind == RATES:
+        if self.input_kind == InputKind.RATES:
             return RateNutationEstimator(system_inertia(self.rig), self.window_s, t0_s)
         return NutationEstimator(self.window_s, t0_s)
 
@@ -258,8 +265,8 @@ class AnalysisSession:
         q = np.asarray(quaternions, dtype=float).reshape(-1, 4)
         norms = np.linalg.norm(q, axis=1)
         valid = np.all(np.isfinite(q), axis=1) & (norms > 0.5)
-        return self._on_samples(ATTITUDE, np.asarray(t_s, dtype=float), q / np.where(valid, norms, 1.0)[:, None],
-                                valid)
+        return self._on_samples(InputKind.ATTITUDE, np.asarray(t_s, dtype=float),
+                                q / np.where(valid, norms, 1.0)[:, None], valid)
 
     def on_body_rates(self, t_s: np.ndarray, omega: np.ndarray) -> list[NutationSample]:
         """Body rates of an IMU that gives no orientation, in arrival order: stamps [s] (N,) and
@@ -268,9 +275,9 @@ class AnalysisSession:
         if self.rig is None:
             raise SpinrigError("theta_nut from body rates needs the rig's inertia: give the rig's configuration")
         w = np.asarray(omega, dtype=float).reshape(-1, 3)
-        return self._on_samples(RATES, np.asarray(t_s, dtype=float), w, np.all(np.isfinite(w), axis=1))
+        return self._on_samples(InputKind.RATES, np.asarray(t_s, dtype=float), w, np.all(np.isfinite(w), axis=1))
 
-    def _on_samples(self, kind: str, t: np.ndarray, values: np.ndarray, valid: np.ndarray) -> list[NutationSample]:
+    def _on_samples(self, kind: InputKind, t: np.ndarray, values: np.ndarray, valid: np.ndarray) -> list[NutationSample]:
         if not len(t):
             return []
         if self.input_kind is None:
@@ -290,7 +297,7 @@ class AnalysisSession:
         recent = self._recent_t >= t[-1] - HISTORY_S
         self._recent_t = np.concatenate([self._recent_t[recent], t])
         self._recent_v = np.concatenate([self._recent_v[recent], values])
-        if self.rerun is not None and kind == ATTITUDE:
+        if self.rerun is not None and kind == InputKind.ATTITUDE:
             self.rerun.log_attitude(t, values)
         return self._take(self._estimator.add(t, values))
 

@@ -14,7 +14,7 @@ from rig_analysis.recording.table import TableError, TableFormat, parse_columns,
 from rig_analysis.replay import analyze_recording
 from rig_sim.presets import PRESETS
 from recordings_factory import measured_attitude, simulate_for_sensor
-from test_inputs import one_line_error, write_table
+from input_writers import one_line_error, write_table
 
 RATE_HZ = 100.0
 
