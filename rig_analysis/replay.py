@@ -83,9 +83,9 @@ class InputSource:
 
     def describe(self) -> str:
         """``/vicon/rig/pose (geometry_msgs/msg/PoseStamped) in a rosbag2 directory (...)``."""
-        what = " body rates" if self.kind == InputKind.RATES else ""
         if self.topic is None:
-            return f"{self.container}{what}"
+            return self.container  # a table's container says what its columns hold
+        what = " body rates" if self.kind == InputKind.RATES else ""
         child = f" child frame {self.child_frame}" if self.child_frame else ""
         return f"{self.topic} ({self.type_name}{child}){what} in {self.container}"
 

@@ -184,6 +184,8 @@ class AnalysisSession:
     """Accepted samples of the last HISTORY_S: quaternions (N, 4) or rates (N, 3)."""
 
     def __post_init__(self) -> None:
+        if self.rerun is not None and self.given_config is not None:
+            self.rerun.log_config(self.given_config)
         if self.release_time is not None and not self.release_time.after_first_sample:
             self._start_segment(self.release_time.seconds)
 

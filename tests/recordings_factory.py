@@ -34,9 +34,10 @@ def simulate_for_sensor(config: RigConfig, duration_s: float) -> SimulationResul
 
 
 def write_rig_recording(path, result: SimulationResult, attitude_hook=None, truth: bool = True,
-                        namespace: str = "/") -> int:
+                        namespace: str = "/", truth_attitude: bool = False) -> int:
     """The rig's topics (under ``namespace``) from release on (stamps T0_S + t); ``attitude_hook(t, q)``
-    may edit the measured series (returns new t, q). Returns the number of attitude messages written."""
+    may edit the measured series (returns new t, q); ``truth_attitude`` adds rig/truth/attitude.
+    Returns the number of attitude messages written."""
     config = result.config
     sensor = VisualSensor(config.sensor)
     m = sensor.measure(np.arange(len(result.t_s)), result.main_quaternion)
@@ -56,12 +57,13 @@ def write_rig_recording(path, result: SimulationResult, attitude_hook=None, trut
     for data, log_ns in zip(interface.pose_covariance_messages(ns_from_s(t), q, covariance),
                             ns_from_s(t + config.sensor.latency_s).tolist(), strict=True):
         writer.write(attitude_topic, data, log_ns)
-    if truth:
+    if truth_attitude:
         truth_topic = interface.TRUTH_ATTITUDE.resolve(namespace)
         writer.add_topic(truth_topic, interface.TRUTH_ATTITUDE.type_name)
         stamps = ns_from_s(result.t_s + T0_S)
         for data, log_ns in zip(interface.pose_messages(stamps, result.main_quaternion), stamps.tolist(), strict=True):
             writer.write(truth_topic, data, log_ns)
+    if truth:
         state_topic = interface.TRUTH_STATE.resolve(namespace)
         writer.add_topic(state_topic, interface.TRUTH_STATE.type_name)
         names = interface.joint_names(n for n, _ in config.numbered_tanks())

@@ -37,6 +37,8 @@ ROSDEP_KEYS = {
     "rerun": "python3-rerun-sdk-pip",
     "rerun_cli": "python3-rerun-sdk-pip",
     "rosbags": "python3-rosbags-pip",
+    "yaml": "python3-yaml",
+    "zstandard": "python3-mcap-pip",  # rosdistro has no key for it; mcap requires it, so its key brings it
 }
 """Rosdep key of each third-party module the code imports (rosdistro's rosdep/python.yaml; the
 *-pip keys it lacks are in ros/rosdep.yaml). ROS modules are their package's name."""

@@ -288,7 +288,7 @@ def test_the_truth_attitude_of_a_spinrig_recording_can_be_chosen(tmp_path, run):
     from recordings_factory import write_rig_recording
 
     path = tmp_path / "rig.mcap"
-    write_rig_recording(path, run)
+    write_rig_recording(path, run, truth_attitude=True)
     rig = analyze_recording(path)
     assert rig.source.topic == "/rig/attitude" and rig.config_recorded and rig.release == "rig diagnostics"
     truth = analyze_recording(path, None, InputOptions(topic="/rig/truth/attitude"))

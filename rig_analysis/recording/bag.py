@@ -14,7 +14,7 @@ from __future__ import annotations
 import io
 import re
 import tempfile
-from pathlib import Path
+from pathlib import Path, PurePosixPath
 from typing import Any, Iterable
 
 from rig_analysis.recording.mcap import read_stream
@@ -81,10 +81,11 @@ def _bag_info(path: Path) -> dict[str, Any] | None:
 
 
 def _relative_paths(info: dict[str, Any], path: Path) -> list[str]:
+    """The storage files' names (early rosbag2 versions wrote them with the bag's folder in front)."""
     names = info.get("relative_file_paths") or [f.get("path") for f in info.get("files") or []]
     if not names or not all(isinstance(n, str) for n in names):
         raise RecordingError(f"{path / METADATA_FILE} names no storage files (relative_file_paths)")
-    return names
+    return [PurePosixPath(n).name for n in names]
 
 
 def _natural_key(path: Path) -> list[Any]:

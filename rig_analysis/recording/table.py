@@ -73,7 +73,8 @@ _RATE_SUFFIXES = ("_angular_velocity_",)
 _EULER_FAMILIES = ((("roll", "pitch", "yaw"), "ZYX"), (("phi", "psi", "lambda"), "XYZ"))
 """Named Euler angles about x, y, z and their default sequence: REP 103's R = Rz(yaw) Ry(pitch)
 Rx(roll); the paper's R = Rx(phi) Ry(psi) Rz(lambda)."""
-_UNIT = re.compile(r"^(.*?)[\s_]*[\[(]\s*([^\])]*?)\s*[\])]\s*$|^(.*?)_(ns|us|ms|s|sec|deg|rad|degs|rads|dps)$")
+_UNIT = re.compile(r"^(.*?)[\s_]*[\[(]\s*([^\])]*?)\s*[\])]\s*$|^(.*?)_(ns|us|ms|s|sec|deg|rad|degs|rads|dps)$",
+                   re.IGNORECASE)
 _TIME_UNIT_ALIASES = {"s": "s", "sec": "s", "secs": "s", "ms": "ms", "us": "us", "µs": "us", "ns": "ns"}
 _ANGLE_UNIT_ALIASES = {"deg": "deg", "degs": "deg", "degree": "deg", "degrees": "deg", "deg/s": "deg", "dps": "deg",
                        "rad": "rad", "rads": "rad", "radian": "rad", "radians": "rad", "rad/s": "rad"}

@@ -13,7 +13,9 @@
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
-  <!-- pip keys that rosdistro does not define: ros/rosdep.yaml defines them (docs/ros2-workspace.md) -->
+  <exec_depend>python3-yaml</exec_depend>
+  <!-- pip keys that rosdistro does not define: ros/rosdep.yaml defines them (docs/ros2-workspace.md);
+       mcap's brings zstandard (rosbag2's zstd compression), which rosdistro has no key for -->
   <exec_depend>python3-mcap-pip</exec_depend>
   <exec_depend>python3-rerun-sdk-pip</exec_depend>
 
