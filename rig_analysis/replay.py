@@ -110,8 +110,8 @@ class ReplayResult:
     config_recorded: bool = False
     """``config`` came from the recording."""
     release: str = ""
-    """Where the release came from: ``rig diagnostics``, ``given``, or '' (unknown: the fit's
-    t = 0 is the first sample)."""
+    """Where the release came from (AnalysisSession.release_source: ``rig diagnostics``,
+    ``given``), or '' (unknown: the fit's t = 0 is the first sample)."""
 
 
 class Batcher:
@@ -385,10 +385,8 @@ def _result(path: Path, session: AnalysisSession, recorded_fit: dict | None, sou
         warnings.append("the release given replaces the rig's release on /diagnostics")
     if session.fit is None:
         warnings.append("too few nutation windows for a T_nut fit")
-    release = "given" if session.release_time is not None else ("rig diagnostics" if session.release_s is not None
-                                                                else "")
     return ReplayResult(path, session.fit, session.rig, summary, recorded_fit, warnings, source,
-                        session.config is not None, release)
+                        session.config is not None, session.release_source or "")
 
 
 def _lost_in_transport(session: AnalysisSession) -> bool:

@@ -40,6 +40,9 @@ READY_MARK = "analysis_node ready"
 HISTORY_S = 30.0
 """Accepted attitude kept this long, so that a release reported late (the rig's diagnostics come
 about once per sim second) still sees every frame after it, however the input was batched."""
+RIG_DIAGNOSTICS = "rig diagnostics"
+GIVEN = "given"
+"""Release sources (AnalysisSession.release_source)."""
 PERIOD_SAMPLES = 100
 """Without the rig's configuration, the sensor period is the median spacing of the first this many
 accepted stamps (1 s at 100 Hz); the frames missing among them are counted once it is known."""
@@ -161,7 +164,9 @@ class AnalysisSession:
     release_time: ReleaseTime | None = None
     """A release given by the user: the one segment starts there and the rig's releases are ignored."""
     release_s: float | None = None
-    """Release time of the current segment (stamp seconds): the rig's diagnostics, or given."""
+    """Release time of the current segment (stamp seconds); None: unknown."""
+    release_source: str | None = None
+    """Where release_s came from: ``rig diagnostics`` or ``given``."""
     samples: list[NutationSample] = field(default_factory=list)
     counts: InputCounts = field(default_factory=InputCounts)
     fit: TnutEstimate | None = None
@@ -187,7 +192,7 @@ class AnalysisSession:
         if self.rerun is not None and self.given_config is not None:
             self.rerun.log_config(self.given_config)
         if self.release_time is not None and not self.release_time.after_first_sample:
-            self._start_segment(self.release_time.seconds)
+            self._start_segment(self.release_time.seconds, GIVEN)
 
     @property
     def fit_origin_s(self) -> float | None:
@@ -238,11 +243,11 @@ class AnalysisSession:
         if self.release_time is not None:
             self.ignored_releases += 1
             return
-        self._start_segment(release)
+        self._start_segment(release, RIG_DIAGNOSTICS)
 
-    def _start_segment(self, release: float) -> None:
-        """A release at ``release`` [s]: a new segment, its windows from there."""
-        self.release_s = release
+    def _start_segment(self, release: float, source: str) -> None:
+        """A release at ``release`` [s] (from ``source``): a new segment, its windows from there."""
+        self.release_s, self.release_source = release, source
         self.segments += 1
         self.samples, self.fit = [], None
         self.truth_t, self.truth_theta = [], []
@@ -293,7 +298,7 @@ class AnalysisSession:
         if not len(t):
             return []
         if self.release_time is not None and self.release_time.after_first_sample and self.release_s is None:
-            self._start_segment(float(t[0]) + self.release_time.seconds)
+            self._start_segment(float(t[0]) + self.release_time.seconds, GIVEN)
         if self._estimator is None:
             self._estimator = self._new_estimator(self.release_s if self.release_s is not None else float(t[0]))
         recent = self._recent_t >= t[-1] - HISTORY_S
