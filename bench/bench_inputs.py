@@ -104,7 +104,8 @@ def _messages(type_name: str, count: int) -> list[bytes]:
     t = interface.TYPESTORE.types
     header = t["std_msgs/msg/Header"](stamp=t["builtin_interfaces/msg/Time"](sec=1, nanosec=0), frame_id="imu")
     zero = t["geometry_msgs/msg/Vector3"](x=0.0, y=0.0, z=0.0)
-    imu = t[attitude_types.IMU](header=header, orientation=t["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=0.0, w=1.0),
+    identity = t["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=0.0, w=1.0)
+    imu = t[attitude_types.IMU](header=header, orientation=identity,
                                 orientation_covariance=np.zeros(9), angular_velocity=zero,
                                 angular_velocity_covariance=np.zeros(9), linear_acceleration=zero,
                                 linear_acceleration_covariance=np.zeros(9))

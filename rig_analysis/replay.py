@@ -336,7 +336,8 @@ def _kind_of(recording: Recording, topic: str, type_name: str) -> InputKind:
     return InputKind.ATTITUDE
 
 
-def _given_rig(recorded: RigConfig | None, given: RigConfig | None, path: Path, warnings: list[str]) -> RigConfig | None:
+def _given_rig(recorded: RigConfig | None, given: RigConfig | None, path: Path,
+               warnings: list[str]) -> RigConfig | None:
     """The configuration given, unless the recording has its own (a warning if they differ)."""
     if given is None or recorded is None:
         return given

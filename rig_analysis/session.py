@@ -284,7 +284,8 @@ class AnalysisSession:
         w = np.asarray(omega, dtype=float).reshape(-1, 3)
         return self._on_samples(InputKind.RATES, np.asarray(t_s, dtype=float), w, np.all(np.isfinite(w), axis=1))
 
-    def _on_samples(self, kind: InputKind, t: np.ndarray, values: np.ndarray, valid: np.ndarray) -> list[NutationSample]:
+    def _on_samples(self, kind: InputKind, t: np.ndarray, values: np.ndarray,
+                    valid: np.ndarray) -> list[NutationSample]:
         if not len(t):
             return []
         if self.input_kind is None:

@@ -47,10 +47,13 @@ def _transform(ns: int, q, child: str):
 
 
 def imu_message(ns: int, q, rates=(0.0, 0.0, 0.0), orientation: bool = True):
+    """A sensor_msgs/Imu at stamp ``ns``: attitude q (w, x, y, z) and body rates [rad/s]; without
+    ``orientation``, a rates-only IMU (REP 145)."""
     covariance = np.zeros(9)
     if not orientation:
         covariance[0] = -1.0  # REP 145: no orientation estimate
-    return T["sensor_msgs/msg/Imu"](header=_header(ns, "imu"), orientation=_quaternion(q if orientation else np.zeros(4)),
+    orientation_q = _quaternion(q if orientation else np.zeros(4))
+    return T["sensor_msgs/msg/Imu"](header=_header(ns, "imu"), orientation=orientation_q,
                                     orientation_covariance=covariance, angular_velocity=_vector(rates),
                                     angular_velocity_covariance=np.zeros(9), linear_acceleration=_vector((0, 0, 9.81)),
                                     linear_acceleration_covariance=np.zeros(9))

@@ -8,7 +8,6 @@ which is the release here), and the sensor rate comes from the stamps."""
 from __future__ import annotations
 
 import shutil
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -198,8 +197,8 @@ def test_rates_only_imu_gives_theta_from_the_rates_and_the_inertia(run, tmp_path
     the rig's configuration, in a bag and in a CSV of the same samples."""
     t, omega = measured_rates(run, GYRO_NOISE_RAD_S)
     stamps = np.round(t * 1e9).astype(np.int64).tolist()
-    bag = write_rosbags(tmp_path / "gyro", {"/imu/data": ("sensor_msgs/msg/Imu", [
-        (ns, imu_message(ns, None, w, orientation=False)) for ns, w in zip(stamps, omega, strict=True)])}, StoragePlugin.MCAP)
+    messages = [(ns, imu_message(ns, None, w, orientation=False)) for ns, w in zip(stamps, omega, strict=True)]
+    bag = write_rosbags(tmp_path / "gyro", {"/imu/data": ("sensor_msgs/msg/Imu", messages)}, StoragePlugin.MCAP)
     assert main(["replay", str(bag)]) == 2
     err = one_line_error(capsys)
     assert "gives body rates only" in err and "--rig" in err
@@ -326,7 +325,8 @@ def test_calibrate_refuses_only_physical_conflicts_and_names_the_keys(run, tmp_p
 
     path = tmp_path / "rig.mcap"
     write_rig_recording(path, run, truth=False)
-    same = PRESETS["nominal"].replace({"friction.cstar_a": 3e-3, "friction.cstar_s": 3e-3, "sensor.noise_deg": (0.5, 0.5, 0.5)})
+    same = PRESETS["nominal"].replace({"friction.cstar_a": 3e-3, "friction.cstar_s": 3e-3,
+                                       "sensor.noise_deg": (0.5, 0.5, 0.5)})
     measured = measurement_from_recording(str(path), same)
     assert measured.spin_rps == 2.0 and measured.confidence == 0.95
     toml = tmp_path / "fuller.toml"

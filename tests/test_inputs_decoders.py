@@ -72,8 +72,8 @@ def test_odometry_from_rosbags_bytes():
             pose=t["geometry_msgs/msg/PoseWithCovariance"](pose=t["geometry_msgs/msg/Pose"](
                 position=t["geometry_msgs/msg/Point"](x=1.0, y=2.0, z=3.0),
                 orientation=t["geometry_msgs/msg/Quaternion"](x=0.1 * k, y=0.2, z=0.3, w=0.9)), covariance=np.ones(36)),
-            twist=t["geometry_msgs/msg/TwistWithCovariance"](twist=t["geometry_msgs/msg/Twist"](linear=zero, angular=zero),
-                                                             covariance=np.ones(36)))
+            twist=t["geometry_msgs/msg/TwistWithCovariance"](
+                twist=t["geometry_msgs/msg/Twist"](linear=zero, angular=zero), covariance=np.ones(36)))
         blobs.append(bytes(STORE.serialize_cdr(message, attitude_types.ODOMETRY)))
     batch, bad = decode(attitude_types.ODOMETRY, blobs)
     assert bad == 0 and batch.child_frame.tolist() == ["base_link", "b", "marker_of_the_rig"]

@@ -66,7 +66,8 @@ def attitude_topics(recording: Recording) -> dict[str, str]:
 
 def describe_topics(recording: Recording, names: list[str]) -> str:
     """``/a (geometry_msgs/msg/PoseStamped, 9000 messages), ...``."""
-    return ", ".join(f"{n} ({recording.topic_types.get(n, '?')}, {recording.count(n)} messages)" for n in names) or "none"
+    listed = (f"{n} ({recording.topic_types.get(n, '?')}, {recording.count(n)} messages)" for n in names)
+    return ", ".join(listed) or "none"
 
 
 def choose_attitude_topic(recording: Recording, topic: str | None, default: str) -> tuple[str, str]:
@@ -81,8 +82,8 @@ def choose_attitude_topic(recording: Recording, topic: str | None, default: str)
             raise RecordingError(f"{path} has no topic {topic} (attitude-like topics: {listed})")
         kind = attitude_type(recording.topic_types[topic])
         if kind is None:
-            raise RecordingError(f"{path}: {topic} has type {recording.topic_types[topic]!r}, which carries no attitude "
-                                 f"(attitude-like topics: {listed})")
+            raise RecordingError(f"{path}: {topic} has type {recording.topic_types[topic]!r}, which carries no "
+                                 f"attitude (attitude-like topics: {listed})")
         return topic, kind.type_name
     if default in recording.topic_types:
         return default, normalize_type_name(recording.topic_types[default])

@@ -36,7 +36,8 @@ def read_db3(path: str | Path, topics: Iterable[str] | None = None, name: Path |
         try:
             found = {row[0] for row in connection.execute("SELECT name FROM sqlite_master WHERE type = 'table'")}
             if not set(TABLES) <= found:
-                raise RecordingError(f"{shown} is not a rosbag2 sqlite3 file (tables: {', '.join(sorted(found)) or 'none'})")
+                raise RecordingError(f"{shown} is not a rosbag2 sqlite3 file "
+                                     f"(tables: {', '.join(sorted(found)) or 'none'})")
             rows = connection.execute("SELECT id, name, type FROM topics ORDER BY id").fetchall()
         except sqlite3.DatabaseError as exc:
             raise RecordingError(f"{shown} is not a readable rosbag2 sqlite3 file ({exc})") from None

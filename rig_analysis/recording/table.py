@@ -180,7 +180,8 @@ class _Header:
             raise TableError(f"{path}: column {column!r} ({role}) is not in the header (columns: "
                              f"{', '.join(self.names)})")
         if self.names.count(column) > 1:
-            raise TableError(f"{path}: column {column!r} ({role}) appears {self.names.count(column)} times in the header")
+            raise TableError(f"{path}: column {column!r} ({role}) appears {self.names.count(column)} times in the "
+                             "header")
         return self.names.index(column)
 
     def find(self, role: str, matches, path: Path) -> int | None:
