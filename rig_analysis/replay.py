@@ -18,7 +18,7 @@ import math
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, TypedDict
 
 import numpy as np
 
@@ -32,8 +32,17 @@ from rig_analysis.tnut import TnutEstimate
 from rig_sim import attitude_types, interface
 from rig_sim.config import RigConfig
 from rig_sim.errors import SpinrigError
-from rig_sim.interface import (CONFIG, DIAGNOSTICS, FIT, SENSOR_QOS, TRUTH_MOMENTUM, TRUTH_STATE, CdrError, Topic,
-                               s_from_ns)
+from rig_sim.interface import (
+    CONFIG,
+    DIAGNOSTICS,
+    FIT,
+    SENSOR_QOS,
+    TRUTH_MOMENTUM,
+    TRUTH_STATE,
+    CdrError,
+    Topic,
+    s_from_ns,
+)
 from rig_sim.presets import physical_differences
 
 BATCH_S = 1.0
@@ -159,6 +168,7 @@ class Batcher:
             self.rates = batch.orientation_known is not None and not bool(batch.orientation_known[0])
         t = s_from_ns(batch.stamp_ns)
         if self.rates:
+            assert batch.angular_velocity is not None, "a message type without orientation gives rates"
             return self.session.on_body_rates(t, batch.angular_velocity)
         return self.session.on_attitude(t, batch.quaternion)
 
@@ -220,10 +230,21 @@ def replay_into(recording: Recording, session: AnalysisSession, attitude: Topic 
         return None
 
 
-def _live_settings(recording: Recording) -> dict[str, float]:
+class _LiveSettings(TypedDict, total=False):
+    """The AnalysisSession settings the live node stores in its recordings."""
+
+    window_s: float
+    target_rel: float
+
+
+def _live_settings(recording: Recording) -> _LiveSettings:
     """The live node's analysis settings stored in the recording, so replay repeats them."""
     stored = recording.metadata.get(SPINRIG_METADATA, {})
-    return {key: float(stored[key]) for key in ("window_s", "target_rel") if key in stored}
+    settings = _LiveSettings()
+    for key in ("window_s", "target_rel"):
+        if key in stored:
+            settings[key] = float(stored[key])
+    return settings
 
 
 def recorded_config(recording: Recording, namespace: str) -> RigConfig | None:
@@ -256,8 +277,9 @@ def analyze_recording(path: str | Path, rrd_path: str | Path | None = None,
             session, recorded_fit, described, warnings = _analyze_table(source, options, rerun)
         else:
             session, recorded_fit, described, warnings = _analyze_bag(source, options, rerun)
-        if rerun is not None and session.fit is not None:
-            rerun.log_final(session.fit, session.fit_origin_s, session.summary_markdown())
+        origin = session.fit_origin_s
+        if rerun is not None and session.fit is not None and origin is not None:  # a fit has an origin
+            rerun.log_final(session.fit, origin, session.summary_markdown())
     finally:
         if rerun is not None:
             rerun.close()
@@ -308,12 +330,13 @@ def _check_rig_types(recording: Recording, namespace: str, attitude: str, attitu
 def _child_frame(recording: Recording, topic: str, type_name: str, wanted: str | None) -> str | None:
     """The child frame to analyse of a topic of transforms: ``wanted``, or its only one."""
     kind = attitude_types.attitude_type(type_name)
-    if not kind.child_frame:
+    if kind is None or not kind.child_frame:
         if wanted is not None:
             raise ReplayError(f"--child-frame {wanted}: {topic} ({type_name}) has no child frames")
         return None
     batch, _ = attitude_types.decode(type_name, [m.data for m in recording.messages[topic]])
-    frames, counts = np.unique(batch.child_frame.astype(str), return_counts=True) if len(batch) else ([], [])
+    children = batch.child_frame if batch.child_frame is not None else np.empty(0, dtype=str)
+    frames, counts = np.unique(children.astype(str), return_counts=True) if len(children) else ([], [])
     listed = ", ".join(f"{f} ({c} samples)" for f, c in zip(frames, counts, strict=True)) or "none"
     if wanted is not None:
         if wanted not in frames:
@@ -327,11 +350,12 @@ def _child_frame(recording: Recording, topic: str, type_name: str, wanted: str |
 
 def _kind_of(recording: Recording, topic: str, type_name: str) -> InputKind:
     """``rates`` for an IMU whose first decodable message gives no orientation, else ``attitude``."""
-    if not attitude_types.attitude_type(type_name).rates:
+    kind = attitude_types.attitude_type(type_name)
+    if kind is None or not kind.rates:
         return InputKind.ATTITUDE
     for message in recording.messages[topic]:
         batch, _ = attitude_types.decode(type_name, [message.data])
-        if len(batch):
+        if len(batch) and batch.orientation_known is not None:
             return InputKind.RATES if not batch.orientation_known[0] else InputKind.ATTITUDE
     return InputKind.ATTITUDE
 
@@ -358,8 +382,11 @@ def _analyze_table(table: Table, options: InputOptions, rerun) -> tuple[Analysis
                           "rates needs the rig's inertia: give the rig's configuration (--rig PRESET_OR_TOML)")
     session = AnalysisSession(rerun=rerun, given_config=options.rig, release_time=options.release_time)
     session.counts.undecodable += table.bad_rows
-    values = table.rates if kind == InputKind.RATES else table.quaternion
-    feed = session.on_body_rates if kind == InputKind.RATES else session.on_attitude
+    if table.rates is not None:
+        values, feed = table.rates, session.on_body_rates
+    else:
+        assert table.quaternion is not None, "a table holds rates or attitudes"
+        values, feed = table.quaternion, session.on_attitude
     span = float(np.nanmax(table.t_s) - np.nanmin(table.t_s)) if len(table.t_s) else 0.0
     for rows in np.array_split(np.arange(len(table.t_s)), max(1, math.ceil(span / BATCH_S))):
         feed(table.t_s[rows], values[rows])
@@ -379,9 +406,9 @@ def _result(path: Path, session: AnalysisSession, recorded_fit: dict | None, sou
     if session.counts.dropped:
         warnings.append(f"dropped {session.counts.dropped} {unit}: " + ", ".join(
             f"{reason} {n}" for reason, n in dropped_counts(summary) if n))
-    if _lost_in_transport(session):
-        warnings.append(f"{100 * session.missing_fraction:.1f} % of the sensor frames are missing, more than the "
-                        f"sensor's {100 * session.config.sensor.dropout_prob:.1f} % dropouts: messages were lost")
+    loss = _transport_loss(session)
+    if loss is not None:
+        warnings.append(loss)
     if session.ignored_releases:
         warnings.append("the release given replaces the rig's release on /diagnostics")
     if session.fit is None:
@@ -390,7 +417,10 @@ def _result(path: Path, session: AnalysisSession, recorded_fit: dict | None, sou
                         session.config is not None, session.release_source or "")
 
 
-def _lost_in_transport(session: AnalysisSession) -> bool:
-    fraction = session.missing_fraction
-    return (session.config is not None and fraction is not None
-            and fraction > session.config.sensor.dropout_prob + LOSS_MARGIN)
+def _transport_loss(session: AnalysisSession) -> str | None:
+    """The warning when more sensor frames are missing than the sensor drops (messages were lost), else None."""
+    fraction, config = session.missing_fraction, session.config
+    if fraction is None or config is None or fraction <= config.sensor.dropout_prob + LOSS_MARGIN:
+        return None
+    return (f"{100 * fraction:.1f} % of the sensor frames are missing, more than the "
+            f"sensor's {100 * config.sensor.dropout_prob:.1f} % dropouts: messages were lost")

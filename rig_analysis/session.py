@@ -8,23 +8,27 @@ without orientation; a table's samples come the same way. The node feeds what it
 a recording in log-time order, in the same kind of batches, so both reach the same fit. Bad input
 never raises: non-finite or zero quaternions, duplicate and out-of-order stamps and undecodable
 messages are dropped and counted. A new release (after the rig's ``~/reset``) starts a new
-segment: the windows and the fit start again. Without the rig's diagnostics the release is the
-one given (:class:`ReleaseTime`), else unknown (``release_s`` None: the fit's t = 0 is the first
-sample); without the rig's configuration the sensor period comes from the stamps.
+segment: the windows and the fit start again. The release is the one given
+(:class:`ReleaseTime`), else the rig's diagnostics', else detected from the attitude
+(:mod:`rig_analysis.release`; not from body rates); found nowhere, it is unknown (``release_s``
+None: the fit's t = 0 is the first sample). Without the rig's configuration the sensor period
+comes from the stamps.
 """
 
 from __future__ import annotations
 
 import math
 import tomllib
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field, replace
 from enum import StrEnum
-from typing import TYPE_CHECKING, Any, Sequence
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from rig_analysis.body_rates import RateNutationEstimator, system_inertia
 from rig_analysis.nutation import DEFAULT_WINDOW_S, NutationEstimator, NutationSample
+from rig_analysis.release import Release, ReleaseDetector
 from rig_analysis.text import summary_markdown
 from rig_analysis.tnut import DEFAULT_TARGET_REL, TnutEstimate, estimate_tnut
 from rig_sim.config import RigConfig
@@ -42,6 +46,7 @@ HISTORY_S = 30.0
 about once per sim second) still sees every frame after it, however the input was batched."""
 RIG_DIAGNOSTICS = "rig diagnostics"
 GIVEN = "given"
+DETECTED = "detected"
 """Release sources (AnalysisSession.release_source)."""
 PERIOD_SAMPLES = 100
 """Without the rig's configuration, the sensor period is the median spacing of the first this many
@@ -114,7 +119,7 @@ class AnalysisSummary:
         }
 
     @classmethod
-    def from_dict(cls, data: dict[str, Any]) -> "AnalysisSummary":
+    def from_dict(cls, data: dict[str, Any]) -> AnalysisSummary:
         fit = data["fit"]
         if fit is not None:
             fit = TnutEstimate(**{**fit, "interval_s": tuple(fit["interval_s"]),
@@ -133,7 +138,7 @@ class ReleaseTime:
     after_first_sample: bool = False
 
     @classmethod
-    def parse(cls, text: str) -> "ReleaseTime":
+    def parse(cls, text: str) -> ReleaseTime:
         """``100.5`` (a stamp [s]) or ``+12.5`` (after the first sample)."""
         relative = text.strip().startswith("+")
         try:
@@ -166,7 +171,11 @@ class AnalysisSession:
     release_s: float | None = None
     """Release time of the current segment (stamp seconds); None: unknown."""
     release_source: str | None = None
-    """Where release_s came from: ``rig diagnostics`` or ``given``."""
+    """Where release_s came from: ``given``, ``rig diagnostics`` or ``detected``."""
+    detect_release: bool = True
+    """Without a given release or one from the rig's diagnostics, detect it from the attitude."""
+    detected_release: Release | None = None
+    """The release found in the attitude, if that is where ``release_s`` came from."""
     samples: list[NutationSample] = field(default_factory=list)
     counts: InputCounts = field(default_factory=InputCounts)
     fit: TnutEstimate | None = None
@@ -182,10 +191,11 @@ class AnalysisSession:
     """Without a received configuration: the sensor period, the median spacing of the first
     PERIOD_SAMPLES accepted stamps."""
     _estimator: NutationEstimator | RateNutationEstimator | None = None
+    _detector: ReleaseDetector | None = None
     _last_stamp: float = -math.inf
     _first_gaps: list[float] = field(default_factory=list)
     _recent_t: np.ndarray = field(default_factory=lambda: np.empty(0))
-    _recent_v: np.ndarray | None = None
+    _recent_v: np.ndarray = field(default_factory=lambda: np.empty((0, 4)))
     """Accepted samples of the last HISTORY_S: quaternions (N, 4) or rates (N, 3)."""
 
     def __post_init__(self) -> None:
@@ -243,12 +253,15 @@ class AnalysisSession:
         if self.release_time is not None:
             self.ignored_releases += 1
             return
-        self._start_segment(release, RIG_DIAGNOSTICS)
+        self._detector = None  # the rig says when it releases
+        self._start_segment(release, RIG_DIAGNOSTICS, new=self.detected_release is None)
+        self.detected_release = None
 
-    def _start_segment(self, release: float, source: str) -> None:
-        """A release at ``release`` [s] (from ``source``): a new segment, its windows from there."""
+    def _start_segment(self, release: float, source: str, new: bool = True) -> None:
+        """A release at ``release`` [s] (from ``source``): the windows and the fit start again
+        there; ``new``: count a segment (else the release replaces a detected one)."""
         self.release_s, self.release_source = release, source
-        self.segments += 1
+        self.segments += new
         self.samples, self.fit = [], None
         self.truth_t, self.truth_theta = [], []
         # windows of the new segment start at the release, whatever arrived before this message
@@ -263,7 +276,9 @@ class AnalysisSession:
 
     def _new_estimator(self, t0_s: float) -> NutationEstimator | RateNutationEstimator:
         if self.input_kind == InputKind.RATES:
-            return RateNutationEstimator(system_inertia(self.rig), self.window_s, t0_s)
+            rig = self.rig
+            assert rig is not None, "on_body_rates takes no rates without the rig's configuration"
+            return RateNutationEstimator(system_inertia(rig), self.window_s, t0_s)
         return NutationEstimator(self.window_s, t0_s)
 
     def on_attitude(self, t_s: np.ndarray, quaternions: np.ndarray) -> list[NutationSample]:
@@ -302,11 +317,18 @@ class AnalysisSession:
             self._start_segment(float(t[0]) + self.release_time.seconds, GIVEN)
         if self._estimator is None:
             self._estimator = self._new_estimator(self.release_s if self.release_s is not None else float(t[0]))
+            if (self.detect_release and kind == InputKind.ATTITUDE and self.release_s is None
+                    and self.release_time is None):
+                self._detector = ReleaseDetector()
         recent = self._recent_t >= t[-1] - HISTORY_S
         self._recent_t = np.concatenate([self._recent_t[recent], t])
         self._recent_v = np.concatenate([self._recent_v[recent], values])
         if self.rerun is not None and kind == InputKind.ATTITUDE:
             self.rerun.log_attitude(t, values)
+        if self._detector is not None and (found := self._detector.add(t, values)) is not None:
+            self._detector, self.detected_release = None, found
+            self._start_segment(found.t_s, DETECTED)  # from the history, this batch included
+            return list(self.samples)
         return self._take(self._estimator.add(t, values))
 
     def _accept(self, t: np.ndarray, valid: np.ndarray) -> np.ndarray:
@@ -368,6 +390,9 @@ class AnalysisSession:
 
     def finish(self) -> TnutEstimate | None:
         """End of data: close the last partial window and fit once more."""
+        if self._detector is not None and (found := self._detector.finish()) is not None:
+            self._detector, self.detected_release = None, found
+            self._start_segment(found.t_s, DETECTED)
         if self._estimator is not None:
             self._take(self._estimator.flush())
         return self.fit
@@ -415,7 +440,7 @@ class AnalysisSession:
             n_windows=len(self.samples),
             inputs=replace(self.counts),
             missing_fraction=self.missing_fraction,
-            sensor_dropout_prob=self.config.sensor.dropout_prob if self.config is not None else None,
+            sensor_dropout_prob=self.config.sensor.loss_fraction if self.config is not None else None,
         )
 
     @property

@@ -9,8 +9,9 @@ import the command line. A text is a list of (label, value) lines, rendered with
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import fields
-from typing import TYPE_CHECKING, Sequence
+from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
     from rig_analysis.session import AnalysisSummary
@@ -42,7 +43,7 @@ def tnut_lines(summary: AnalysisSummary) -> Lines:
         ("fit window", f"{fit.fit_start_s:.0f} .. {fit.fit_end_s:.0f} s after release"),
         ("half-window T_nut", f"{fit.t_nut_half_s[0]:.1f} s / {fit.t_nut_half_s[1]:.1f} s"),
     ]
-    if summary.truth_t_nut_s is not None:
+    if summary.truth_t_nut_s is not None and summary.error_vs_truth is not None:
         lines.append(("truth fit", f"{summary.truth_t_nut_s:.1f} s over the same window "
                                    f"(error {100 * summary.error_vs_truth:+.2f} %)"))
     return lines

@@ -15,8 +15,8 @@ ROS orders them (x, y, z, w) on the wire.
 from __future__ import annotations
 
 import struct
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
 
 import numpy as np
 
@@ -195,7 +195,7 @@ def _child_groups(raw: np.ndarray) -> list[tuple[np.ndarray, int, int]]:
     child_len = _u32_at(raw, child_at).astype(np.int64)
     keys, inverse = np.unique(np.column_stack([frame_len, child_len]), axis=0, return_inverse=True)
     groups = []
-    for k, (frame, child) in enumerate(keys):
+    for k, (_, child) in enumerate(keys):
         rows = np.flatnonzero(inverse.ravel() == k)
         start = int(child_at[rows[0]]) + 4
         groups.append((rows, start, start + max(int(child) - 1, 0)))  # the NUL is not part of the name
@@ -244,7 +244,7 @@ class AttitudeBatch:
     def __len__(self) -> int:
         return len(self.stamp_ns)
 
-    def take(self, rows: np.ndarray) -> "AttitudeBatch":
+    def take(self, rows: np.ndarray) -> AttitudeBatch:
         """The rows ``rows`` (indices or a boolean mask)."""
         def pick(column: np.ndarray | None) -> np.ndarray | None:
             return None if column is None else column[rows]
@@ -253,7 +253,7 @@ class AttitudeBatch:
                              pick(self.angular_velocity), pick(self.orientation_known))
 
     @staticmethod
-    def concatenate(batches: Sequence["AttitudeBatch"]) -> "AttitudeBatch":
+    def concatenate(batches: Sequence[AttitudeBatch]) -> AttitudeBatch:
         """Rows of ``batches`` in order (all of one message type)."""
         if not batches:
             return AttitudeBatch(np.empty(0, dtype=np.int64), np.empty((0, 4)))

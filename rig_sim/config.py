@@ -17,9 +17,10 @@ import difflib
 import math
 import operator
 import tomllib
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Iterable, Iterator, get_type_hints
+from typing import Any, ClassVar, get_type_hints
 
 from rig_sim.errors import ConfigError
 from rig_sim.liquid import paper_shape_min_fill_ratio, shape_functions
@@ -92,6 +93,9 @@ class Entry:
 
 class Section:
     """Base of the leaf sections: checks every field against its :class:`Spec` on construction."""
+
+    __dataclass_fields__: ClassVar[dict[str, dataclasses.Field[Any]]]
+    """Every section is a dataclass (declared here for type checkers: ``dataclasses.fields`` takes it)."""
 
     def __post_init__(self) -> None:
         for entry in self.entries():
@@ -254,16 +258,18 @@ class Run(Section):
 class Solver(Section):
     """Integrator and tolerances (SciPy's odeint/LSODA or solve_ivp/DOP853)."""
 
-    method: str = param("lsoda", "", "LSODA (scipy.integrate.odeint) or DOP853 (solve_ivp)", choices=("lsoda", "dop853"))
+    method: str = param("lsoda", "", "LSODA (scipy.integrate.odeint) or DOP853 (solve_ivp)",
+                        choices=("lsoda", "dop853"))
     rtol: float = param(1e-8, "1", "relative tolerance", gt=0.0, lt=1.0)
     atol: float = param(1e-10, "1", "absolute tolerance on the state (rad, rad/s, m/s)", gt=0.0)
 
 
 @dataclass(frozen=True)
 class Sensor(Section):
-    """The rig's visual attitude sensor (rig_sim.emulator.sensor). Errors are small rotations about the axes
-    of the inertial (sensor) frame: measured = exp(error) * true, error = white + bias + drift. The
-    rig node may change these while running; a change takes effect at the next ~/reset."""
+    """The rig's visual attitude sensor (rig_sim.emulator.sensor): a camera sees a marker on the main
+    body. Errors are small rotations about the camera's axes: measured = exp(error) * true, error =
+    white + bias + drift. The rig node may change these while running; a change takes effect at the
+    next ~/reset."""
 
     rate_hz: float = param(100.0, "Hz", "frame rate", gt=0.0, le=1000.0, runtime=True)
     noise_deg: Vector3 = param((0.02, 0.02, 0.05), "deg", "white noise standard deviation about X, Y, Z", ge=0.0,
@@ -278,9 +284,31 @@ class Sensor(Section):
     )
     latency_s: float = param(0.02, "s", "exposure to publication delay (the stamp is the exposure time)", ge=0.0,
                              runtime=True)
-    dropout_prob: float = param(0.01, "1", "probability that a frame is lost", ge=0.0, lt=1.0, runtime=True)
+    dropout_prob: float = param(0.01, "1", "probability that a frame is lost (independently, outside bursts)",
+                                ge=0.0, lt=1.0, runtime=True)
+    dropout_burst_prob: float = param(
+        0.0, "1", "probability per frame that a burst of lost frames starts (Gilbert-Elliott; 0: independent "
+        "dropouts only)", ge=0.0, lt=1.0, runtime=True)
+    dropout_burst_frames: float = param(10.0, "frames", "mean length of a dropout burst (geometric)", ge=1.0,
+                                        le=1e6, runtime=True)
+    stamp_jitter_s: float = param(
+        0.0, "s", "standard deviation of each stamp's error about the exposure time (white, Gaussian; above "
+        "~0.3 / rate_hz stamps come out of order)", ge=0.0, le=1.0, runtime=True)
+    marker_rotation_deg: Vector3 = param(
+        (0.0, 0.0, 0.0), "deg", "mount misalignment: the marker frame's rotation from the main body frame, as a "
+        "rotation vector (body X, Y, Z)", ge=-180.0, le=180.0, runtime=True)
+    camera_rotation_deg: Vector3 = param(
+        (0.0, 0.0, 0.0), "deg", "the camera frame's rotation from rig_world, as a rotation vector (rig_world X, Y, "
+        "Z); the attitude is published in rig_camera when non-zero", ge=-180.0, le=180.0, runtime=True)
     seed: int = param(0, "", "random seed: the same seed gives the same measurements, bit for bit", ge=0,
                       runtime=True)
+
+    @property
+    def loss_fraction(self) -> float:
+        """Expected fraction of frames lost: the bursts' stationary share plus independent dropouts
+        in the rest."""
+        in_burst = self.dropout_burst_prob / (self.dropout_burst_prob + 1.0 / self.dropout_burst_frames)
+        return in_burst + (1.0 - in_burst) * self.dropout_prob
 
 
 SECTIONS: dict[str, type[Section]] = {
@@ -343,7 +371,7 @@ class RigConfig:
                 out[f"{section_name}.{f.name}"] = getattr(section, f.name)
         return out
 
-    def replace(self, overrides: dict[str, Any]) -> "RigConfig":
+    def replace(self, overrides: dict[str, Any]) -> RigConfig:
         """A new, validated config with ``{dotted.key: value}`` overrides applied."""
         tree = self.to_dict()
         for key, value in overrides.items():
@@ -371,7 +399,7 @@ class RigConfig:
         return "\n".join(lines) + "\n"
 
     @classmethod
-    def from_dict(cls, tree: dict[str, Any], base: "RigConfig | None" = None) -> "RigConfig":
+    def from_dict(cls, tree: dict[str, Any], base: RigConfig | None = None) -> RigConfig:
         """Build from a nested dict (TOML layout); missing keys keep ``base``'s values."""
         base = base or cls()
         known = base.to_dict()

@@ -9,7 +9,8 @@ from pathlib import Path
 
 import numpy as np
 from mcap_ros2.writer import Writer as McapRos2Writer
-from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin, Writer as RosbagsWriter
+from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin
+from rosbags.rosbag2 import Writer as RosbagsWriter
 from rosbags.typesys import Stores, get_typestore
 from scipy.spatial.transform import Rotation
 
@@ -106,7 +107,7 @@ def write_mcap_ros2(path: Path, t, q, type_name: str) -> Path:
         writer = McapRos2Writer(f)
         schema = writer.register_msgdef(short, message_definition(type_name))
         for tk, qk in zip(t, q, strict=True):
-            ns = int(round(tk * 1e9))
+            ns = round(tk * 1e9)
             header = {"stamp": {"sec": ns // 10**9, "nanosec": ns % 10**9}, "frame_id": "world"}
             w, x, y, z = (float(v) for v in qk)
             pose = {"position": {"x": 0.0, "y": 0.0, "z": 0.0}, "orientation": {"x": x, "y": y, "z": z, "w": w}}

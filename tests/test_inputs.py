@@ -12,15 +12,27 @@ import shutil
 import numpy as np
 import pytest
 import yaml
+from input_writers import (
+    CHILD,
+    TOPIC,
+    T,
+    attitude_bag,
+    euler_rows,
+    imu_message,
+    one_line_error,
+    rosbags_message,
+    write_mcap_ros2,
+    write_rosbags,
+    write_table,
+)
 from rosbags.rosbag2 import CompressionMode, StoragePlugin
 from scipy.spatial.transform import Rotation
 
-from input_writers import (CHILD, TOPIC, T, attitude_bag, euler_rows, imu_message, one_line_error, rosbags_message,
-                           write_mcap_ros2, write_rosbags, write_table)
 from rig_analysis.cli.main import main
 from rig_analysis.replay import InputOptions, ReplayError, analyze_recording
 from rig_analysis.session import ReleaseTime
 from rig_sim.presets import PRESETS
+
 from recordings_factory import measured_attitude, measured_rates, simulate_for_sensor, truth_t_nut
 
 pytestmark = pytest.mark.slow
@@ -305,7 +317,7 @@ def test_calibrate_takes_the_rig_from_the_toml_when_the_data_has_none(samples, t
     data = _bare_db3(tmp_path, t, q)
     toml = tmp_path / "myrig.toml"
     toml.write_text('preset = "nominal"\nname = "myrig"\n\n[friction]\ncstar_a = 4e-3\ncstar_s = 4e-3\n')
-    with pytest.raises(CalibrationError, match="records no rig configuration .*; give the rig's configuration"):
+    with pytest.raises(CalibrationError, match=r"records no rig configuration .*; give the rig's configuration"):
         measurement_from_recording(str(data))
     assert main(["calibrate", str(toml), "--recording", str(data), "--duration", "600", "--json"]) == 0
     out = capsys.readouterr().out
@@ -319,9 +331,9 @@ def test_calibrate_takes_the_rig_from_the_toml_when_the_data_has_none(samples, t
 def test_calibrate_refuses_only_physical_conflicts_and_names_the_keys(run, tmp_path, capsys):
     """The recording carries its rig (nominal): a TOML that differs in C* (what is calibrated)
     or the sensor (not the system) is the same rig; one with another fill is not."""
-    from recordings_factory import write_rig_recording
-
     from rig_analysis.studies.calibration import measurement_from_recording
+
+    from recordings_factory import write_rig_recording
 
     path = tmp_path / "rig.mcap"
     write_rig_recording(path, run, truth=False)

@@ -6,12 +6,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from input_writers import imu_message, rosbags_message
 from rosbags.typesys import Stores, get_typestore
 
 from rig_sim import attitude_types
 from rig_sim.attitude_types import ATTITUDE_TYPES, decode, normalize_type_name
 from rig_sim.interface import InterfaceError
-from input_writers import imu_message, rosbags_message
 
 STORE = get_typestore(Stores.ROS2_JAZZY)
 FIXED = [name for name, kind in ATTITUDE_TYPES.items() if kind.batch is not None]

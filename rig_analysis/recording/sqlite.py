@@ -12,8 +12,8 @@ RecordingError; a query that fails part-way (a damaged page) keeps the messages 
 from __future__ import annotations
 
 import sqlite3
+from collections.abc import Iterable
 from pathlib import Path
-from typing import Iterable
 
 from rig_analysis.recording.records import RawMessage, Recording, RecordingError
 

@@ -34,9 +34,9 @@ from __future__ import annotations
 import csv
 import math
 import re
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Iterator, Mapping, Sequence
 
 import numpy as np
 
@@ -171,7 +171,7 @@ class _Header:
     units: list[str | None]
 
     @classmethod
-    def of(cls, names: list[str]) -> "_Header":
+    def of(cls, names: list[str]) -> _Header:
         split = [_split_unit(n) for n in names]
         return cls(names, [b for b, _ in split], [u for _, u in split])
 
@@ -252,8 +252,9 @@ def _layout(header: _Header, fmt: TableFormat, path: Path) -> _Layout:
                              f"--columns {role}=COLUMN")
         values.append(index)
     time = column(TIME)
-    times = [time] if time is not None else [column(role) for role in SPLIT_TIME]
-    if None in times:
+    found = [time] if time is not None else [column(role) for role in SPLIT_TIME]
+    times = [i for i in found if i is not None]
+    if len(times) != len(found):
         raise TableError(f"{path}: no time column (columns: {', '.join(header.names)}): name it with "
                          "--columns time=COLUMN")
     time_roles = [TIME] if len(times) == 1 else list(SPLIT_TIME)
@@ -294,10 +295,12 @@ def _angle_matcher(name: str):
 
 def _named_angle(header: _Header, kind: _Kind, k: int, path: Path) -> int | None:
     """The column of the named angle (roll, yaw, phi ...) about axis ``kind.euler[k]``."""
-    if len(set(kind.euler.lower())) < 3:
-        raise TableError(f"{path}: --euler {kind.euler} repeats an axis, so {', '.join(kind.named)} cannot be "
+    euler, named = kind.euler, kind.named
+    assert euler is not None and named is not None, "auto-detected Euler angles have their sequence and names"
+    if len(set(euler.lower())) < 3:
+        raise TableError(f"{path}: --euler {euler} repeats an axis, so {', '.join(named)} cannot be "
                          "placed: name the columns with --columns angle1=...,angle2=...,angle3=...")
-    name = kind.named["xyz".index(kind.euler[k].lower())]
+    name = named["xyz".index(euler[k].lower())]
     return header.find(name, _angle_matcher(name), path)
 
 
@@ -315,7 +318,7 @@ def _delimiter(fmt: TableFormat, path: Path, header_line: str) -> str | None:
     if path.suffix.lower() in TAB_SUFFIXES:
         return "\t"
     counts = {d: header_line.count(d) for d in SNIFFED}
-    best = max(counts, key=counts.get)
+    best = max(counts, key=counts.__getitem__)
     return best if counts[best] else (None if header_line.strip().count(" ") else ",")
 
 
@@ -376,6 +379,7 @@ def read_table(path: str | Path, fmt: TableFormat | None = None) -> Table:
         quaternion = data
         source = "quaternion"
     elif layout.kind == "euler":
+        assert layout.euler is not None, "an Euler layout has its sequence"
         quaternion = _from_euler(layout.euler, data * ANGLE_UNITS[angle_unit])
         source = f"Euler {layout.euler} [{angle_unit}]"
     else:
@@ -410,7 +414,8 @@ def _time_unit(fmt: TableFormat, header: _Header, layout: _Layout, path: Path) -
 def _angle_unit(fmt: TableFormat, header: _Header, layout: _Layout, path: Path) -> str:
     if fmt.angle_unit is not None or layout.kind == "quaternion":
         return fmt.angle_unit or "rad"
-    units = {_ANGLE_UNIT_ALIASES.get(header.units[i] or "", header.units[i]) for i in layout.values} - {None}
+    given = (header.units[i] for i in layout.values)
+    units = {_ANGLE_UNIT_ALIASES.get(unit, unit) for unit in given if unit is not None}
     if len(units) > 1 or not units <= set(ANGLE_UNITS):
         raise TableError(f"{path}: the angle columns have the units {', '.join(sorted(map(str, units)))}: give "
                          f"--angle-unit ({', '.join(ANGLE_UNITS)})")
