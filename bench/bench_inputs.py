@@ -5,7 +5,9 @@
 1. Replay + fit of a 15-minute, 100 Hz run of the nominal rig in each container: the MCAP file
    the analysis node records, a rosbag2 directory with sqlite3 storage (written by rosbags, the
    same messages), and a CSV table of the same samples; the median of N runs each, after a warm-up,
-   and each container's time against MCAP's.
+   and each container's time against MCAP's; wall and CPU time (the CPU time of this process is the
+   steadier figure on a loaded machine); and the session alone (windows, release search and fit on
+   samples already decoded), the part that is not reading.
 2. The batch decoders of rig_sim.cdr against rosbags' deserializer, per attitude-like type: the
    measured reason for decoding the fixed-layout types with NumPy.
 3. The sqlite3 reader against rosbags' reader (rosbags.rosbag2.Reader) on the same .db3.
@@ -15,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import itertools
 import statistics
 import sys
 import tempfile
@@ -28,7 +31,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 from rig_analysis.recording.mcap import read_recording
 from rig_analysis.recording.records import RawMessage
 from rig_analysis.recording.sqlite import read_db3
-from rig_analysis.replay import analyze_recording
+from rig_analysis.recording.table import read_table
+from rig_analysis.replay import BATCH_S, analyze_recording
+from rig_analysis.session import AnalysisSession
 from rig_sim import attitude_types, interface
 from rig_sim.presets import PRESETS
 
@@ -41,15 +46,26 @@ ROSBAGS_SAMPLE = 10_000
 """rosbags decodes this many (then scaled to DECODED): it is the slow one."""
 
 
-def timed(func, repeat: int) -> tuple[float, object]:
-    """Median wall time [s] of ``repeat`` calls after one warm-up, and the last result."""
+def timed(func, repeat: int) -> tuple[float, float, object]:
+    """Median wall and CPU times [s] of ``repeat`` calls after one warm-up, and the last result."""
     result = func()
-    times = []
+    walls, cpus = [], []
     for _ in range(repeat):
-        start = time.perf_counter()
+        start, start_cpu = time.perf_counter(), time.process_time()
         result = func()
-        times.append(time.perf_counter() - start)
-    return statistics.median(times), result
+        walls.append(time.perf_counter() - start)
+        cpus.append(time.process_time() - start_cpu)
+    return statistics.median(walls), statistics.median(cpus), result
+
+
+def session_alone(t_s: np.ndarray, q: np.ndarray) -> AnalysisSession:
+    """The session fed decoded samples in 1 s batches, as replay feeds it."""
+    session = AnalysisSession()
+    edges = np.searchsorted(t_s, np.arange(t_s[0], t_s[-1] + BATCH_S, BATCH_S))
+    for lo, hi in itertools.pairwise([*edges, len(t_s)]):
+        session.on_attitude(t_s[lo:hi], q[lo:hi])
+    session.finish()
+    return session
 
 
 def make_inputs(folder: Path) -> dict[str, Path]:
@@ -82,10 +98,15 @@ def bench_containers(inputs: dict[str, Path], repeat: int) -> None:
     print(f"\nreplay + fit, median of {repeat} (read, decode, windows, fit):")
     reference = None
     for name, path in inputs.items():
-        wall, replay = timed(lambda path=path: analyze_recording(path), repeat)
-        reference = reference or wall
-        print(f"  {name:<8} {wall:5.2f} s  ({wall / reference:.2f}x MCAP)  T_nut = {replay.fit.t_nut_s:.2f} s "
-              f"({replay.fit.verdict}, {replay.summary.inputs.attitude} samples)")
+        wall, cpu, replay = timed(lambda path=path: analyze_recording(path), repeat)
+        reference = reference or cpu
+        print(f"  {name:<8} {wall:5.2f} s wall, {cpu:5.2f} s CPU  ({cpu / reference:.2f}x MCAP's CPU)  "
+              f"T_nut = {replay.fit.t_nut_s:.2f} s ({replay.fit.verdict}, {replay.summary.inputs.attitude} samples)")
+    table = read_table(inputs["CSV"])
+    assert table.quaternion is not None
+    wall, cpu, session = timed(lambda: session_alone(table.t_s, table.quaternion), repeat)
+    print(f"  session alone (decoded samples in): {wall:5.2f} s wall, {cpu:5.2f} s CPU  "
+          f"T_nut = {session.fit.t_nut_s:.2f} s")
 
 
 def _samples(count: int) -> tuple[np.ndarray, np.ndarray]:
@@ -113,17 +134,17 @@ def _messages(type_name: str, count: int) -> list[bytes]:
 
 
 def bench_decoders() -> None:
-    print(f"\ndecoding {DECODED} messages (rosbags timed on {ROSBAGS_SAMPLE}, scaled):")
+    print(f"\ndecoding {DECODED} messages, CPU (rosbags timed on {ROSBAGS_SAMPLE}, scaled):")
     for type_name in (interface.POSE_COVARIANCE_STAMPED, interface.POSE_STAMPED, attitude_types.IMU):
         blobs = _messages(type_name, DECODED)
         kind = attitude_types.attitude_type(type_name)
-        start = time.perf_counter()
+        start = time.process_time()
         kind.batch(blobs)
-        numpy_s = time.perf_counter() - start
-        start = time.perf_counter()
+        numpy_s = time.process_time() - start
+        start = time.process_time()
         for blob in blobs[:ROSBAGS_SAMPLE]:
             kind.samples(interface.TYPESTORE.deserialize_cdr(blob, type_name))
-        rosbags_s = (time.perf_counter() - start) * DECODED / ROSBAGS_SAMPLE
+        rosbags_s = (time.process_time() - start) * DECODED / ROSBAGS_SAMPLE
         print(f"  {type_name:<45} NumPy {numpy_s:6.3f} s   rosbags {rosbags_s:6.3f} s   ({rosbags_s / numpy_s:.0f}x)")
 
 
@@ -136,9 +157,9 @@ def bench_sqlite(bag: Path, repeat: int) -> None:
         with Reader(bag) as reader:
             return [RawMessage(c.topic, stamp, stamp, data) for c, stamp, data in reader.messages()]
 
-    ours, _ = timed(lambda: read_db3(db3), repeat)
-    theirs, _ = timed(with_rosbags, repeat)
-    print(f"\nreading the .db3: rig_analysis.recording.sqlite {ours:.3f} s, rosbags' Reader {theirs:.3f} s")
+    _, ours, _ = timed(lambda: read_db3(db3), repeat)
+    _, theirs, _ = timed(with_rosbags, repeat)
+    print(f"\nreading the .db3 (CPU): rig_analysis.recording.sqlite {ours:.3f} s, rosbags' Reader {theirs:.3f} s")
 
 
 def main() -> None:

@@ -131,7 +131,8 @@ def analyse(path: str | os.PathLike[str], rrd_path: str | os.PathLike[str] | Non
         recordings carry theirs on ``/rig/config``); a rates-only IMU needs it (its inertia).
     release_time : float or str, optional
         The release: a stamp [s] in the data's time base, or ``"+S"``, S seconds after the first
-        sample; default: the rig's diagnostics, else unknown (the fit's t = 0 is the first sample).
+        sample; default: the rig's diagnostics, else detected in the attitude, else unknown (the
+        fit's t = 0 is the first sample).
     columns : mapping or str, optional
         A table's columns, role -> column (or ``"time=t,qw=q0,..."``); roles ``time`` (or
         ``time_sec``, ``time_nanosec``), ``qw qx qy qz``, ``angle1 angle2 angle3``, ``wx wy wz``;

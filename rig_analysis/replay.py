@@ -73,7 +73,8 @@ class InputOptions:
     rig: RigConfig | None = None
     """The rig's configuration for data without /rig/config (a rates-only IMU needs its inertia)."""
     release_time: ReleaseTime | None = None
-    """The release (``--release-time``); default: the rig's diagnostics, else unknown."""
+    """The release (``--release-time``); default: the rig's diagnostics, else detected in the
+    attitude, else unknown."""
 
 
 @dataclass(frozen=True)
@@ -119,8 +120,8 @@ class ReplayResult:
     config_recorded: bool = False
     """``config`` came from the recording."""
     release: str = ""
-    """Where the release came from (AnalysisSession.release_source: ``rig diagnostics``,
-    ``given``), or '' (unknown: the fit's t = 0 is the first sample)."""
+    """Where the release came from (AnalysisSession.release_source: ``given``, ``rig diagnostics``
+    or ``detected``), or '' (unknown: the fit's t = 0 is the first sample)."""
 
 
 class Batcher:

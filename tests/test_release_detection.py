@@ -4,7 +4,9 @@ streaming and in the analysis session; none where there is no spin-up to end."""
 
 import numpy as np
 import pytest
+from input_writers import write_table
 
+import rig_analysis
 from rig_analysis.nutation import estimate_series
 from rig_analysis.release import ReleaseDetector, detect_release
 from rig_analysis.session import AnalysisSession, ReleaseTime
@@ -155,3 +157,18 @@ def test_the_session_detects_the_release_without_rig_diagnostics(from_spin_up):
     given.finish()
     assert (given.release_s, given.release_source, given.detected_release) == (release + 1.0, "given", None)
     assert (given.segments, given.ignored_releases) == (1, 1)
+
+
+def test_replay_of_a_table_from_spin_up_detects_the_release(from_spin_up, tmp_path):
+    """A camera's CSV (the csv module; no rig diagnostics, no configuration): replay finds the
+    release in the data and says so; a release given replaces it."""
+    t, q, release = from_spin_up
+    rows = [[repr(float(tk)), *(repr(float(v)) for v in qk)] for tk, qk in zip(t, q, strict=True)]
+    path = write_table(tmp_path / "camera.csv", ["time", "qw", "qx", "qy", "qz"], rows)
+    result = rig_analysis.analyse(path)
+    assert result.release == "detected"
+    assert result.summary.release_stamp_s == pytest.approx(release, abs=DETECTION_TOL_S)
+    assert result.fit.t_nut_s == pytest.approx(tnut_from(t, q, release).t_nut_s, rel=SAME_TNUT_REL)
+    given = rig_analysis.analyse(path, release_time=f"+{release - t[0]:.6f}")
+    assert given.release == "given"
+    assert given.summary.release_stamp_s == pytest.approx(release, abs=1e-6)

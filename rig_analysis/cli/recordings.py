@@ -73,7 +73,7 @@ def add_input_arguments(p: argparse.ArgumentParser) -> None:
                        help="the child frame of a topic of transforms (tf2_msgs/TFMessage, TransformStamped, Odometry)")
     group.add_argument("--release-time", metavar="S|+S",
                        help="the release: a stamp [s], or +S seconds after the first sample (default: the rig's "
-                            "diagnostics, else unknown)")
+                            "diagnostics, else detected in the attitude, else unknown)")
     group.add_argument("--columns", metavar="ROLE=COLUMN,...",
                        help="columns of a CSV/TSV table; roles: time (or time_sec, time_nanosec), qw qx qy qz, "
                             "angle1 angle2 angle3 (with --euler), wx wy wz (body rates); default: by their names")
