@@ -28,6 +28,7 @@ from input_writers import (
 from rosbags.rosbag2 import CompressionMode, StoragePlugin
 from scipy.spatial.transform import Rotation
 
+import rig_analysis
 from rig_analysis.cli.main import main
 from rig_analysis.replay import InputOptions, ReplayError, analyze_recording
 from rig_analysis.session import ReleaseTime
@@ -346,3 +347,22 @@ def test_calibrate_refuses_only_physical_conflicts_and_names_the_keys(run, tmp_p
     assert main(["calibrate", str(toml), "--recording", str(path)]) == 2
     err = one_line_error(capsys)
     assert "was recorded on another system than 'fuller': tank2.fill_height_m, tank3.fill_height_m differ" in err
+
+
+def test_the_public_analyse_takes_the_options_as_plain_values(samples, reference, tmp_path):
+    """rig_analysis.analyse (for notebooks): columns as text, the time unit, the delimiter, the rig
+    by preset name and the release as a number, as `spinrig replay` takes them."""
+    t, q = samples
+    rows = [[repr(float(tk * 1e3)), *(repr(float(v)) for v in qk[[1, 2, 3, 0]])] for tk, qk in zip(t, q, strict=True)]
+    path = write_table(tmp_path / "logger.txt", ["clock", "q0", "q1", "q2", "q3"], rows, delimiter=";")
+    result = rig_analysis.analyse(path, columns="time=clock,qx=q0,qy=q1,qz=q2,qw=q3", time_unit="ms", delimiter=";",
+                                  rig="nominal", release_time=float(t[0]))
+    assert result.source.columns == {"time": "clock", "qw": "q3", "qx": "q0", "qy": "q1", "qz": "q2"}
+    assert result.config.name == "nominal" and not result.config_recorded
+    assert result.release == "given" and result.summary.release_stamp_s == pytest.approx(t[0], abs=1e-9)
+    assert result.fit.t_nut_s == pytest.approx(reference.fit.t_nut_s, rel=SAME_RTOL)
+    columns = {"time": "clock", "qx": "q0", "qy": "q1", "qz": "q2", "qw": "q3"}  # a mapping will do
+    with pytest.raises(ReplayError, match=r"samples are 10 s apart .*: give the right --time-unit"):
+        rig_analysis.analyse(path, columns=columns)  # seconds assumed
+    with pytest.raises(ReplayError, match="--topic and --child-frame are for bags"):
+        rig_analysis.analyse(path, topic="/rig/attitude", columns=columns, time_unit="ms")
