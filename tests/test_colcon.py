@@ -39,6 +39,8 @@ ROSDEP_KEYS = {
     "rosbags": "python3-rosbags-pip",
     "dask": "python3-dask-pip",
     "distributed": "python3-dask-pip",
+    "yaml": "python3-yaml",
+    "zstandard": "python3-mcap-pip",  # rosdistro has no key for it; mcap requires it, so its key brings it
 }
 """Rosdep key of each third-party module the code imports (rosdistro's rosdep/python.yaml; the
 *-pip keys it lacks are in ros/rosdep.yaml). ROS modules are their package's name."""
