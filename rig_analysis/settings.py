@@ -17,6 +17,8 @@ WINDOW_MAX_S = 60.0
 TARGET_REL_MIN = 1e-4
 TARGET_REL_MAX = 0.5
 """Admissible targets for the interval half-width, as fractions of T_nut."""
+NO_RELEASE_TIME = -1.0
+"""release_time_s of no given release (stamps are >= 0)."""
 
 
 @dataclass(frozen=True)
@@ -35,3 +37,13 @@ class AnalysisSettings(Section):
     target_rel: float = param(DEFAULT_TARGET_REL, "1", "converged once the T_nut interval half-width is below "
                               "this fraction of T_nut", ge=TARGET_REL_MIN, le=TARGET_REL_MAX)
     exit_on_converged: bool = param(False, "", "shut down once the fit has converged (spinrig pipeline)")
+    attitude_type: str = param("", "", "message type of the attitude topic (rig/attitude, remappable), e.g. "
+                               "geometry_msgs/msg/PoseStamped (empty: the rig's own on its own topic, else the type "
+                               "its publishers announce in the graph)")
+    child_frame: str = param("", "", "child frame of a TransformStamped or Odometry topic carrying several "
+                             "bodies (empty: every sample)")
+    rig_config: OptionalPath = param(None, "", "the rig's TOML (or a preset name) when no rig/config is "
+                                     "published: its inertia turns IMU body rates into theta_nut (empty: none)")
+    release_time_s: float = param(NO_RELEASE_TIME, "s", "the release, a stamp of the attitude's time base "
+                                  "(negative: from the rig's diagnostics, else detected from the data; also the "
+                                  "~/set_release service)")

@@ -14,10 +14,12 @@ from __future__ import annotations
 
 import faulthandler
 import json
+import math
 import signal
 import sys
 import time
 from contextlib import ExitStack
+from dataclasses import replace
 from typing import Any, Callable
 
 import rclpy
@@ -28,16 +30,21 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.publisher import Publisher
+from rclpy.qos import ReliabilityPolicy
+from rclpy.subscription import Subscription
+from std_srvs.srv import Trigger
 
 from rig_analysis.recording.mcap import SPINRIG_METADATA, Ros2McapWriter, qos_profile
 from rig_analysis.nutation import NutationSample
 from rig_analysis.replay import Batcher
+from rig_analysis.ros.attitude_input import ATTITUDE_CLASSES, AttitudeInputError, discovered_type, given_type, requested_qos
 from rig_analysis.rerun_log import RerunLog
-from rig_analysis.session import READY_MARK, AnalysisSession
+from rig_analysis.session import READY_MARK, AnalysisSession, ReleaseTime
 from rig_analysis.settings import AnalysisSettings
 from rig_sim import interface
 from rig_sim.errors import SpinrigError
 from rig_sim.interface import Level, Status, Topic, ns_from_s
+from rig_sim.presets import load_config
 from rig_sim.ros import wire
 from rig_sim.ros.dds import configure_dds
 from rig_sim.ros.parameters import NodeParameters, help_text, wants_help
@@ -57,7 +64,12 @@ PROCESS_PERIOD_S = 0.1
 FLUSH_PERIOD_S = 0.5
 LEVELS = {"converged": Level.OK, "not_yet": Level.WARN, "not_exponential": Level.ERROR}
 
-SUBSCRIBED = (*interface.RIG_TOPICS, interface.DIAGNOSTICS, interface.CLOCK_TOPIC)
+SUBSCRIBED = (*(t for t in interface.RIG_TOPICS if t != interface.ATTITUDE), interface.DIAGNOSTICS,
+              interface.CLOCK_TOPIC)
+"""The rig's topics besides its attitude (rig_analysis.ros.attitude_input subscribes to that)."""
+SET_RELEASE_SERVICE = "~/set_release"
+"""std_srvs/Trigger: "the release is now" (the latest attitude stamp); an exact stamp is the
+release_time_s parameter (std_srvs has no service that carries a number)."""
 
 
 def _policy_name(policy: Any) -> str:
@@ -70,8 +82,17 @@ class AnalysisNode(Node):
     def __init__(self, files: ExitStack) -> None:
         super().__init__(NODE_NAME)
         p = NodeParameters(self).section(AnalysisSettings)
-        self.session = AnalysisSession(window_s=p.window_s, target_rel=p.target_rel)
-        self.batcher = Batcher(self.session, namespace=self.get_namespace())
+        given = load_config(str(p.rig_config)) if p.rig_config is not None else None
+        release = ReleaseTime(p.release_time_s) if p.release_time_s >= 0.0 else None
+        self.session = AnalysisSession(window_s=p.window_s, target_rel=p.target_rel, given_config=given,
+                                       release_time=release)
+        self.attitude_name = self.resolve_topic_name(interface.ATTITUDE.name)
+        attitude_type = given_type(p.attitude_type)
+        if attitude_type is None and self.attitude_name == interface.ATTITUDE.resolve(self.get_namespace()):
+            attitude_type = interface.ATTITUDE.type_name  # the rig's own topic: its wire contract
+        self.batcher = Batcher(self.session, namespace=self.get_namespace(), child_frame=p.child_frame or None)
+        self.attitude_subscription: Subscription | None = None
+        self._input_errors: set[str] = set()
         self.exit_on_converged = p.exit_on_converged
         self.summary_path = p.summary_path
         self.mcap: Ros2McapWriter | None = None
@@ -96,17 +117,63 @@ class AnalysisNode(Node):
             for topic, publisher in ((interface.NUTATION, self.nutation_pub), (interface.FIT, self.fit_pub)):
                 self.mcap.add_topic(publisher.topic_name, topic.type_name, [_recorded_qos(topic)])
         names = [self._subscribe(topic) for topic in SUBSCRIBED]
+        if attitude_type is not None:
+            self._subscribe_attitude(attitude_type)
+        self.create_service(Trigger, SET_RELEASE_SERVICE, self._on_set_release)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(PROCESS_PERIOD_S, self._process, clock=steady)
         if self.mcap is not None:
             self.create_timer(FLUSH_PERIOD_S, self.mcap.maybe_flush, clock=steady)
-        self.get_logger().info(f"{READY_MARK}: subscribed to {', '.join(names)}")
+        attitude = (f"{self.attitude_name} ({attitude_type})" if attitude_type is not None
+                    else f"{self.attitude_name} (type from its first publisher)")
+        self.get_logger().info(f"{READY_MARK}: subscribed to {attitude}, {', '.join(names)}")
 
     def _subscribe(self, topic: Topic) -> str:
         """Subscribe to ``topic``; its resolved (and remapped) name, as recorded."""
         name = self.resolve_topic_name(topic.name)
         wire.create_raw_subscription(self, topic, self._handler(topic, name))
         return name
+
+    def _subscribe_attitude(self, type_name: str) -> None:
+        """Subscribe to the attitude topic as ``type_name`` (raw bytes, decoded by the batcher);
+        best effort if a publisher offers only that."""
+        topic = replace(interface.ATTITUDE, type_name=type_name)
+        offered = [info.qos_profile.reliability == ReliabilityPolicy.RELIABLE
+                   for info in self.get_publishers_info_by_topic(self.attitude_name)]
+        self.batcher.attitude = topic
+        self.attitude_subscription = self.create_subscription(
+            ATTITUDE_CLASSES[type_name], topic.name, self._handler(topic, self.attitude_name),
+            requested_qos(offered), raw=True)
+
+    def _discover_attitude(self) -> None:
+        """Subscribe once the attitude topic has a publisher in the graph, with its type."""
+        try:
+            type_name = discovered_type(self.attitude_name, self.get_topic_names_and_types())
+        except AttitudeInputError as exc:
+            self._input_error(str(exc))
+            return
+        if type_name is not None:
+            self._subscribe_attitude(type_name)
+            self.get_logger().info(f"following {self.attitude_name} ({type_name})")
+
+    def _input_error(self, message: str) -> None:
+        """Log an input problem once."""
+        if message not in self._input_errors:
+            self._input_errors.add(message)
+            self.get_logger().error(message)
+
+    def _on_set_release(self, _request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        """``~/set_release``: the release is now, at the stamp of the latest attitude sample."""
+        self._process()  # what has arrived counts
+        release = self.session.last_sample_s
+        response.success = math.isfinite(release)
+        if response.success:
+            self.session.give_release(release)
+            response.message = f"release at {release!r} s (latest attitude stamp)"
+        else:
+            response.message = f"no attitude sample on {self.attitude_name} yet"
+        self.get_logger().info(f"~/set_release: {response.message}")
+        return response
 
     def _handler(self, topic: Topic, name: str) -> Callable[[bytes], None]:
         registered = False
@@ -144,7 +211,13 @@ class AnalysisNode(Node):
         return profiles or [qos_profile()]
 
     def _process(self) -> None:
-        new = self.batcher.flush()
+        if self.attitude_subscription is None:
+            self._discover_attitude()
+        try:
+            new = self.batcher.flush()
+        except SpinrigError as exc:  # e.g. an IMU with rates only and no rig_config
+            self._input_error(f"{self.attitude_name}: {exc}")
+            return
         for sample in new:
             self._publish_sample(sample)
         if new and self.session.fit is not None:
