@@ -3,7 +3,10 @@
 A thin rclpy adapter: subscriptions take the serialized bytes (``raw=True``), which go unchanged
 into the MCAP file and into :class:`rig_analysis.replay.Batcher`, the same feeder ``spinrig
 replay`` uses; a 10 Hz wall-clock timer flushes the batch into the session. Publishes
-``analysis/nutation`` (one message per window) and ``analysis/tnut`` (the current fit). Names
+``analysis/nutation`` (one message per window) and ``analysis/tnut`` (the current fit). The
+attitude may be any topic of an attitude-like type remapped onto ``rig/attitude``
+(:mod:`rig_analysis.ros.attitude_input`); without the rig, the release is ``release_time_s``, or
+``~/set_release``, or found in the data (the session's). Names
 (:mod:`rig_sim.interface`) are relative to the node's namespace, so ``__ns:=/lab/rig_a`` follows
 the rig of that namespace (and only its status on the global /diagnostics).
 SIGINT/SIGTERM finalize both files. The EventsExecutor (rclpy.experimental) takes ~3x the
@@ -57,8 +60,8 @@ except ImportError:  # pragma: no cover - layout of other rclpy builds
 NODE_NAME = "analysis_node"
 EXIT_USAGE = 2
 HELP_SUMMARY = ("The rig's instrument on ROS 2: records the rig's topics (MCAP, Rerun), estimates theta_nut from "
-                "/rig/attitude and fits T_nut live.\nAlso rclpy's use_sim_time (follow /clock). Parameters: "
-                "docs/parameters.md.")
+                "/rig/attitude (or the topic remapped onto it: -r rig/attitude:=/vicon/rig/pose) and fits T_nut "
+                "live.\nAlso rclpy's use_sim_time (follow /clock). Parameters: docs/parameters.md.")
 PROCESS_PERIOD_S = 0.1
 """Wall-clock period of the batch that moves received messages into the session."""
 FLUSH_PERIOD_S = 0.5
