@@ -25,14 +25,14 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
-from recordings_factory import measured_attitude, simulate_for_sensor, write_rig_recording  # noqa: E402
+from rig_analysis.recording.mcap import read_recording
+from rig_analysis.recording.records import RawMessage
+from rig_analysis.recording.sqlite import read_db3
+from rig_analysis.replay import analyze_recording
+from rig_sim import attitude_types, interface
+from rig_sim.presets import PRESETS
 
-from rig_analysis.recording.mcap import read_recording  # noqa: E402
-from rig_analysis.recording.records import RawMessage  # noqa: E402
-from rig_analysis.recording.sqlite import read_db3  # noqa: E402
-from rig_analysis.replay import analyze_recording  # noqa: E402
-from rig_sim import attitude_types, interface  # noqa: E402
-from rig_sim.presets import PRESETS  # noqa: E402
+from recordings_factory import measured_attitude, simulate_for_sensor, write_rig_recording
 
 RUN_S = 900.0
 DECODED = 90_000

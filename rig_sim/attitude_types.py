@@ -19,8 +19,9 @@ No rclpy here; the live node maps these names to rclpy classes itself.
 
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Any, Callable, NamedTuple, Sequence
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -123,7 +124,7 @@ def decode(type_name: str, blobs: Sequence[bytes]) -> tuple[AttitudeBatch, int]:
     for blob in blobs:
         try:
             samples += kind.samples(TYPESTORE.deserialize_cdr(blob, kind.type_name))
-        except Exception:  # noqa: BLE001 - rosbags raises several kinds of error on bad bytes
+        except Exception:
             bad += 1
     return _from_samples(kind, samples), bad
 

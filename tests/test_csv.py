@@ -8,13 +8,14 @@ import math
 
 import numpy as np
 import pytest
+from input_writers import one_line_error, write_table
 
 from rig_analysis.cli.main import main
 from rig_analysis.recording.table import TableError, TableFormat, parse_columns, read_table
 from rig_analysis.replay import analyze_recording
 from rig_sim.presets import PRESETS
+
 from recordings_factory import measured_attitude, simulate_for_sensor
-from input_writers import one_line_error, write_table
 
 RATE_HZ = 100.0
 
@@ -33,7 +34,7 @@ def rows_of(t, q):
 
 def test_common_header_names_are_found_with_their_units(tmp_path):
     t, q = spinning()
-    rows = [[str(int(round(tk * 1e3))), *(repr(float(v)) for v in qk[[1, 2, 3, 0]])] for tk, qk in zip(t, q)]
+    rows = [[str(round(tk * 1e3)), *(repr(float(v)) for v in qk[[1, 2, 3, 0]])] for tk, qk in zip(t, q, strict=True)]
     path = write_table(tmp_path / "export.csv", ["stamp_ms", "pose.orientation.x", "pose.orientation.y",
                                                  "pose.orientation.z", "pose.orientation.w"], rows)
     table = read_table(path)
@@ -45,9 +46,9 @@ def test_common_header_names_are_found_with_their_units(tmp_path):
 
 def test_x_y_z_w_order_named_with_columns_and_time_in_ns(tmp_path):
     t, q = spinning()
-    rows = [[str(int(round(tk * 1e9))), *(repr(float(v)) for v in qk[[1, 2, 3, 0]])] for tk, qk in zip(t, q)]
+    rows = [[str(round(tk * 1e9)), *(repr(float(v)) for v in qk[[1, 2, 3, 0]])] for tk, qk in zip(t, q, strict=True)]
     path = write_table(tmp_path / "logger.csv", ["clock", "q0", "q1", "q2", "q3"], rows)
-    with pytest.raises(TableError, match="columns q0..q3 do not say which is w"):
+    with pytest.raises(TableError, match=r"columns q0\.\.q3 do not say which is w"):
         read_table(path)
     table = read_table(path, TableFormat(parse_columns("time=clock,qx=q0,qy=q1,qz=q2,qw=q3"), time_unit="ns"))
     assert table.t_s == pytest.approx(t, abs=1e-9) and np.allclose(table.quaternion, q)
@@ -59,7 +60,7 @@ def test_euler_angles_in_degrees_in_any_scipy_sequence(tmp_path, sequence):
 
     t, q = spinning()
     angles = Rotation.from_quat(q[:, [1, 2, 3, 0]]).as_euler(sequence, degrees=True)
-    rows = [[repr(float(tk)), *(repr(float(a)) for a in row)] for tk, row in zip(t, angles)]
+    rows = [[repr(float(tk)), *(repr(float(a)) for a in row)] for tk, row in zip(t, angles, strict=True)]
     path = write_table(tmp_path / "euler.tsv", ["time", "a", "b", "c"], rows, delimiter="\t")
     table = read_table(path, TableFormat({"angle1": "a", "angle2": "b", "angle3": "c"}, sequence, angle_unit="deg"))
     assert table.source == f"Euler {sequence} [deg]"

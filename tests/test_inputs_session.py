@@ -10,6 +10,7 @@ import pytest
 from rig_analysis.session import AnalysisSession, InputKind, ReleaseTime
 from rig_sim.errors import SpinrigError
 from rig_sim.presets import PRESETS
+
 from recordings_factory import measured_attitude, measured_rates, simulate_for_sensor
 
 

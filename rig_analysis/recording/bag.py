@@ -14,8 +14,9 @@ from __future__ import annotations
 import io
 import re
 import tempfile
+from collections.abc import Iterable
 from pathlib import Path, PurePosixPath
-from typing import Any, Iterable
+from typing import Any
 
 from rig_analysis.recording.mcap import read_stream
 from rig_analysis.recording.records import RawMessage, Recording, RecordingError
