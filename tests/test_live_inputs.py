@@ -12,16 +12,27 @@ from __future__ import annotations
 
 import json
 import time
+from contextlib import contextmanager
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import pytest
 from geometry_msgs.msg import PoseStamped
+from rclpy.duration import Duration
+from rclpy.publisher import Publisher
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.serialization import serialize_message
+from std_srvs.srv import Trigger
 
 from rig_analysis.replay import analyze_recording
-from rig_analysis.ros.attitude_input import (ATTITUDE_CLASSES, AttitudeInputError, discovered_type, given_type,
-                                             requested_qos)
+from rig_analysis.ros.attitude_input import (
+    ATTITUDE_CLASSES,
+    AttitudeInputError,
+    discovered_type,
+    given_type,
+    requested_qos,
+)
 from rig_analysis.session import READY_MARK
 from rig_sim import attitude_types, interface
 from rig_sim.attitude_types import ATTITUDE_TYPES
@@ -43,14 +54,18 @@ TRUTH_REL = 0.03
 """The issue's bound: T_nut within 3 % of the truth fit."""
 DETECTION_TOL_S = 0.1
 """The detected release (tests/test_release_detection.py: |error| <= 0.032 s measured)."""
-PUBLISH_RATE = 20.0
-"""Data seconds per wall second (2000 msg/s: the node takes 16 000, docs/nodes-and-topics.md)."""
-CHUNK = 100
+PUBLISH_RATE = 10.0
+"""Data seconds per wall second (1000 msg/s). On a loaded machine the node may not take them all
+(a quarter lost at 2000 msg/s with a load average of 20): the fit must hold whatever it misses."""
+CHUNK = 10
 SAMPLE_MAX_BYTES = 1_500_000
 """Each sample under recordings/foreign/ stays small (the repository ships it)."""
 START_TIMEOUT_S = 60.0
 MATCH_TIMEOUT_S = 30.0
 EXIT_TIMEOUT_S = 120.0
+ACK_TIMEOUT_S = 30.0
+SERVICE_FREE_S = 60.0
+"""Free motion published after the release given by the service [s]: a first fit."""
 FOREIGN = Path(__file__).resolve().parent.parent / "recordings" / "foreign"
 QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE)
 
@@ -100,41 +115,65 @@ def run():
 
 def pose_message(stamp_s: float, q: np.ndarray) -> PoseStamped:
     msg = PoseStamped()
-    ns = int(round(stamp_s * 1e9))
+    ns = round(stamp_s * 1e9)
     msg.header.stamp.sec, msg.header.stamp.nanosec = ns // 10**9, ns % 10**9
     msg.header.frame_id = "vicon_world"
     msg.pose.orientation.w, msg.pose.orientation.x, msg.pose.orientation.y, msg.pose.orientation.z = map(float, q)
     return msg
 
 
-def follow(tmp_path, ros_env, t, q, *parameters):
-    """Start analysis_node on TOPIC, publish the samples until it exits converged (or they end:
-    then stop it); its summary."""
-    summary = tmp_path / "summary.json"
+@dataclass
+class Link:
+    """The node under test and the test's side of the graph."""
+
+    node: NodeProcess
+    probe: RosProbe
+    publisher: Publisher
+
+
+@contextmanager
+def foreign_rig(tmp_path, ros_env, *parameters):
+    """analysis_node remapped to TOPIC (its summary to tmp_path/summary.json) and a test node
+    with a PoseStamped publisher on TOPIC, matched."""
     command = module_command("rig_analysis.ros.node", "-r", f"{interface.ATTITUDE.name}:={TOPIC}",
-                             "-p", f"summary_path:={summary}", "-p", "exit_on_converged:=true",
-                             "-p", f"target_rel:={TARGET_REL}", *parameters)
-    messages = [pose_message(s, qk) for s, qk in zip(t, q, strict=True)]
+                             "-p", f"summary_path:={tmp_path / 'summary.json'}", *parameters)
     with NodeProcess(command, ros_env, tmp_path / "node.log") as node, RosProbe("vicon") as probe:
         assert wait_until(lambda: READY_MARK in node.output(), START_TIMEOUT_S), node.output()
         publisher = probe.node.create_publisher(PoseStamped, TOPIC, QOS)
         assert wait_until(lambda: publisher.get_subscription_count() > 0, MATCH_TIMEOUT_S), node.output()
-        start = time.monotonic()
-        for k in range(0, len(messages), CHUNK):
-            if not node.running():
-                break
-            due = (t[k] - t[0]) / PUBLISH_RATE - (time.monotonic() - start)
-            if due > 0:
-                time.sleep(due)  # pacing only: the assertions wait for the node's result
-            for msg in messages[k:k + CHUNK]:
-                publisher.publish(msg)
-        if not wait_until(lambda: not node.running(), EXIT_TIMEOUT_S):  # not converged: the summary says why
-            node.stop()
-        output = node.output()
-        assert node.process.returncode == 0, output
+        yield Link(node, probe, publisher)
+        assert node.running() or node.process.returncode == 0, node.output()
+        if node.running():
+            assert node.stop().returncode == 0, node.output()
+    output = node.output()
     assert "Traceback" not in output, output
     assert f"following {TOPIC} ({attitude_types.POSE_STAMPED})" in output, output
-    return json.loads(summary.read_text()), output
+
+
+def publish(link: Link, t, q) -> None:
+    """Publish the samples at PUBLISH_RATE times the pace of their stamps, until they end or the
+    node exits (pacing only: the assertions wait for the node's result, not for time)."""
+    node = link.node
+    blobs = [serialize_message(pose_message(s, qk)) for s, qk in zip(t, q, strict=True)]
+    start = time.monotonic()
+    for k in range(0, len(blobs), CHUNK):
+        if not node.running():
+            return
+        due = (t[k] - t[0]) / PUBLISH_RATE - (time.monotonic() - start)
+        if due > 0:
+            time.sleep(due)
+        for blob in blobs[k:k + CHUNK]:
+            link.publisher.publish(blob)
+
+
+def follow(tmp_path, ros_env, t, q, *parameters):
+    """Publish the samples until analysis_node exits converged (or they end: then stop it); its
+    summary and output."""
+    with foreign_rig(tmp_path, ros_env, "-p", "exit_on_converged:=true", "-p", f"target_rel:={TARGET_REL}",
+                     *parameters) as link:
+        publish(link, t, q)
+        wait_until(lambda: not link.node.running(), EXIT_TIMEOUT_S)  # converged: it exits; else it is stopped
+    return json.loads((tmp_path / "summary.json").read_text()), link.node.output()
 
 
 def truth_t_nut(frames, release_s: float, fit: dict) -> float:
@@ -165,6 +204,27 @@ def test_the_release_given_by_parameter(tmp_path, ros_env, run):
     assert fit is not None and fit["verdict"] == "converged", output
     assert summary["release_stamp_s"] == release
     assert fit["t_nut_s"] == pytest.approx(truth_t_nut(frames, release, fit), rel=TRUTH_REL)
+
+
+@pytest.mark.slow
+def test_the_release_given_by_the_service(tmp_path, ros_env, run):
+    """~/set_release once every sample before the release is acknowledged: the release is the
+    stamp of the last of them (within a frame of the true one), and the fit starts there."""
+    _, t, q, release = run
+    k = int(np.searchsorted(t, release))
+    end = int(np.searchsorted(t, release + SERVICE_FREE_S))
+    with foreign_rig(tmp_path, ros_env) as link:
+        publish(link, t[:k], q[:k])
+        assert link.publisher.wait_for_all_acked(Duration(seconds=ACK_TIMEOUT_S))
+        response = link.probe.call(Trigger, "/analysis_node/set_release")
+        assert response.success, response.message
+        given = float(response.message.split()[2])
+        publish(link, t[k:end], q[k:end])
+        assert link.publisher.wait_for_all_acked(Duration(seconds=ACK_TIMEOUT_S))
+    assert given == pytest.approx(t[k - 1], abs=1e-9)
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["release_stamp_s"] == given and summary["segments"] == 1
+    assert summary["fit"] is not None and summary["fit"]["fit_start_s"] >= 0.0
 
 
 # ---- the README's samples: made by scripts/make_foreign_samples.py, not by spinrig's writer -----

@@ -44,8 +44,14 @@ from std_srvs.srv import Trigger
 from rig_analysis.nutation import NutationSample
 from rig_analysis.recording.mcap import SPINRIG_METADATA, Ros2McapWriter, qos_profile
 from rig_analysis.replay import Batcher
-from rig_analysis.ros.attitude_input import ATTITUDE_CLASSES, AttitudeInputError, discovered_type, given_type, requested_qos
 from rig_analysis.rerun_log import RerunLog
+from rig_analysis.ros.attitude_input import (
+    ATTITUDE_CLASSES,
+    AttitudeInputError,
+    discovered_type,
+    given_type,
+    requested_qos,
+)
 from rig_analysis.session import READY_MARK, AnalysisSession, ReleaseTime
 from rig_analysis.settings import AnalysisSettings
 from rig_sim import interface
@@ -173,7 +179,7 @@ class AnalysisNode(Node):
     def _on_set_release(self, _request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
         """``~/set_release``: the release is now, at the stamp of the latest attitude sample."""
         self._process()  # what has arrived counts
-        release = self.session.last_sample_s
+        release = float(self.session.last_sample_s)
         response.success = math.isfinite(release)
         if response.success:
             self.session.give_release(release)
