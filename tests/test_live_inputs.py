@@ -25,6 +25,7 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import serialize_message
 from std_srvs.srv import Trigger
 
+from rig_analysis.nutation import DEFAULT_WINDOW_S
 from rig_analysis.replay import analyze_recording
 from rig_analysis.ros.attitude_input import (
     ATTITUDE_CLASSES,
@@ -65,7 +66,7 @@ MATCH_TIMEOUT_S = 30.0
 EXIT_TIMEOUT_S = 120.0
 ACK_TIMEOUT_S = 30.0
 SERVICE_FREE_S = 60.0
-"""Free motion published after the release given by the service [s]: a first fit."""
+"""Free motion published after the release given by the service [s]: 15 windows."""
 FOREIGN = Path(__file__).resolve().parent.parent / "recordings" / "foreign"
 QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE)
 
@@ -209,7 +210,7 @@ def test_the_release_given_by_parameter(tmp_path, ros_env, run):
 @pytest.mark.slow
 def test_the_release_given_by_the_service(tmp_path, ros_env, run):
     """~/set_release once every sample before the release is acknowledged: the release is the
-    stamp of the last of them (within a frame of the true one), and the fit starts there."""
+    stamp of the last of them (within a frame of the true one), and the windows start there."""
     _, t, q, release = run
     k = int(np.searchsorted(t, release))
     end = int(np.searchsorted(t, release + SERVICE_FREE_S))
@@ -224,7 +225,7 @@ def test_the_release_given_by_the_service(tmp_path, ros_env, run):
     assert given == pytest.approx(t[k - 1], abs=1e-9)
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["release_stamp_s"] == given and summary["segments"] == 1
-    assert summary["fit"] is not None and summary["fit"]["fit_start_s"] >= 0.0
+    assert 0 < summary["n_windows"] <= SERVICE_FREE_S / DEFAULT_WINDOW_S  # windows from the release on only
 
 
 # ---- the README's samples: made by scripts/make_foreign_samples.py, not by spinrig's writer -----
