@@ -86,11 +86,12 @@ def write_bag(folder: Path, t: np.ndarray, q: np.ndarray) -> None:
     with writer:
         connection = writer.add_connection(TOPIC, POSE_STAMPED, typestore=store)
         for ns, (w, x, y, z) in zip(np.round(t * 1e9).astype(np.int64).tolist(), q.tolist(), strict=True):
-            header = types["std_msgs/msg/Header"](
-                stamp=types["builtin_interfaces/msg/Time"](sec=ns // 10**9, nanosec=ns % 10**9), frame_id="vicon_world")
-            pose = types["geometry_msgs/msg/Pose"](position=origin,
-                                                   orientation=types["geometry_msgs/msg/Quaternion"](x=x, y=y, z=z, w=w))
-            writer.write(connection, ns, store.serialize_cdr(types[POSE_STAMPED](header=header, pose=pose), POSE_STAMPED))
+            stamp = types["builtin_interfaces/msg/Time"](sec=ns // 10**9, nanosec=ns % 10**9)
+            header = types["std_msgs/msg/Header"](stamp=stamp, frame_id="vicon_world")
+            orientation = types["geometry_msgs/msg/Quaternion"](x=x, y=y, z=z, w=w)
+            message = types[POSE_STAMPED](header=header, pose=types["geometry_msgs/msg/Pose"](
+                position=origin, orientation=orientation))
+            writer.write(connection, ns, store.serialize_cdr(message, POSE_STAMPED))
 
 
 def write_csv(path: Path, t: np.ndarray, q: np.ndarray) -> None:
@@ -113,7 +114,8 @@ def main() -> None:
             write_bag(OUT / name, t, q)
         truth[name] = {"release_s": release, "truth_t_nut_s": truth_t_nut(frames, release),
                        "truth_fit_start_s": FIT_START_S, "samples": len(t), "sensor": overrides}
-        print(f"{OUT / name}: {len(t)} samples, release {release:.3f} s, truth T_nut {truth[name]['truth_t_nut_s']:.1f} s")
+        print(f"{OUT / name}: {len(t)} samples, release {release:.3f} s, "
+              f"truth T_nut {truth[name]['truth_t_nut_s']:.1f} s")
     (OUT / "truth.json").write_text(json.dumps(truth, indent=2) + "\n")
 
 

@@ -11,8 +11,7 @@ from __future__ import annotations
 
 from collections.abc import Iterable, Sequence
 
-from geometry_msgs.msg import (PoseStamped, PoseWithCovarianceStamped, QuaternionStamped,
-                               TransformStamped)
+from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped, QuaternionStamped, TransformStamped
 from nav_msgs.msg import Odometry
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import Imu
@@ -45,8 +44,8 @@ def given_type(type_name: str) -> str | None:
         return None
     kind = attitude_types.attitude_type(type_name)
     if kind is None or kind.type_name not in ATTITUDE_CLASSES:
-        raise AttitudeInputError(f"parameter attitude_type = {type_name!r} must be one of {', '.join(ATTITUDE_CLASSES)} "
-                                 '(or "": the type its publishers announce)')
+        raise AttitudeInputError(f"parameter attitude_type = {type_name!r} must be one of "
+                                 f"{', '.join(ATTITUDE_CLASSES)} (or \"\": the type its publishers announce)")
     return kind.type_name
 
 
