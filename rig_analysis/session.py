@@ -257,6 +257,13 @@ class AnalysisSession:
         self._start_segment(release, RIG_DIAGNOSTICS, new=self.detected_release is None)
         self.detected_release = None
 
+    def give_release(self, t_s: float) -> None:
+        """A release given while the data come (the analysis node's ``~/set_release``) at ``t_s``
+        [s]: a new segment from there; no detection, and the rig's releases ignored, from then on."""
+        self.release_time = ReleaseTime(t_s)
+        self._detector = None
+        self._start_segment(t_s, GIVEN)
+
     def _start_segment(self, release: float, source: str, new: bool = True) -> None:
         """A release at ``release`` [s] (from ``source``): the windows and the fit start again
         there; ``new``: count a segment (else the release replaces a detected one)."""
