@@ -22,6 +22,7 @@ from rig_analysis.recording.mcap import RecordingError, read_recording
 from rig_analysis.replay import analyze_recording
 from rig_analysis.session import READY_MARK
 from rig_sim.presets import PRESETS
+from rig_sim.ros.lifecycle import FINALIZING_MARK
 from rig_sim.ros.wire import message_class
 
 from recordings_factory import simulate_for_sensor, write_rig_recording
@@ -37,8 +38,6 @@ ARRIVAL_TIMEOUT_S = 120.0
 """Failure guard for the played messages to reach the node's file [s]."""
 DISK_POLL_S = 0.5
 """Period of the reads of the node's MCAP file while it records [s]."""
-SIGNAL_POLL_S = 0.005
-"""Period of the polls of the node's signal dispositions [s] (its finalization takes ~0.5 s)."""
 ATTITUDE = "/rig/attitude"
 
 
@@ -113,15 +112,17 @@ def wait_for_every_message(mcap, sent: int) -> None:
         f"the node recorded {on_disk(mcap)} of the {sent} attitude messages played"
 
 
-def ignores(pid: int, *signals: signal.Signals) -> bool:
-    """Whether the process ignores every one of ``signals`` (its SigIgn mask, Linux /proc)."""
-    try:
-        with open(f"/proc/{pid}/status") as f:
-            status = f.read()
-    except OSError:
-        return False
-    mask = int(next(line.split()[1] for line in status.splitlines() if line.startswith("SigIgn:")), 16)
-    return all(mask >> (s - 1) & 1 for s in signals)
+def read_until(proc: subprocess.Popen, mark: str) -> str:
+    """The node's output up to and including the first line holding ``mark`` (its stdout is a pipe)."""
+    lines = []
+    deadline = time.monotonic() + STOP_TIMEOUT_S
+    while time.monotonic() < deadline:
+        line = proc.stdout.readline()
+        lines.append(line)
+        if mark in line or not line:
+            break
+    assert mark in "".join(lines), "".join(lines)
+    return "".join(lines)
 
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
@@ -192,8 +193,8 @@ def test_double_sigint_still_finalizes(tmp_path, ros_env, source):
     play(source, ros_env, rate=30.0)
     wait_for_every_message(files["mcap"], read_recording(source).count(ATTITUDE))
     proc.send_signal(signal.SIGINT)
-    assert wait_until(lambda: ignores(proc.pid, signal.SIGINT, signal.SIGTERM), STOP_TIMEOUT_S, period=SIGNAL_POLL_S)
-    code, out = stop(proc)
-    assert code == 0 and "Traceback" not in out
+    before = read_until(proc, FINALIZING_MARK)
+    code, out = stop(proc)  # the second Ctrl-C, during the finalization
+    assert code == 0 and "Traceback" not in before + out and "files finalized" in out
     assert read_recording(files["mcap"]).complete
     assert json.loads(files["json"].read_text())["fit"] is not None

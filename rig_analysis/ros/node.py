@@ -61,7 +61,7 @@ from rig_sim.interface import Level, Status, Topic, ns_from_s
 from rig_sim.presets import load_config
 from rig_sim.ros import wire
 from rig_sim.ros.dds import configure_dds
-from rig_sim.ros.lifecycle import POLL_S, Shutdown, remove_dead_segments
+from rig_sim.ros.lifecycle import FINALIZING_MARK, POLL_S, Shutdown, remove_dead_segments
 from rig_sim.ros.parameters import NodeParameters, help_text, wants_help
 from rig_sim.rotations import euler_xyz_series
 
@@ -327,6 +327,8 @@ def main(args: list[str] | None = None, shutdown: Shutdown | None = None) -> int
             executor.add_node(node)
             while not shutdown.requested and not node.done and rclpy.utilities.ok():
                 executor.spin_once(timeout_sec=POLL_S)
+            if shutdown.requested:
+                node.get_logger().info(f"{shutdown.name}: {FINALIZING_MARK}")
             node.finish()
         if shutdown.requested:
             node.get_logger().info(f"{shutdown.name}: files finalized")

@@ -40,6 +40,8 @@ POLL_S = 0.1
 and the start of the shutdown."""
 PR_SET_PDEATHSIG = 1
 """prctl option from <linux/prctl.h>: the signal the child receives when its parent dies."""
+FINALIZING_MARK = "finalizing the files (further stop signals are ignored)"
+"""Logged, after the signal's name, when a stop signal has ended a node's spin."""
 EXIT_INTERRUPTED = 130
 """Exit code of a command cut short by a signal (128 + SIGINT, the shells' convention)."""
 
