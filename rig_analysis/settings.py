@@ -35,3 +35,5 @@ class AnalysisSettings(Section):
     target_rel: float = param(DEFAULT_TARGET_REL, "1", "converged once the T_nut interval half-width is below "
                               "this fraction of T_nut", ge=TARGET_REL_MIN, le=TARGET_REL_MAX)
     exit_on_converged: bool = param(False, "", "shut down once the fit has converged (spinrig pipeline)")
+    overwrite: bool = param(False, "", "replace existing mcap_path, rrd_path and summary_path files (otherwise "
+                            "the node refuses to start)")

@@ -33,6 +33,9 @@ FIRST_TANK_NUMBER = 2
 """Tanks carry the paper's body numbers: the liquids are bodies 2 and 3 (body 1 is the stage)."""
 TANK_COUNT = "tank_count"
 """Top-level key fixing the number of tanks (otherwise a file keeps its base preset's tanks)."""
+NAME_MAX_CHARS = 100
+"""Longest configuration name: it labels reports and is the stem of output files
+(``<name>.mcap``, ``sensitivity_<name>.png``), so it is also a file name (no ``/``, not ``..``)."""
 
 
 @dataclass(frozen=True)
@@ -46,6 +49,8 @@ class Spec:
     lt: float | None = None
     le: float | None = None
     choices: tuple[str, ...] | None = None
+    nonzero_ge: float | None = None
+    """Smallest admissible magnitude other than 0 (0 itself stays admissible: "none")."""
     runtime: bool = False
     """True if the node that owns it accepts a change while running (otherwise a read-only ROS
     parameter); the rig node applies such changes at its next ~/reset."""
@@ -72,7 +77,8 @@ class Spec:
             return 'file path, "" for none'
         low = f"> {self.gt:g}" if self.gt is not None else f">= {self.ge:g}" if self.ge is not None else ""
         high = f"< {self.lt:g}" if self.lt is not None else f"<= {self.le:g}" if self.le is not None else ""
-        return ", ".join(part for part in (low, high) if part) or ("any integer" if kind is int else "finite")
+        text = ", ".join(part for part in (low, high) if part) or ("any integer" if kind is int else "finite")
+        return text + (f"; 0 or >= {self.nonzero_ge:g}" if self.nonzero_ge is not None else "")
 
 
 def param(default: Any, unit: str, doc: str, **rules: Any) -> Any:
@@ -136,18 +142,29 @@ def _coerce(value: Any, hint: Any, name: str) -> Any:
     if hint is str:
         if not isinstance(value, str):
             raise ConfigError(f"{name} = {value!r} must be a string")
+        _check_text(name, value)
         return value
     if hint == OptionalPath:
         if value is None or isinstance(value, Path):
             return value
         if not isinstance(value, str):
             raise ConfigError(f"{name} = {value!r} must be a file path (a string)")
+        _check_text(name, value)
         return Path(value) if value else None
     if hint == Vector3:
         if isinstance(value, (str, bytes)) or not hasattr(value, "__len__") or len(value) != 3:
             raise ConfigError(f"{name} = {value!r} must be a list of 3 numbers")
         return tuple(_coerce(v, float, f"{name}[{i}]") for i, v in enumerate(value))
     raise TypeError(f"unsupported field type {hint!r} for {name}")
+
+
+def _check_text(name: str, value: str) -> None:
+    """A string parameter is one line of valid text: no control character (a newline would end
+    the TOML line and the log line it is written to), no undecodable byte (a surrogate escape)."""
+    bad = next((c for c in value if ord(c) < 32 or ord(c) == 127 or 0xD800 <= ord(c) <= 0xDFFF), None)
+    if bad is not None:
+        kind = "an undecodable byte (not UTF-8)" if ord(bad) >= 0xD800 else f"the control character {bad!r}"
+        raise ConfigError(f"{name} = {value!r} has {kind}; give one line of text")
 
 
 _BOUNDS = (("gt", operator.gt, ">"), ("ge", operator.ge, ">="), ("lt", operator.lt, "<"), ("le", operator.le, "<="))
@@ -165,6 +182,9 @@ def _check_range(spec: Spec, name: str, value: Any) -> None:
             bound = getattr(spec, attr)
             if bound is not None and not holds(v, bound):
                 raise ConfigError(f"{label} = {v:g}{unit} must be {op} {bound:g}{unit}")
+        if spec.nonzero_ge is not None and 0.0 < abs(v) < spec.nonzero_ge:
+            raise ConfigError(f"{label} = {v:g}{unit} must be 0 or >= {spec.nonzero_ge:g}{unit} (smaller steps are "
+                              "below the resolution of the numbers)")
 
 
 @dataclass(frozen=True)
@@ -264,6 +284,40 @@ class Solver(Section):
     atol: float = param(1e-10, "1", "absolute tolerance on the state (rad, rad/s, m/s)", gt=0.0)
 
 
+SENSOR_ERROR_MAX_DEG = 10.0
+"""Largest white noise, drift and quantization step of the sensor model [deg]: its errors are
+small rotations (a camera tracker is good to hundredths of a degree); at 10 deg the nutation
+cone (degrees) is already buried, and far beyond it the rotation arithmetic overflows to NaN."""
+HALF_TURN_DEG = 180.0
+"""A constant bias component beyond half a turn is the same rotation as a smaller one."""
+QUANTIZATION_MIN_DEG = 1e-9
+"""Finest quantization step [deg] (1.7e-11 rad): rotation vectors divided by a smaller step
+overflow, and 1e-9 deg is far below any sensor's resolution."""
+LATENCY_MAX_S = 1.0
+"""Longest exposure-to-publication delay [s]: a camera pipeline takes milliseconds; a second
+already holds rate_hz frames back (and a huge latency would publish nothing, ever)."""
+OUTPUT_BYTES_MAX = 1 << 30
+"""Largest result of one offline run (rig_sim.simulation: the sampled states and the series
+derived from them) [bytes]: 1 GiB, 2.3 million samples of the nominal rig (32 hours at the default
+0.05 s), where every paper case needs 0.1 million; several runs may be in memory at once."""
+
+
+def output_bytes(config: RigConfig) -> int:
+    """Estimated memory of one offline run's result [bytes]: per sample the time, the state twice
+    (the chunks and their concatenation; rig_sim.layout: 7 + 7 n entries on the ground, 10 + 7 n in
+    space) and the derived series (theta_nut, energy, H (3), main Euler angles (3), 3 per liquid),
+    8 bytes each."""
+    n = len(config.tanks)
+    n_states = (10 if config.is_space else 7) + 7 * n
+    floats = 1 + 2 * n_states + 1 + 1 + 3 + 3 + 3 * n
+    return 8 * floats * output_samples(config)
+
+
+def output_samples(config: RigConfig) -> int:
+    """Samples of one offline run: run.duration_s / run.sample_period_s + 1."""
+    return math.floor(config.run.duration_s / config.run.sample_period_s + 1e-9) + 1
+
+
 @dataclass(frozen=True)
 class Sensor(Section):
     """The rig's visual attitude sensor (rig_sim.emulator.sensor). Errors are small rotations about the axes
@@ -272,17 +326,18 @@ class Sensor(Section):
 
     rate_hz: float = param(100.0, "Hz", "frame rate", gt=0.0, le=1000.0, runtime=True)
     noise_deg: Vector3 = param((0.02, 0.02, 0.05), "deg", "white noise standard deviation about X, Y, Z", ge=0.0,
-                               runtime=True)
-    bias_deg: Vector3 = param((0.03, -0.02, 0.1), "deg", "constant bias about X, Y, Z", runtime=True)
+                               le=SENSOR_ERROR_MAX_DEG, runtime=True)
+    bias_deg: Vector3 = param((0.03, -0.02, 0.1), "deg", "constant bias about X, Y, Z", ge=-HALF_TURN_DEG,
+                              le=HALF_TURN_DEG, runtime=True)
     drift_sigma_deg: float = param(0.01, "deg", "Gauss-Markov drift: stationary standard deviation per axis",
-                                   ge=0.0, runtime=True)
+                                   ge=0.0, le=SENSOR_ERROR_MAX_DEG, runtime=True)
     drift_tau_s: float = param(60.0, "s", "Gauss-Markov drift: correlation time", gt=0.0, runtime=True)
     quantization_deg: float = param(
         0.001, "deg", "resolution of each component of the measured attitude's rotation vector (0: none)", ge=0.0,
-        runtime=True,
+        le=SENSOR_ERROR_MAX_DEG, nonzero_ge=QUANTIZATION_MIN_DEG, runtime=True,
     )
     latency_s: float = param(0.02, "s", "exposure to publication delay (the stamp is the exposure time)", ge=0.0,
-                             runtime=True)
+                             le=LATENCY_MAX_S, runtime=True)
     dropout_prob: float = param(0.01, "1", "probability that a frame is lost", ge=0.0, lt=1.0, runtime=True)
     seed: int = param(0, "", "random seed: the same seed gives the same measurements, bit for bit", ge=0,
                       runtime=True)
@@ -314,6 +369,7 @@ class RigConfig:
     sensor: Sensor = field(default_factory=Sensor)
 
     def __post_init__(self) -> None:
+        _check_name(self.name)
         if not self.tanks:
             raise ConfigError("a rig needs at least one tank (tank2)")
         _check_inertia_matrix(self.main_body)
@@ -328,6 +384,13 @@ class RigConfig:
             raise ConfigError(
                 f"run.initial_nutation_deg = {self.run.initial_nutation_deg:g} deg must be < "
                 f"run.stop_nutation_deg = {self.run.stop_nutation_deg:g} deg"
+            )
+        size = output_bytes(self)
+        if size > OUTPUT_BYTES_MAX:
+            raise ConfigError(
+                f"run.duration_s / run.sample_period_s = {self.run.duration_s:g} s / {self.run.sample_period_s:g} s "
+                f"= {output_samples(self):.3g} samples: about {size / 2**30:.3g} GiB of results, more than the "
+                f"{OUTPUT_BYTES_MAX / 2**30:g} GiB allowed; shorten run.duration_s or lengthen run.sample_period_s"
             )
 
     def numbered_tanks(self) -> Iterator[tuple[int, Tank]]:
@@ -407,14 +470,29 @@ class RigConfig:
                 yield section_name, getattr(self, section_name)
 
 
+TOML_MAX_BYTES = 1 << 20
+"""Largest configuration file read [bytes]: a complete configuration is about 2 KB."""
+
+
 def read_toml(path: Path) -> dict[str, Any]:
     """Parse a TOML file into a dict, with errors that name the file."""
     try:
-        return tomllib.loads(path.read_text())
+        with path.open("rb") as stream:
+            data = stream.read(TOML_MAX_BYTES + 1)
     except FileNotFoundError as exc:
         raise ConfigError(f"config file {path} does not exist") from exc
+    except OSError as exc:
+        raise ConfigError(f"cannot read the config file {path}: {exc.strerror}") from exc
+    if len(data) > TOML_MAX_BYTES:
+        raise ConfigError(f"{path} is larger than {TOML_MAX_BYTES} bytes; a configuration is a few KB of TOML")
+    try:
+        return tomllib.loads(data.decode("utf-8"))
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f"{path} is not UTF-8 text (byte {exc.start}); TOML files are UTF-8") from None
     except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{path} is not valid TOML: {exc}") from exc
+        raise ConfigError(f"{path} is not valid TOML: {exc}") from None
+    except RecursionError:
+        raise ConfigError(f"{path} nests arrays or tables too deeply to be a configuration") from None
 
 
 def _is_tank_key(key: str) -> bool:
@@ -455,6 +533,15 @@ def _build_tanks(tree: dict[str, Any], base: RigConfig) -> tuple[Tank, ...]:
         fallback = base.tanks[index] if index < len(base.tanks) else Tank()
         tanks.append(_build_section(Tank, f"tank{number}", tree.get(f"tank{number}", {}), fallback))
     return tuple(tanks)
+
+
+def _check_name(name: str) -> None:
+    if not isinstance(name, str):
+        raise ConfigError(f"name = {name!r} must be a string")
+    _check_text("name", name)
+    if not name or name in (".", "..") or "/" in name or "\\" in name or len(name) > NAME_MAX_CHARS:
+        raise ConfigError(f"name = {name!r} must be 1 to {NAME_MAX_CHARS} characters without '/' or '\\', and "
+                          "not '.' or '..': it names the output files")
 
 
 def _check_inertia_matrix(body: MainBody) -> None:
@@ -544,9 +631,18 @@ def _shown(value: Any) -> str:
     return '""' if value == "" else str(value)
 
 
+_TOML_ESCAPES = {"\\": "\\\\", '"': '\\"', "\b": "\\b", "\t": "\\t", "\n": "\\n", "\f": "\\f", "\r": "\\r"}
+
+
+def _toml_string(text: str) -> str:
+    """A TOML basic string of ``text``: backslash, quote and every control character escaped."""
+    return '"' + "".join(_TOML_ESCAPES.get(c) or (f"\\u{ord(c):04X}" if ord(c) < 32 or ord(c) == 127 else c)
+                         for c in text) + '"'
+
+
 def _toml_value(value: Any) -> str:
     if isinstance(value, str):
-        return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
+        return _toml_string(value)
     if isinstance(value, (list, tuple)):
         return "[" + ", ".join(_toml_value(v) for v in value) + "]"
     if isinstance(value, int):
@@ -554,13 +650,43 @@ def _toml_value(value: Any) -> str:
     return repr(float(value))
 
 
+def _comment_start(text: str) -> int:
+    """Index of a '#' outside TOML string literals (a comment would drop the rest), or -1."""
+    quote = ""
+    escaped = False
+    for i, c in enumerate(text):
+        if quote:
+            if escaped:
+                escaped = False
+            elif c == "\\" and quote == '"':
+                escaped = True
+            elif c == quote:
+                quote = ""
+        elif c in "'\"":
+            quote = c
+        elif c == "#":
+            return i
+    return -1
+
+
+def parse_value(raw: str, what: str) -> Any:
+    """A value given on the command line, read as one TOML value (number, string, boolean, list);
+    text that is no TOML value is taken as a string. One line only, no comment: a newline or a
+    '#' would make TOML read part of it and silently drop the rest."""
+    _check_text(what, raw)
+    if _comment_start(raw) >= 0:
+        raise ConfigError(f"{what} = {raw!r}: '#' would start a TOML comment and drop the rest; quote text values")
+    try:
+        return tomllib.loads(f"v = {raw.strip()}")["v"]
+    except tomllib.TOMLDecodeError:
+        return raw.strip()
+    except RecursionError:
+        raise ConfigError(f"{what} = {raw[:40]!r}...: nested too deeply") from None
+
+
 def parse_assignment(text: str) -> tuple[str, Any]:
-    """Parse a ``--set key=value`` argument; the value is read as a TOML value (number, string, list)."""
+    """Parse a ``--set key=value`` argument; the value is read by :func:`parse_value`."""
     key, sep, raw = text.partition("=")
     if not sep or not key.strip():
         raise ConfigError(f"--set {text!r} must look like key=value, e.g. friction.cstar_a=5.5e-3")
-    try:
-        value = tomllib.loads(f"v = {raw.strip()}")["v"]
-    except tomllib.TOMLDecodeError:
-        value = raw.strip()
-    return key.strip(), value
+    return key.strip(), parse_value(raw, f"--set {key.strip()}")

@@ -157,7 +157,10 @@ def _read_source(source: str) -> RigConfig:
     tree = read_toml(path)
     tree.pop(UNCERTAINTY_SECTION, None)  # the inputs of `spinrig uq` (rig_analysis.studies.uncertainty)
     base_name = tree.pop("preset", "nominal")
-    if base_name not in PRESETS:
+    if not isinstance(base_name, str) or base_name not in PRESETS:
         raise ConfigError(f"{path}: preset = {base_name!r} is not one of {', '.join(PRESETS)}")
     tree.setdefault("name", path.stem)
-    return RigConfig.from_dict(tree, base=PRESETS[base_name])
+    try:
+        return RigConfig.from_dict(tree, base=PRESETS[base_name])
+    except ConfigError as exc:
+        raise ConfigError(f"{path}: {exc}") from None

@@ -154,7 +154,7 @@ def test_settings_convert_integers_and_empty_paths():
     settings = AnalysisSettings(window_s=5, mcap_path="out/run.mcap", rrd_path="")
     assert settings.window_s == 5.0 and isinstance(settings.window_s, float)
     assert settings.mcap_path == Path("out/run.mcap") and settings.rrd_path is None and settings.summary_path is None
-    assert [e.value for e in AnalysisSettings().entries()] == [None, "zstd", None, "", None, 4.0, 0.02, False]
+    assert [e.value for e in AnalysisSettings().entries()] == [None, "zstd", None, "", None, 4.0, 0.02, False, False]
     assert NodeSettings().source == "nominal" and NodeSettings(config_file="/x/rig.toml").source == "/x/rig.toml"
     assert NodeSettings(time_scale=20).time_scale == 20.0
     with pytest.raises(ConfigError, match="publish_truth = 'yes' must be true or false"):

@@ -8,20 +8,27 @@ import os
 from collections.abc import Sequence
 from typing import TYPE_CHECKING
 
-from rig_analysis.cli.common import positive_int
+from rig_analysis.cli.common import bounded_int
 from rig_analysis.progress import note
 
 if TYPE_CHECKING:
     from rig_sim.batch import BatchOptions, Failure
 
 DEFAULT_JOBS = os.cpu_count() or 1
+JOBS_PER_CPU_MAX = 4
+"""--jobs at most this many per CPU: each local worker is a process of its own running one
+simulation at a time, so more workers than CPUs only share them (and the runner starts at most
+one per run anyway: rig_sim.batch.Runner)."""
+JOBS_MAX = JOBS_PER_CPU_MAX * DEFAULT_JOBS
+jobs_count = bounded_int(1, JOBS_MAX, f"at most {JOBS_PER_CPU_MAX} worker processes per CPU, {DEFAULT_JOBS} here")
+"""argparse type of --jobs."""
 EXIT_RUNS_FAILED = 1
 """Exit code of a command that printed its results but some of its runs failed (listed on stderr)."""
 
 
 def add_batch_options(p: argparse.ArgumentParser) -> None:
     """``--jobs``, ``--scheduler`` and ``--dashboard``."""
-    p.add_argument("--jobs", type=positive_int, default=DEFAULT_JOBS, metavar="N",
+    p.add_argument("--jobs", type=jobs_count, default=DEFAULT_JOBS, metavar="N",
                    help="local worker processes, at most one per run (default %(default)s; 1: in this process)")
     p.add_argument("--scheduler", metavar="ADDRESS",
                    help="run on the existing Dask cluster at ADDRESS (e.g. tcp://127.0.0.1:8786) instead")

@@ -4,12 +4,11 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-from pathlib import Path
 from typing import TYPE_CHECKING
 
-from rig_analysis.cli.batch import add_batch_options, batch_options, report_failures
-from rig_analysis.cli.common import JSON_HELP, emit, format_done, positive_int
+from rig_analysis.cli.batch import DEFAULT_JOBS, add_batch_options, batch_options, jobs_count, report_failures
+from rig_analysis.cli.common import JSON_HELP, add_overwrite, emit, format_done
+from rig_analysis.outputs import OutputFolder, output_file
 from rig_analysis.progress import ProgressLine, note
 from rig_analysis.text import format_interval
 from rig_sim.aliases import with_cstar
@@ -26,8 +25,6 @@ if TYPE_CHECKING:
 # The command modules import SciPy, Numba and matplotlib; they load inside the commands so that
 # every other `spinrig` command starts fast.
 
-DEFAULT_JOBS = os.cpu_count() or 1
-
 
 def register(add) -> None:
     """Add this module's subcommands with ``add(name, func, help) -> ArgumentParser``."""
@@ -43,6 +40,7 @@ def register(add) -> None:
     p.add_argument("--cstar-range", metavar="LO:HI",
                    help="C* search range (default 1e-4:0.1, where T_nut falls monotonically with C* for N = 1)")
     p.add_argument("--out", metavar="FILE", help="write the calibration (JSON) for extrapolate --from-calibration")
+    add_overwrite(p)
     _jobs(p, "processes for several measurements")
     _common(p)
 
@@ -68,19 +66,21 @@ def register(add) -> None:
     values.add_argument("--range", metavar="START:STOP:COUNT", help="COUNT evenly spaced values")
     p.add_argument("--log", action="store_true", help="with --range: geometric spacing and a log x axis")
     p.add_argument("--out-dir", default="out/sweep", metavar="DIR", help="CSV and PNG go here (default %(default)s)")
+    add_overwrite(p)
     add_batch_options(p)
     _common(p)
 
     p = add("report", cmd_report, "PNG figures (Figs. 6-7, Table 2, calibration curve) and a Markdown summary")
     p.add_argument("--out-dir", default="out/report", metavar="DIR", help="default %(default)s")
+    add_overwrite(p)
     add_batch_options(p)
     p.add_argument("--duration", type=float, metavar="S", help="cap every run at S simulated seconds (quick look)")
     p.add_argument("--json", action="store_true", help=JSON_HELP)
 
 
 def _jobs(p: argparse.ArgumentParser, text: str) -> None:
-    p.add_argument("--jobs", type=positive_int, default=DEFAULT_JOBS, metavar="N",
-                   help=f"{text} (default %(default)s)")
+    p.add_argument("--jobs", type=jobs_count, default=DEFAULT_JOBS, metavar="N",
+                   help=f"{text} (default %(default)s; at most one per run)")
 
 
 def _common(p: argparse.ArgumentParser) -> None:
@@ -111,6 +111,7 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
         measurements = [parse_tnut(args.tnut, args.tnut_sigma)]
     else:
         measurements = [parse_measurement(m) for m in args.measurement]
+    out = output_file(args.out, args.overwrite, "--out") if args.out else None  # before the runs
     progress = ProgressLine(f"calibrate {config.name}")
 
     def on_run(run: RunRecord) -> None:
@@ -120,8 +121,8 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
     calibration = calibrate(config, measurements, parse_cstar_range(args.cstar_range), args.jobs, progress, on_run)
     progress.close()
     record = calibration.to_dict()
-    if args.out:
-        Path(args.out).write_text(json.dumps(record, indent=2) + "\n")
+    if out is not None:
+        out.write_text(json.dumps(record, indent=2, allow_nan=False) + "\n")
     emit(record, format_calibration(calibration, args.out), args.json)
     return 0
 
@@ -204,18 +205,29 @@ def format_extrapolation(result: Extrapolation, label: str) -> str:
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:
-    from rig_analysis.studies.sweep import SweepError, parse_range, parse_values, run_sweep, write_outputs
+    from rig_analysis.studies.sweep import (
+        SweepError,
+        output_paths,
+        parse_range,
+        parse_values,
+        run_sweep,
+        sweep_configs,
+        write_outputs,
+    )
 
     if args.log and args.values is not None:
         raise SweepError("--log goes with --range (geometric spacing); --values are used as listed")
     config = load_config(args.config, args.set, args.duration)
     values = parse_values(args.values) if args.values is not None else parse_range(args.range, args.log)
+    sweep_configs(config, args.key, values)  # every value valid before anything runs or is written
+    paths = output_paths(OutputFolder(args.out_dir, args.overwrite), args.key)
 
     def on_done(index: str, summary: CaseSummary, done: int, total: int) -> None:
         note(f"[{done}/{total}] {args.key} = {values[int(index)]}: {format_done(summary)}")
 
     result = run_sweep(config, args.key, values, batch_options(args), args.log, on_done, note)
-    csv_path, png_path = write_outputs(result, Path(args.out_dir))
+    write_outputs(result, paths)
+    csv_path, png_path = paths
     emit({**result.to_dict(), "csv": str(csv_path), "png": str(png_path)},
          f"{format_sweep(result)}\nwritten {csv_path}, {png_path}", args.json)
     return report_failures(result.failures, len(values))
@@ -234,9 +246,10 @@ def format_sweep(result: SweepResult) -> str:
 
 
 def cmd_report(args: argparse.Namespace) -> int:
-    from rig_analysis.studies.report import collect, summary_dict, write_report
+    from rig_analysis.studies.report import collect, output_paths, summary_dict, write_report
 
+    paths = output_paths(OutputFolder(args.out_dir, args.overwrite))
     data = collect(batch_options(args), args.duration, note)
-    path = write_report(data, Path(args.out_dir))
+    path = write_report(data, paths)
     emit(summary_dict(data, path), f"written {path} and its figures in {path.parent}", args.json)
     return 0

@@ -9,7 +9,9 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
+from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
@@ -48,3 +50,45 @@ def positive_int(text: str) -> int:
     if value < 1:
         raise argparse.ArgumentTypeError(f"{value} must be >= 1")
     return value
+
+
+def bounded_int(low: int, high: int, why: str) -> Callable[[str], int]:
+    """argparse type: an integer in [low, high]; ``why`` says what the upper limit protects."""
+    def parse(text: str) -> int:
+        value = positive_int(text) if low >= 1 else _int(text)
+        if not low <= value <= high:
+            raise argparse.ArgumentTypeError(f"{value} must lie in [{low}, {high}] ({why})")
+        return value
+
+    parse.__name__ = "integer"  # argparse names the type in its message
+    return parse
+
+
+def bounded_float(low: float, high: float, unit: str = "") -> Callable[[str], float]:
+    """argparse type: a finite number in [low, high]."""
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+        if not (math.isfinite(value) and low <= value <= high):
+            raise argparse.ArgumentTypeError(f"{text} must be a finite number in [{low:g}, {high:g}]{unit}")
+        return value
+
+    parse.__name__ = "number"
+    return parse
+
+
+def _int(text: str) -> int:
+    try:
+        return int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+
+
+OVERWRITE_HELP = "replace output files that exist (default: refuse, before any work is done)"
+
+
+def add_overwrite(p: argparse.ArgumentParser) -> None:
+    """``--overwrite`` (rig_analysis.outputs)."""
+    p.add_argument("--overwrite", action="store_true", help=OVERWRITE_HELP)

@@ -8,11 +8,11 @@ from __future__ import annotations
 
 import argparse
 import math
-from pathlib import Path
 from typing import TYPE_CHECKING
 
 from rig_analysis.cli.batch import add_batch_options, batch_options, report_failures
-from rig_analysis.cli.common import JSON_HELP, emit
+from rig_analysis.cli.common import JSON_HELP, add_overwrite, emit
+from rig_analysis.outputs import OutputFolder
 from rig_analysis.progress import note
 from rig_analysis.text import format_interval
 
@@ -39,6 +39,7 @@ def register(add) -> None:
     p.add_argument("--seed", type=int, default=1, metavar="S", help="random seed of the design (default %(default)s)")
     _cstar_source(p, required=False)
     p.add_argument("--out-dir", default="out/uq", metavar="DIR", help="CSV and PNGs go here (default %(default)s)")
+    add_overwrite(p)
     _case_options(p)
 
     p = add("sensitivity", cmd_sensitivity, "d ln T_nut / d ln p for every numeric key, ranked, with a bar chart")
@@ -47,6 +48,7 @@ def register(add) -> None:
                    help="keys, vector components KEY[i] or aliases (default: every numeric physical key)")
     p.add_argument("--step", type=float, default=0.01, metavar="H", help="relative step (default %(default)s)")
     p.add_argument("--out-dir", default="out/sensitivity", metavar="DIR", help="PNG goes here (default %(default)s)")
+    add_overwrite(p)
     _case_options(p)
 
 
@@ -158,12 +160,13 @@ def format_prediction(p: Prediction) -> str:
 
 def cmd_uq(args: argparse.Namespace) -> int:
     from rig_analysis.studies.uncertainty import load_case_with_uncertainty
-    from rig_analysis.studies.uq import run_uq, write_outputs
+    from rig_analysis.studies.uq import output_paths, run_uq, write_outputs
 
     config, inputs = load_case_with_uncertainty(args.config, args.set, args.duration)
     rig, own = rig_source(args)
+    planned = output_paths(OutputFolder(args.out_dir, args.overwrite))
     result = run_uq(config, inputs, args.samples, args.seed, rig, args.rule, own, batch_options(args), note)
-    paths = write_outputs(result, Path(args.out_dir))
+    paths = write_outputs(result, planned)
     text = format_uq(result) + "\nwritten         " + ", ".join(str(p) for p in paths.values())
     emit({**result.to_dict(), "files": {k: str(v) for k, v in paths.items()}}, text, args.json)
     return report_failures(result.failures, len(result.samples) + 2 * len(result.inputs) + 1)
@@ -203,10 +206,8 @@ def cmd_sensitivity(args: argparse.Namespace) -> int:
 
     config, _ = load_case_with_uncertainty(args.config, args.set, args.duration)  # [uncertainty] is for uq
     keys = [k.strip() for k in args.keys.split(",") if k.strip()] if args.keys is not None else None
+    png = OutputFolder(args.out_dir, args.overwrite).file(f"sensitivity_{config.name}.png", "config name")
     result = sensitivity(config, keys, args.step, batch_options(args), note)
-    out_dir = Path(args.out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    png = out_dir / f"sensitivity_{config.name}.png"
     plot_sensitivity(result, png)
     emit({**result.to_dict(), "png": str(png)}, f"{format_sensitivity(result)}\nwritten {png}", args.json)
     return report_failures(result.failures, 2 * len(result.elasticities) + 1)

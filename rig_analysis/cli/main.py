@@ -113,7 +113,7 @@ def parameters_markdown(config_source: str = "nominal") -> str:
     both nodes' ROS parameters), generated from its declarations; defaults from ``config_source``."""
     from rig_analysis.settings import AnalysisSettings
     from rig_sim.aliases import alias_table
-    from rig_sim.config import markdown_table
+    from rig_sim.config import OUTPUT_BYTES_MAX, markdown_table
     from rig_sim.emulator.settings import NodeSettings
 
     config = load_config(config_source)
@@ -143,7 +143,10 @@ its next `~/reset`; read-only keys are set at launch (`-p`, `--params-file`, `co
 Cross-field rules: 0 < H < 2R; each tank off the spin axis; the main body inertia positive
 definite and obeying the triangle rule; θ_nut(0) < stop angle; `sensor.rate_hz` > 2 `run.spin_rps`;
 with `shape_functions = "paper"` a fill for which the printed s(H) is non-negative (H < 0.318 R)
-is rejected with a hint to use `integrated`. Unknown keys are rejected with the closest known key.
+is rejected with a hint to use `integrated`; the samples of one offline run (`run.duration_s` /
+`run.sample_period_s`) must fit in {OUTPUT_BYTES_MAX / 2**30:g} GiB of results (the message gives the
+estimate). Unknown keys are rejected with the closest known key. `name` (and every text value) is
+one line: a name is also the stem of output files, so it has no `/` and is not `..`.
 
 ## Aliases
 

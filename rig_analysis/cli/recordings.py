@@ -9,7 +9,8 @@ import contextlib
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from rig_analysis.cli.common import JSON_HELP, emit
+from rig_analysis.cli.common import JSON_HELP, add_overwrite, bounded_float, bounded_int, emit
+from rig_analysis.outputs import output_file
 from rig_analysis.progress import ProgressLine, note
 from rig_analysis.text import plain, tnut_lines
 from rig_analysis.tnut import DEFAULT_TARGET_REL
@@ -20,6 +21,12 @@ if TYPE_CHECKING:
     from rig_analysis.ros.pipeline import PipelineResult
 
 EXIT_NOT_CONVERGED = 1
+RATE_MIN, RATE_MAX = 0.01, 1000.0
+"""play --rate: the rig node's own time_scale range (below, a run takes days; above, no subscriber
+keeps up)."""
+TIMEOUT_MAX_S = 7 * 86400.0
+"""pipeline --timeout: a week of wall time (a real-time nominal run converges in ~20 minutes)."""
+PORT = bounded_int(1, 65535, "a TCP port")
 PIPELINE_INDENT = "  "
 """The pipeline's lines sit under its title line."""
 
@@ -27,6 +34,8 @@ PIPELINE_INDENT = "  "
 def cmd_replay(args: argparse.Namespace) -> int:
     from rig_analysis.replay import analyze_recording
 
+    if args.rrd:
+        output_file(args.rrd, args.overwrite, "--rrd")  # before the analysis
     result = analyze_recording(args.recording, args.rrd)
     for warning in result.warnings:
         note(f"spinrig replay: warning: {warning}")
@@ -76,7 +85,8 @@ def cmd_pipeline(args: argparse.Namespace) -> int:
     if not 0.01 <= args.time_scale <= 1000.0:
         raise SpinrigError(f"--time-scale = {args.time_scale:g} must lie in [0.01, 1000]")
     if args.view is None:
-        result = run_pipeline(args.config, Path(args.out_dir), args.time_scale, args.timeout, args.set, args.target)
+        result = run_pipeline(args.config, Path(args.out_dir), args.time_scale, args.timeout, args.set, args.target,
+                              overwrite=args.overwrite)
         emit(result.to_dict(), format_pipeline(result), args.json)
     else:
         result = _pipeline_with_viewer(args)
@@ -100,7 +110,7 @@ def _pipeline_with_viewer(args: argparse.Namespace) -> PipelineResult:
             watcher.wait_ready()
             note(f"pipeline: live Rerun viewer ({args.view}): {watcher.link}")
             result = run_pipeline(args.config, Path(args.out_dir), args.time_scale, args.timeout, args.set,
-                                  args.target, viewer.proxy_url(watcher.grpc_port))
+                                  args.target, viewer.proxy_url(watcher.grpc_port), args.overwrite)
             emit(result.to_dict(), format_pipeline(result), args.json)
             note(f"pipeline: done; the viewer stays open ({watcher.link}); Ctrl-C ends it")
             with contextlib.suppress(KeyboardInterrupt):
@@ -126,19 +136,21 @@ def register(add) -> None:
     p = add("replay", cmd_replay, "analyse an MCAP recording offline (no ROS graph needed)")
     p.add_argument("recording", metavar="REC.mcap")
     p.add_argument("--rrd", metavar="OUT.rrd", help="also write the analysis to a Rerun file")
+    add_overwrite(p)
     p.add_argument("--json", action="store_true", help=JSON_HELP)
 
     p = add("play", cmd_play, "publish a recording back onto its topics with /clock, like ros2 bag play")
     p.add_argument("recording", metavar="REC.mcap")
-    p.add_argument("--rate", type=float, default=1.0, metavar="X", help="playback speed factor")
+    p.add_argument("--rate", type=bounded_float(RATE_MIN, RATE_MAX), default=1.0, metavar="X",
+                   help=f"playback speed factor ({RATE_MIN:g} to {RATE_MAX:g})")
     p.add_argument("--topic", action="append", metavar="TOPIC", help="play only this topic (repeatable)")
 
     p = add("view", cmd_view, "open an .rrd file in a Rerun viewer of its own (bound to 127.0.0.1), or send it to one")
     p.add_argument("rrd", metavar="REC.rrd")
     p.add_argument("--web", action="store_true",
                    help="serve the web viewer and print the link that opens the recording")
-    p.add_argument("--port", type=int, metavar="P", help="web viewer HTTP port (default: a free one)")
-    p.add_argument("--grpc-port", type=int, metavar="P", help="the viewer's gRPC port (default: a free one)")
+    p.add_argument("--port", type=PORT, metavar="P", help="web viewer HTTP port (default: a free one)")
+    p.add_argument("--grpc-port", type=PORT, metavar="P", help="the viewer's gRPC port (default: a free one)")
     p.add_argument("--connect", metavar="ADDRESS",
                    help="send the recording to a running viewer instead, e.g. rerun+http://127.0.0.1:9876/proxy")
 
@@ -149,7 +161,9 @@ def register(add) -> None:
     p.add_argument("--time-scale", type=float, default=10.0, metavar="X",
                    help="simulated seconds per wall second (10: both nodes keep up on 2 cores, no message lost)")
     p.add_argument("--out-dir", default="out", metavar="DIR", help="where the .mcap, .rrd and summary go")
-    p.add_argument("--timeout", type=float, default=600.0, metavar="S", help="give up after this many wall seconds")
+    add_overwrite(p)
+    p.add_argument("--timeout", type=bounded_float(1.0, TIMEOUT_MAX_S), default=600.0, metavar="S",
+                   help="give up after this many wall seconds")
     p.add_argument("--view", nargs="?", const="native", choices=["native", "web"],
                    help="watch the analysis live in a Rerun viewer of its own (web: print its link); it stays open")
     p.add_argument("--target", type=float, default=DEFAULT_TARGET_REL, metavar="REL",

@@ -34,6 +34,7 @@ from rclpy.node import Node
 from rclpy.publisher import Publisher
 
 from rig_analysis.nutation import NutationSample
+from rig_analysis.outputs import OutputError, output_file
 from rig_analysis.recording.mcap import SPINRIG_METADATA, Ros2McapWriter, qos_profile
 from rig_analysis.replay import Batcher
 from rig_analysis.rerun_log import RerunLog
@@ -47,9 +48,9 @@ from rig_sim.ros.dds import configure_dds
 from rig_sim.ros.parameters import NodeParameters, help_text, wants_help
 
 try:
-    from rclpy._rclpy_pybind11 import RCLError
+    from rclpy._rclpy_pybind11 import RCLError, UnknownROSArgsError
 except ImportError:  # pragma: no cover - layout of other rclpy builds
-    RCLError = RuntimeError
+    RCLError = UnknownROSArgsError = RuntimeError
 
 NODE_NAME = "analysis_node"
 EXIT_USAGE = 2
@@ -60,6 +61,7 @@ PROCESS_PERIOD_S = 0.1
 """Wall-clock period of the batch that moves received messages into the session."""
 FLUSH_PERIOD_S = 0.5
 LEVELS = {"converged": Level.OK, "not_yet": Level.WARN, "not_exponential": Level.ERROR}
+OVERWRITE_HINT = "set -p overwrite:=true to replace it"
 
 SUBSCRIBED = (*interface.RIG_TOPICS, interface.DIAGNOSTICS, interface.CLOCK_TOPIC)
 
@@ -74,6 +76,7 @@ class AnalysisNode(Node):
     def __init__(self, files: ExitStack) -> None:
         super().__init__(NODE_NAME)
         p = NodeParameters(self).section(AnalysisSettings)
+        check_outputs(p)
         self.session = AnalysisSession(window_s=p.window_s, target_rel=p.target_rel)
         self.batcher = Batcher(self.session, namespace=self.get_namespace())
         self.exit_on_converged = p.exit_on_converged
@@ -203,6 +206,18 @@ class AnalysisNode(Node):
             self.summary_path.write_text(json.dumps(session.summary().to_dict(), indent=2, default=str) + "\n")
 
 
+def check_outputs(settings: AnalysisSettings) -> None:
+    """Every file the node writes, before it starts (rig_analysis.outputs): three distinct files in
+    writable folders, existing ones replaced only with ``overwrite``."""
+    paths = {name: path for name, path in (("mcap_path", settings.mcap_path), ("rrd_path", settings.rrd_path),
+                                           ("summary_path", settings.summary_path)) if path is not None}
+    for name, path in paths.items():
+        output_file(path, settings.overwrite, f"parameter {name}", OVERWRITE_HINT)
+    resolved = [path.resolve() for path in paths.values()]
+    if len(set(resolved)) < len(resolved):
+        raise OutputError(f"{' and '.join(paths)} must name different files ({', '.join(map(str, paths.values()))})")
+
+
 def _recorded_qos(topic: Topic) -> dict[str, Any]:
     """The QoS a topic's publishers offer, as rosbag2 records it."""
     return qos_profile(reliability=topic.qos.reliability.value, durability=topic.qos.durability.value)
@@ -218,7 +233,11 @@ def main(args: list[str] | None = None) -> int:
         return 0
     faulthandler.enable()  # a crash in native code prints the Python stack
     configure_dds(log=rclpy.logging.get_logger(NODE_NAME).info)
-    rclpy.init(args=argv)
+    try:
+        rclpy.init(args=argv)
+    except (RCLError, UnknownROSArgsError) as exc:  # bad --ros-args, -p syntax or --params-file
+        print(f"[ERROR] [{NODE_NAME}]: invalid ROS arguments: {' '.join(str(exc).split())}", file=sys.stderr)
+        return EXIT_USAGE
     node = executor = None
     with ExitStack() as files:  # closes the MCAP and .rrd files whatever happens
         try:

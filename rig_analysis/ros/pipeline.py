@@ -16,6 +16,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from rig_analysis.outputs import OutputFolder
 from rig_analysis.progress import note
 from rig_analysis.session import READY_MARK, AnalysisSummary
 from rig_analysis.tnut import DEFAULT_TARGET_REL
@@ -110,16 +111,19 @@ class PipelineResult:
 
 def run_pipeline(source: str, out_dir: Path, time_scale: float, timeout_s: float,
                  assignments: Sequence[str] = (), target_rel: float = DEFAULT_TARGET_REL,
-                 rerun_connect: str = "") -> PipelineResult:
+                 rerun_connect: str = "", overwrite: bool = False) -> PipelineResult:
     """Run the whole rig session (node logs and progress on stderr); returns what it found and wrote.
-    ``rerun_connect``: the analysis node also streams its Rerun log to this viewer (gRPC proxy URL)."""
+    ``rerun_connect``: the analysis node also streams its Rerun log to this viewer (gRPC proxy URL).
+    The files are ``<name>.mcap``, ``.rrd`` and ``-summary.json`` in ``out_dir``; existing ones are
+    replaced only with ``overwrite`` (rig_analysis.outputs)."""
     base = load_config(source)
     config = load_config(source, assignments)  # validated here, before any process starts
     if config.is_space:
         raise PipelineError(f"{config.name} is a free-space case; the rig emulates the gas-bearing ground test")
-    out_dir.mkdir(parents=True, exist_ok=True)
-    mcap, rrd, summary_path = (out_dir / f"{config.name}{suffix}" for suffix in (".mcap", ".rrd", "-summary.json"))
-    for path in (mcap, rrd, summary_path):
+    folder = OutputFolder(out_dir, overwrite)
+    mcap, rrd, summary_path = (folder.file(f"{config.name}{suffix}", "config name")
+                               for suffix in (".mcap", ".rrd", "-summary.json"))
+    for path in (mcap, rrd, summary_path):  # replaced (overwrite): a stale summary must not pass for this run's
         path.unlink(missing_ok=True)
     env = dict(os.environ)
     configure_dds(env, log=lambda line: note(f"pipeline: {line}"))

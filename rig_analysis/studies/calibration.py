@@ -496,16 +496,58 @@ def require_same_system(config: RigConfig, calibration: Calibration) -> None:
             "omit GROUND_PRESET_OR_TOML to use the calibration's, or give --cstar")
 
 
+CALIBRATION_MAX_BYTES = 1 << 20
+"""Largest calibration file read [bytes]: one is a few KB (a config, a few points and runs)."""
+
+
+def _no_constant(name: str) -> float:
+    raise ValueError(f"{name} is not a number a calibration can hold")
+
+
 def load_calibration(path: str | Path) -> Calibration:
-    """Read a calibration file written by ``spinrig calibrate --out``."""
+    """Read a calibration file written by ``spinrig calibrate --out``: every number finite (JSON's
+    NaN and Infinity refused), C* and T_nut positive, the configuration's C* that of its reference
+    point, its spin rate the point's."""
     try:
-        return Calibration.from_dict(json.loads(Path(path).read_text()))
+        with Path(path).open("rb") as stream:
+            data = stream.read(CALIBRATION_MAX_BYTES + 1)
+        if len(data) > CALIBRATION_MAX_BYTES:
+            raise CalibrationError(f"{path} is larger than {CALIBRATION_MAX_BYTES} bytes: not a calibration file")
+        calibration = Calibration.from_dict(json.loads(data, parse_constant=_no_constant))
     except OSError as exc:
         raise CalibrationError(f"cannot read the calibration file {path}: {exc.strerror}") from exc
     except SpinrigError as exc:
         raise CalibrationError(f"{path}: {exc}") from exc
-    except (ValueError, KeyError, TypeError, AttributeError, IndexError) as exc:
+    except (ValueError, KeyError, TypeError, AttributeError, IndexError, RecursionError) as exc:
         raise CalibrationError(f"{path} is not a spinrig calibration file ({exc!r})") from exc
+    _check_calibration(calibration, path)
+    return calibration
+
+
+def _check_calibration(calibration: Calibration, path: str | Path) -> None:
+    """Numbers a calibration file must hold (it is JSON: anyone can edit it)."""
+    problems = []
+    for i, p in enumerate(calibration.points):
+        named = [("cstar", p.cstar), ("t_nut_s", p.t_nut_s), ("spin_rps", p.spin_rps)]
+        named += [(f"{key}[{j}]", v) for key, pair in (("cstar_interval", p.cstar_interval),
+                                                        ("t_nut_interval_s", p.t_nut_interval_s))
+                  if pair is not None for j, v in enumerate(pair)]
+        problems += [f"points[{i}].{key} = {v!r} must be a positive number" for key, v in named
+                     if isinstance(v, bool) or not isinstance(v, (int, float)) or not (math.isfinite(v) and v > 0.0)]
+        for key, pair in (("cstar_interval", p.cstar_interval), ("t_nut_interval_s", p.t_nut_interval_s)):
+            if pair is not None and not pair[0] <= pair[1]:
+                problems.append(f"points[{i}].{key} = {list(pair)} must have lo <= hi")
+    lo, hi = calibration.cstar_range
+    if not (math.isfinite(lo) and math.isfinite(hi) and 0.0 < lo < hi):
+        problems.append(f"cstar_range = {[lo, hi]} must satisfy 0 < lo < hi")
+    ref, config = calibration.reference, calibration.config
+    if not problems and not math.isclose(config.friction.cstar_s, ref.cstar, rel_tol=1e-9):
+        problems.append(f"config friction.cstar_s = {config.friction.cstar_s!r} is not the calibrated C* = "
+                        f"{ref.cstar!r} of points[0]")
+    if not problems and config.run.spin_rps != ref.spin_rps:
+        problems.append(f"config run.spin_rps = {config.run.spin_rps!r} is not points[0].spin_rps = {ref.spin_rps!r}")
+    if problems:
+        raise CalibrationError(f"{path} is not a valid calibration: {'; '.join(problems)}")
 
 
 def _fit_exponent(spins: Sequence[float], cstars: Sequence[float]) -> float:

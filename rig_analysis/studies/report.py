@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 from matplotlib.figure import Figure
 
+from rig_analysis.outputs import OutputFolder
 from rig_analysis.studies.calibration import Calibration, Measurement, calibrate
 from rig_analysis.studies.extrapolation import Extrapolation, extrapolate
 from rig_analysis.studies.sweep import DPI
@@ -252,10 +253,17 @@ FIGURES = {
 }
 
 
-def write_report(data: ReportData, out_dir: Path) -> Path:
-    """Write the PNG figures and report.md (embedding them) into out_dir; returns report.md."""
-    out_dir.mkdir(parents=True, exist_ok=True)
-    paths = {k: out_dir / v for k, v in FIGURES.items()}
+REPORT_NAME = "report.md"
+
+
+def output_paths(folder: OutputFolder) -> dict[str, Path]:
+    """The figures and report.md in the folder, checked before the runs (rig_analysis.outputs)."""
+    return {k: folder.file(v) for k, v in {**FIGURES, "report": REPORT_NAME}.items()}
+
+
+def write_report(data: ReportData, paths: dict[str, Path]) -> Path:
+    """Write the PNG figures and report.md (embedding them) at ``paths`` (from
+    :func:`output_paths`); returns report.md."""
     plot_nutation(data.ground, paths["nutation_ground"], "Nominal rig on the gas bearing (cf. Fig. 6a)")
     plot_liquids(data.ground, paths["liquids_ground"], "Liquid motions, ground (cf. Fig. 6b)")
     plot_nutation(data.space, paths["nutation_space"], "Nominal system in free space (cf. Fig. 7a)")
@@ -263,7 +271,7 @@ def write_report(data: ReportData, out_dir: Path) -> Path:
     plot_table2(data.cases, paths["table2"])
     glycerin = data.experiments[0]
     plot_calibration_curve(data.curve, glycerin[1], glycerin[2], paths["calibration_curve"])
-    report = out_dir / "report.md"
+    report = paths["report"]
     report.write_text(markdown(data))
     return report
 

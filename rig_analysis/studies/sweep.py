@@ -8,7 +8,6 @@ import csv
 import difflib
 import json
 import math
-import tomllib
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -17,9 +16,10 @@ from typing import Any
 import numpy as np
 from matplotlib.figure import Figure
 
+from rig_analysis.outputs import OutputFolder
 from rig_sim.aliases import ALIASES, apply_overrides
 from rig_sim.batch import BatchOptions, Failure, Runner, Task
-from rig_sim.config import RigConfig, parse_assignment
+from rig_sim.config import RigConfig, parse_value
 from rig_sim.errors import SpinrigError
 from rig_sim.study import CaseSummary, summarize
 
@@ -33,16 +33,27 @@ class SweepError(SpinrigError):
     """A sweep request that cannot be run (no values, bad range syntax, unknown key)."""
 
 
+MAX_VALUES = 1000
+"""Most values of one sweep: each is a simulation of seconds to minutes, so a thousand already
+take hours on a workstation (a finer study is a --range over a narrower interval, or spinrig uq)."""
+
+
 def parse_values(text: str) -> list[Any]:
     """``--values``: comma-separated numbers or words, vectors in brackets
-    (``0.05,0.0975`` or ``[0,-0.11,0.145],[0,-0.155,0.145]``)."""
-    try:
-        values = tomllib.loads(f"v = [{text}]")["v"]
-    except tomllib.TOMLDecodeError:
-        values = [parse_assignment(f"v={item}")[1] for item in text.split(",") if item.strip()]
+    (``0.05,0.0975`` or ``[0,-0.11,0.145],[0,-0.155,0.145]``); one line, no TOML comment."""
+    listed = parse_value(f"[{text}]", "--values")
+    values = listed if isinstance(listed, list) else [parse_value(item, "--values") for item in text.split(",")
+                                                      if item.strip()]
     if not values:
         raise SweepError(f"--values {text!r} gives no values; list them, e.g. --values 0.05,0.0975")
+    _check_count(len(values), "--values")
     return values
+
+
+def _check_count(count: int, option: str) -> None:
+    if count > MAX_VALUES:
+        raise SweepError(f"{option} gives {count} values, more than the {MAX_VALUES} a sweep runs "
+                         f"(each value is a simulation)")
 
 
 def parse_range(text: str, log: bool = False) -> list[float]:
@@ -59,6 +70,7 @@ def parse_range(text: str, log: bool = False) -> list[float]:
         raise SweepError(f"--range {text!r}: START and STOP must be finite")
     if count < 1:
         raise SweepError(f"--range {text!r} gives no values: COUNT must be >= 1")
+    _check_count(count, f"--range {text!r}")
     if log and (start <= 0.0 or stop <= 0.0):
         raise SweepError(f"--range {text!r} --log needs START and STOP > 0")
     return [float(f"{v:.{RANGE_DIGITS}g}") for v in (np.geomspace if log else np.linspace)(start, stop, count)]
@@ -147,14 +159,17 @@ def plot_sweep(result: SweepResult, path: Path) -> None:
     fig.savefig(path, dpi=DPI)
 
 
-def write_outputs(result: SweepResult, out_dir: Path) -> tuple[Path, Path]:
-    """sweep_<key>.csv and sweep_<key>.png in out_dir (created if needed)."""
-    out_dir.mkdir(parents=True, exist_ok=True)
-    stem = "sweep_" + result.key.replace(".", "_")
-    csv_path, png_path = out_dir / f"{stem}.csv", out_dir / f"{stem}.png"
+def output_paths(folder: OutputFolder, key: str) -> tuple[Path, Path]:
+    """sweep_<key>.csv and sweep_<key>.png in the folder, checked before the runs (rig_analysis.outputs)."""
+    stem = "sweep_" + key.replace(".", "_")
+    return folder.file(f"{stem}.csv", "sweep key"), folder.file(f"{stem}.png", "sweep key")
+
+
+def write_outputs(result: SweepResult, paths: tuple[Path, Path]) -> None:
+    """The CSV and the PNG at ``paths`` (from :func:`output_paths`)."""
+    csv_path, png_path = paths
     write_csv(result, csv_path)
     plot_sweep(result, png_path)
-    return csv_path, png_path
 
 
 def _cell(value: Any) -> str:

@@ -29,6 +29,7 @@ from typing import Any
 
 import numpy as np
 
+from rig_analysis.outputs import OutputFolder
 from rig_analysis.studies.calibration import with_cstar
 from rig_analysis.studies.runs import RunRecord, simulate_run
 from rig_analysis.studies.transfer import RigCstar, Transfer, flight_with_cstar, omega_p_hz, rule_factor, transfer
@@ -217,8 +218,11 @@ def run_uq(config: RigConfig, inputs: tuple[UncertainInput, ...], n_samples: int
     """Monte Carlo of ``config`` (module docstring). C*: the rig's (``rig``, transferred by
     ``rule``), or ``flight_cstar`` = (C*, interval or None) for the configuration itself, or the
     configuration's own."""
-    if isinstance(n_samples, bool) or not isinstance(n_samples, int) or n_samples < 1:
-        raise UncertaintyError(f"--samples {n_samples!r} must be an integer >= 1")
+    if isinstance(n_samples, bool) or not isinstance(n_samples, int) or not 1 <= n_samples <= MAX_SAMPLES:
+        raise UncertaintyError(f"--samples {n_samples!r} must be an integer in [1, {MAX_SAMPLES}] (each sample is "
+                               "a simulation)")
+    if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed <= MAX_SEED:
+        raise UncertaintyError(f"--seed {seed!r} must be an integer in [0, {MAX_SEED}]")
     say = note or (lambda _message: None)
     named_cstar = [i.key for i in inputs if i.key in CSTAR_KEYS]
     if named_cstar and (rig is not None or flight_cstar is not None):
@@ -348,19 +352,33 @@ def plot_tornado(result: UQResult, path: Path) -> None:
     fig.savefig(path, dpi=DPI)
 
 
-def write_outputs(result: UQResult, out_dir: Path) -> dict[str, Path]:
-    """uq_samples.csv, uq_histogram.png and (with inputs) uq_tornado.png in out_dir."""
-    out_dir.mkdir(parents=True, exist_ok=True)
-    paths = {"csv": out_dir / "uq_samples.csv", "histogram": out_dir / "uq_histogram.png"}
+MAX_SAMPLES = 10_000
+"""Most Latin hypercube samples: each is a simulation of seconds to minutes (10 000 take about a
+day on a workstation); the 90 % band is within ~1 % of its limit long before that."""
+MAX_SEED = 2**63 - 1
+"""Seeds are 64-bit integers (NumPy's SeedSequence takes any non-negative integer)."""
+
+OUTPUT_NAMES = {"csv": "uq_samples.csv", "histogram": "uq_histogram.png", "tornado": "uq_tornado.png"}
+"""The files of ``spinrig uq`` (the histogram needs a successful run, the tornado uncertain inputs)."""
+
+
+def output_paths(folder: OutputFolder) -> dict[str, Path]:
+    """Every file uq may write, in the folder, checked before the runs (rig_analysis.outputs)."""
+    return {kind: folder.file(name) for kind, name in OUTPUT_NAMES.items()}
+
+
+def write_outputs(result: UQResult, paths: dict[str, Path]) -> dict[str, Path]:
+    """uq_samples.csv, uq_histogram.png (if a run succeeded) and uq_tornado.png (with inputs) at
+    ``paths`` (from :func:`output_paths`); returns those written."""
+    written = {"csv": paths["csv"]}
     write_csv(result, paths["csv"])
     if len(result.t_nut_s):
+        written["histogram"] = paths["histogram"]
         plot_histogram(result, paths["histogram"])
-    else:
-        del paths["histogram"]
     if result.swings:
-        paths["tornado"] = out_dir / "uq_tornado.png"
+        written["tornado"] = paths["tornado"]
         plot_tornado(result, paths["tornado"])
-    return paths
+    return written
 
 
 def _cell(value: Any) -> str:

@@ -9,6 +9,9 @@ from dataclasses import dataclass
 from rig_sim.config import OptionalPath, Section, param
 from rig_sim.presets import PRESETS
 
+RELEASE_DELAY_MAX_S = 86400.0
+"""Latest automatic release: a day after spin-up (beyond, wait for ~/release: a negative delay)."""
+
 
 @dataclass(frozen=True)
 class NodeSettings(Section):
@@ -20,7 +23,7 @@ class NodeSettings(Section):
     time_scale: float = param(1.0, "1", "sim seconds per wall second; other than 1: the node publishes /clock",
                               ge=0.01, le=1000.0)
     release_delay_s: float = param(10.0, "s", "release this long after spin-up starts (not before the ramp ends); "
-                                   "negative: wait for ~/release", runtime=True)
+                                   "negative: wait for ~/release", le=RELEASE_DELAY_MAX_S, runtime=True)
     spin_up_s: float = param(5.0, "s", "duration of the spin ramp from rest to run.spin_rps", ge=0.0, le=3600.0,
                              runtime=True)
     publish_truth: bool = param(True, "", "publish /rig/truth/attitude, /rig/truth/state and "

@@ -408,7 +408,7 @@ def main(args: list[str] | None = None) -> int:
     try:
         rclpy.init(args=argv)
     except (RCLError, UnknownROSArgsError) as exc:
-        print(f"[ERROR] [{NODE_NAME}]: invalid ROS arguments: {exc}", file=sys.stderr)
+        print(f"[ERROR] [{NODE_NAME}]: invalid ROS arguments: {' '.join(str(exc).split())}", file=sys.stderr)
         return EXIT_CONFIG
     node = executor = None
     try:

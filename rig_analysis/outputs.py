@@ -1,0 +1,106 @@
+"""Where commands and nodes write, checked before any long work starts.
+
+Rules (docs/development.md, "Bad input and damage"):
+
+- a name that becomes a file name (a configuration's ``name``, a sweep key) is a file name only:
+  no directory part, no ``..``, no control character; the file is resolved under its output
+  folder and must stay there (a symbolic link out of it is refused);
+- an existing file is replaced only when asked (``--overwrite``, the analysis node's
+  ``overwrite``); a directory where a file belongs is refused;
+- the folder is created if needed and proven writable by creating (and removing) a file in it,
+  which, unlike ``os.access``, also holds for root and read-only mounts.
+
+Every refusal is an :class:`OutputError` (a SpinrigError: exit code 2) naming the option, the path
+and what to do.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+
+from rig_sim.errors import SpinrigError
+
+NAME_MAX_BYTES = 255
+"""Longest file name (bytes, UTF-8) of Linux file systems (NAME_MAX)."""
+OVERWRITE_HINT = "give --overwrite to replace it"
+"""What a command's refusal of an existing file suggests (a node names its parameter instead)."""
+
+
+class OutputError(SpinrigError):
+    """An output that cannot be written where it was asked for."""
+
+
+def file_name_problem(name: str) -> str:
+    """Why ``name`` cannot be a file name of its own ("" if it can)."""
+    if not name:
+        return "is empty"
+    if name in (".", ".."):
+        return f"is {name!r}, a directory"
+    if "/" in name or "\\" in name:
+        return "has a directory part ('/' or '\\')"
+    if any(ord(c) < 32 or ord(c) == 127 for c in name):
+        return "has a control character (newline, tab, NUL, ...)"
+    if len(name.encode("utf-8", "surrogatepass")) > NAME_MAX_BYTES:
+        return f"is longer than {NAME_MAX_BYTES} bytes"
+    return ""
+
+
+def writable_folder(folder: Path, what: str) -> Path:
+    """``folder``, created if needed and proven writable; OutputError otherwise."""
+    if folder.exists() and not folder.is_dir():
+        raise OutputError(f"{what} {folder} is a file, not a directory")
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise OutputError(f"{what} {folder}: cannot create the directory ({exc.strerror})") from None
+    try:
+        with tempfile.TemporaryFile(dir=folder, prefix=".spinrig-probe-"):
+            pass
+    except OSError as exc:
+        raise OutputError(f"{what} {folder} is not writable ({exc.strerror})") from None
+    return folder
+
+
+def _check_target(path: Path, overwrite: bool, what: str, hint: str) -> None:
+    if path.is_dir():
+        raise OutputError(f"{what} {path} is a directory; name a file")
+    if (path.exists() or path.is_symlink()) and not overwrite:
+        raise OutputError(f"{what} {path} exists; {hint}")
+
+
+class OutputFolder:
+    """The files one command writes into one folder: each checked by :meth:`file` before the work."""
+
+    def __init__(self, folder: str | Path, overwrite: bool = False, what: str = "--out-dir",
+                 hint: str = OVERWRITE_HINT) -> None:
+        self.folder = writable_folder(Path(folder), what)
+        self.overwrite = overwrite
+        self.what = what
+        self.hint = hint
+
+    def file(self, name: str, source: str = "") -> Path:
+        """``folder/name``; ``source`` says where the name came from (e.g. ``config name``)."""
+        problem = file_name_problem(name)
+        label = source or "output file name"
+        if problem:
+            raise OutputError(f"{label} {name!r} {problem}: it must be a file name in {self.what} {self.folder}")
+        path = self.folder / name
+        if path.is_symlink() and path.resolve().parent != self.folder.resolve():
+            raise OutputError(f"{self.what} {path} is a link to {path.resolve()}, outside {self.folder}")
+        _check_target(path, self.overwrite, self.what, self.hint)
+        return path
+
+
+def output_file(given: str | Path, overwrite: bool, what: str, hint: str = OVERWRITE_HINT) -> Path:
+    """A file path given by the user (``--rrd``, ``calibrate --out``, a node's ``*_path``): its
+    folder writable, the path not a directory, an existing file replaced only with ``overwrite``."""
+    text = str(given)
+    path = Path(given)
+    problem = "ends in a directory separator" if text.endswith(os.sep) else file_name_problem(path.name)
+    if problem:
+        raise OutputError(f"{what} {text!r} must name a file: its last part {problem}")
+    writable_folder(path.parent, f"{what} {path}: its directory")
+    _check_target(path, overwrite, what, hint)
+    return path
