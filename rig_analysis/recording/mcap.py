@@ -694,7 +694,7 @@ def read_recording(path: str | Path, topics: Iterable[str] | None = None) -> Rec
     try:
         with open(path, "rb") as handle:
             if os.fstat(handle.fileno()).st_size == 0:
-                raise RecordingError(f"{path} is empty, not an MCAP file")
+                raise RecordingError(f"{path} is not a readable MCAP file (it is empty)")
             with mmap.mmap(handle.fileno(), 0, access=mmap.ACCESS_READ) as mapped:
                 return read_buffer(mapped, path, topics)
     except OSError as exc:
