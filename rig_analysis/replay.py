@@ -11,6 +11,7 @@ types (:mod:`rig_sim.interface`), never with a type named in the file.
 from __future__ import annotations
 
 import heapq
+import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TypedDict
@@ -132,13 +133,24 @@ class _LiveSettings(TypedDict, total=False):
     target_rel: float
 
 
+LIVE_SETTING_RANGES = {"window_s": (0.0, math.inf), "target_rel": (0.0, 1.0)}
+"""Open ranges of the live node's settings read back from a recording's metadata (anyone can edit it)."""
+
+
 def _live_settings(recording: Recording) -> _LiveSettings:
     """The live node's analysis settings stored in the recording, so replay repeats them."""
     stored = recording.metadata.get(SPINRIG_METADATA, {})
     settings = _LiveSettings()
-    for key in ("window_s", "target_rel"):
+    for key, (lo, hi) in LIVE_SETTING_RANGES.items():
         if key in stored:
-            settings[key] = float(stored[key])
+            try:
+                value = float(stored[key])
+            except ValueError:
+                value = math.nan
+            if not lo < value < hi:
+                raise ReplayError(f"{recording.path}: its {SPINRIG_METADATA} metadata {key} = {stored[key]!r} "
+                                  f"must be a number in ({lo:g}, {hi:g})")
+            settings[key] = value
     return settings
 
 

@@ -221,12 +221,18 @@ class Liquid(Section):
     kinematic_viscosity_m2s: float = param(7.48e-4, "m^2/s", "kinematic viscosity nu (Eq. 22 only)", gt=0.0)
 
 
+CSTAR_MAX = 1.0
+"""Largest friction coefficient C*: liquids have 1e-4 to 1e-2 (Secs. IV-V: glycerin 5.5e-3, water
+2e-3); at 1 the liquid already moves with its tank (the nominal rig's T_nut rises again, to 73 s),
+and far beyond it the equations are so stiff that one run does not end (C* = 1e9)."""
+
+
 @dataclass(frozen=True)
 class Friction(Section):
     """Nondimensional liquid friction parameters (Eq. 12)."""
 
-    cstar_a: float = param(5.5e-3, "1", "C*_a, agitation friction", ge=0.0)
-    cstar_s: float = param(5.5e-3, "1", "C*_s, sloshing friction", ge=0.0)
+    cstar_a: float = param(5.5e-3, "1", "C*_a, agitation friction", ge=0.0, le=CSTAR_MAX)
+    cstar_s: float = param(5.5e-3, "1", "C*_s, sloshing friction", ge=0.0, le=CSTAR_MAX)
     n_a: float = param(1.0, "1", "N_a, agitation velocity exponent", ge=0.0)
     n_s: float = param(1.0, "1", "N_s, sloshing velocity exponent", ge=0.0)
 

@@ -168,7 +168,7 @@ def test_non_monotone_curve_is_refused(monkeypatch):
 
     monkeypatch.setattr(cal, "simulate_run", u_shaped)
     with pytest.raises(CalibrationError, match="does not fall as C"):
-        cal.calibrate_point(PRESETS["nominal"], Measurement(50.0), cstar_range=(1e-3, 10.0))  # minimum: 60 s
+        cal.calibrate_point(PRESETS["nominal"], Measurement(50.0), cstar_range=(1e-3, 1.0))  # minimum: 60 s at 0.25
 
 
 # ---- spin-rate scaling and the calibration file --------------------------------------------

@@ -30,7 +30,7 @@ from scipy.optimize import brentq
 from rig_analysis.studies.runs import RunRecord, simulate_run
 from rig_sim.aliases import with_cstar
 from rig_sim.batch import BatchOptions, Task, run_tasks
-from rig_sim.config import RigConfig
+from rig_sim.config import CSTAR_MAX, RigConfig
 from rig_sim.errors import SpinrigError
 from rig_sim.liquid import EQ25_EXPONENT, scale_cstar_to_spin
 from rig_sim.presets import physical_differences
@@ -210,8 +210,9 @@ class CstarSearch:
                  progress: Progress | None = None, on_run: Callable[[RunRecord], None] | None = None) -> None:
         require_ground(config)
         lo, hi = cstar_range
-        if not 0.0 < lo < hi:
-            raise CalibrationError(f"C* range {lo:g}..{hi:g} must satisfy 0 < lo < hi")
+        if not 0.0 < lo < hi <= CSTAR_MAX:
+            raise CalibrationError(f"C* range {lo:g}..{hi:g} must satisfy 0 < lo < hi <= {CSTAR_MAX:g} "
+                                   "(friction.cstar_a's bound)")
         self.config = config
         self.cstar_range = cstar_range
         self.progress = progress
@@ -538,8 +539,8 @@ def _check_calibration(calibration: Calibration, path: str | Path) -> None:
             if pair is not None and not pair[0] <= pair[1]:
                 problems.append(f"points[{i}].{key} = {list(pair)} must have lo <= hi")
     lo, hi = calibration.cstar_range
-    if not (math.isfinite(lo) and math.isfinite(hi) and 0.0 < lo < hi):
-        problems.append(f"cstar_range = {[lo, hi]} must satisfy 0 < lo < hi")
+    if not (math.isfinite(lo) and math.isfinite(hi) and 0.0 < lo < hi <= CSTAR_MAX):
+        problems.append(f"cstar_range = {[lo, hi]} must satisfy 0 < lo < hi <= {CSTAR_MAX:g}")
     ref, config = calibration.reference, calibration.config
     if not problems and not math.isclose(config.friction.cstar_s, ref.cstar, rel_tol=1e-9):
         problems.append(f"config friction.cstar_s = {config.friction.cstar_s!r} is not the calibrated C* = "
