@@ -219,7 +219,7 @@ def run_uq(config: RigConfig, inputs: tuple[UncertainInput, ...], n_samples: int
     ``rule``), or ``flight_cstar`` = (C*, interval or None) for the configuration itself, or the
     configuration's own."""
     if isinstance(n_samples, bool) or not isinstance(n_samples, int) or not 1 <= n_samples <= MAX_SAMPLES:
-        raise UncertaintyError(f"--samples {n_samples!r} must be an integer in [1, {MAX_SAMPLES}] (each sample is "
+        raise UncertaintyError(f"--samples {n_samples!r} must be an integer >= 1 and <= {MAX_SAMPLES} (each sample is "
                                "a simulation)")
     if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed <= MAX_SEED:
         raise UncertaintyError(f"--seed {seed!r} must be an integer in [0, {MAX_SEED}]")
