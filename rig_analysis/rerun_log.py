@@ -40,7 +40,7 @@ from rerun.blueprint.encodings import TextLogColumn
 
 from rig_analysis.nutation import NutationSample, spin_axis
 from rig_analysis.progress import note
-from rig_analysis.recording.mcap import RecordingError
+from rig_analysis.recording.records import RecordingError
 from rig_analysis.tnut import TnutEstimate
 from rig_sim.config import RigConfig
 from rig_sim.equilibrium import reference_frame, solve_equilibrium, tank_centers

@@ -9,6 +9,7 @@ from rig_analysis.nutation import DEFAULT_WINDOW_S
 from rig_analysis.recording.mcap import COMPRESSION
 from rig_analysis.tnut import DEFAULT_TARGET_REL
 from rig_sim.config import OptionalPath, Section, param
+from rig_sim.interface import FRAME_QOS
 
 WINDOW_MIN_S = 2.0
 """Shortest cone-fit window: about two nutation periods of the slowest rig [s]."""
@@ -37,3 +38,6 @@ class AnalysisSettings(Section):
     exit_on_converged: bool = param(False, "", "shut down once the fit has converged (spinrig pipeline)")
     overwrite: bool = param(False, "", "replace existing mcap_path, rrd_path and summary_path files (otherwise "
                             "the node refuses to start)")
+    qos: str = param("reliable", "", "QoS requested for the rig's 100 Hz topics: reliable or sensor_data (best "
+                     "effort, receives from either; reliable gets nothing from a best-effort publisher)",
+                     choices=tuple(FRAME_QOS))

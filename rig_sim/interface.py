@@ -18,7 +18,7 @@ Quaternions are (w, x, y, z) in every function here. Stamps are integer nanoseco
 from __future__ import annotations
 
 from collections.abc import Iterable, Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from enum import IntEnum, StrEnum
 from typing import Any, overload
 
@@ -26,7 +26,7 @@ import numpy as np
 from rosbags.typesys import Stores, get_typestore
 
 from rig_sim import cdr
-from rig_sim.cdr import CdrError, JointStateBatch, PoseCovarianceBatch, Vector3Batch
+from rig_sim.cdr import AttitudeBatch, CdrError, JointStateBatch, Vector3Batch
 from rig_sim.errors import SpinrigError
 
 TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
@@ -48,7 +48,8 @@ DIAGNOSTIC_ARRAY = "diagnostic_msgs/msg/DiagnosticArray"
 CLOCK = "rosgraph_msgs/msg/Clock"
 MESSAGE_TYPES = (POSE_COVARIANCE_STAMPED, POSE_STAMPED, JOINT_STATE, VECTOR3_STAMPED, STRING, DIAGNOSTIC_ARRAY,
                  CLOCK)
-"""Every message type spinrig publishes, subscribes, records or plays; nothing else is decoded."""
+"""Every message type spinrig publishes, subscribes, records or plays; nothing else is decoded here
+(the attitude-like types spinrig reads from other publishers: :mod:`rig_sim.attitude_types`)."""
 TRIGGER = "std_srvs/srv/Trigger"
 SERVICE_TYPES = (TRIGGER,)
 
@@ -79,6 +80,11 @@ class QosSpec:
 SENSOR_QOS = QosSpec(Reliability.RELIABLE, Durability.VOLATILE, 1000)
 """Per-frame topics: reliable, keep last 1000 (10 s at 100 Hz: a subscriber that stalls for a
 moment, or a burst at high time_scale, loses nothing)."""
+SENSOR_DATA_QOS = QosSpec(Reliability.BEST_EFFORT, Durability.VOLATILE, 5)
+"""rclpy's ``qos_profile_sensor_data`` (best effort, keep last 5): what camera drivers offer; a
+frame lost on the link is not resent (a RELIABLE subscriber gets nothing from such a publisher)."""
+FRAME_QOS = {"reliable": SENSOR_QOS, "sensor_data": SENSOR_DATA_QOS}
+"""The choices of both nodes' ``qos`` parameter: the QoS of the per-frame (100 Hz) topics."""
 LATCHED_QOS = QosSpec(Reliability.RELIABLE, Durability.TRANSIENT_LOCAL, 1)
 """The configuration: a late subscriber gets the last one."""
 DIAGNOSTICS_QOS = QosSpec(Reliability.RELIABLE, Durability.VOLATILE, 100)
@@ -89,6 +95,9 @@ CLOCK_SUBSCRIBER_QOS = QosSpec(Reliability.BEST_EFFORT, Durability.VOLATILE, SEN
 """Requested /clock (to record it): best effort matches any /clock publisher."""
 NUTATION_QOS = QosSpec(Reliability.RELIABLE, Durability.VOLATILE, 100)
 FIT_QOS = QosSpec(Reliability.RELIABLE, Durability.VOLATILE, 10)
+SERVICE_QOS = QosSpec(Reliability.RELIABLE, Durability.VOLATILE, 1000)
+"""Requests a service holds until the node takes them, and its replies until they are delivered:
+with rclpy's default depth of 10, 104 calls at once got 11 replies."""
 
 
 @dataclass(frozen=True)
@@ -132,6 +141,8 @@ RIG_TOPICS = (ATTITUDE, TRUTH_ATTITUDE, TRUTH_STATE, TRUTH_MOMENTUM, CONFIG)
 """The rig node's topics under its namespace (it also publishes /diagnostics and /clock)."""
 TRUTH_TOPICS = (TRUTH_ATTITUDE, TRUTH_STATE, TRUTH_MOMENTUM)
 """In the order of :func:`truth_messages`."""
+FRAME_TOPICS = (ATTITUDE, *TRUTH_TOPICS)
+"""One message per frame (100 Hz): their QoS is the nodes' ``qos`` parameter (:data:`FRAME_QOS`)."""
 ANALYSIS_TOPICS = (NUTATION, FIT)
 """The analysis node's outputs under its namespace."""
 TOPICS = (*RIG_TOPICS, DIAGNOSTICS, CLOCK_TOPIC, *ANALYSIS_TOPICS)
@@ -142,10 +153,17 @@ class Service:
     name: str
     """``~/`` names are private to the node (``/rig_node/release`` for a node ``rig_node`` at the root)."""
     type_name: str
+    qos: QosSpec = SERVICE_QOS
 
 
 RELEASE = Service("~/release", TRIGGER)
 RESET = Service("~/reset", TRIGGER)
+
+
+def with_frame_qos(topic: Topic, qos: str) -> Topic:
+    """``topic`` offered and requested with ``FRAME_QOS[qos]`` if it is one of the
+    :data:`FRAME_TOPICS`; any other topic as it is."""
+    return replace(topic, qos=FRAME_QOS[qos]) if topic in FRAME_TOPICS else topic
 
 
 def resolve(name: str, namespace: str = "/") -> str:
@@ -451,7 +469,7 @@ def decode_status_values(data: bytes, name: str, namespace: str | None = None) -
     return None
 
 
-def decode_attitude(blobs: Sequence[bytes]) -> PoseCovarianceBatch:
+def decode_attitude(blobs: Sequence[bytes]) -> AttitudeBatch:
     """rig/attitude messages, batch-decoded (stamps [ns], quaternions (w, x, y, z)); CdrError on bad bytes."""
     return cdr.decode_pose_covariance(blobs)
 

@@ -4,14 +4,16 @@ streaming and in the analysis session; none where there is no spin-up to end."""
 
 import numpy as np
 import pytest
+from input_writers import write_table
 
+import rig_analysis
 from rig_analysis.nutation import estimate_series
 from rig_analysis.release import ReleaseDetector, detect_release
-from rig_analysis.session import AnalysisSession
+from rig_analysis.session import AnalysisSession, ReleaseTime
 from rig_analysis.tnut import estimate_tnut
-from rig_sim import interface
+from rig_sim import attitude_types, interface
 from rig_sim.emulator.sensor import VisualSensor
-from rig_sim.interface import ns_from_s
+from rig_sim.interface import ns_from_s, s_from_ns
 from rig_sim.presets import PRESETS
 
 from recordings_factory import rig_run_frames, simulate_for_sensor
@@ -111,13 +113,17 @@ def test_no_release_without_a_spin_up_to_end():
     assert detector.add(*measured(noisy, frames)) is None and detector.done  # it gave up
 
 
-def attitude_blobs(t, q):
-    return interface.pose_covariance_messages(ns_from_s(t), q, interface.attitude_covariance(np.zeros(3)))
+def as_received(t, q):
+    """The samples as the analysis node decodes its PoseWithCovarianceStamped messages (stamps in whole ns)."""
+    blobs = interface.pose_covariance_messages(ns_from_s(t), q, interface.attitude_covariance(np.zeros(3)))
+    batch, _ = attitude_types.decode(interface.ATTITUDE.type_name, blobs)
+    return s_from_ns(batch.stamp_ns), batch.quaternion
 
 
-def feed(session, blobs, batch, finish=True):
-    for k in range(0, len(blobs), batch):
-        session.on_attitude(blobs[k:k + batch])
+def feed(session, samples, batch, finish=True):
+    t, q = samples
+    for k in range(0, len(t), batch):
+        session.on_attitude(t[k:k + batch], q[k:k + batch])
     if finish:
         session.finish()
     return session
@@ -127,18 +133,42 @@ def test_the_session_detects_the_release_without_rig_diagnostics(from_spin_up):
     """No /rig/config, no /diagnostics: the session finds the release and fits from it, the same
     whatever the batching (live == replay), and a rig's release report replaces the detected one."""
     t, q, release = from_spin_up
-    blobs = attitude_blobs(t, q)
-    session = feed(AnalysisSession(), blobs, BATCH)
+    received = as_received(t, q)
+    session = feed(AnalysisSession(), received, BATCH)
     assert session.release_s == pytest.approx(release, abs=DETECTION_TOL_S)
+    assert session.release_source == "detected"
     assert session.release_s == pytest.approx(detect_release(t, q).t_s, abs=1e-6)  # stamps in whole ns
     assert session.segments == 1
     # the windows start at the release (a window's t_s is its mean stamp)
     assert session.samples[0].t_s == pytest.approx(session.release_s + 2.0, abs=0.05)
     assert session.fit.t_nut_s == pytest.approx(tnut_from(t, q, release).t_nut_s, rel=SAME_TNUT_REL)
-    other = feed(AnalysisSession(), blobs, 137)
+    other = feed(AnalysisSession(), received, 137)
     assert other.samples == session.samples and other.fit == session.fit
-    told = feed(AnalysisSession(), blobs[:3000], BATCH, finish=False)  # 30 s: the release is found
+    told = feed(AnalysisSession(), (received[0][:3000], received[1][:3000]), BATCH,
+                finish=False)  # 30 s: the release is found
     assert told.detected_release is not None
     told.on_rig_status({"release_stamp": f"{release:.9f}"})
     assert (told.release_s, told.segments, told.detected_release) == (release, 1, None)
+    assert told.release_source == "rig diagnostics"
     assert told.samples[0].t_s == pytest.approx(release + 2.0, abs=0.05)
+    # a release given wins: nothing detected, the rig's report ignored
+    given = feed(AnalysisSession(release_time=ReleaseTime(release + 1.0)), received, BATCH, finish=False)
+    given.on_rig_status({"release_stamp": f"{release:.9f}"})
+    given.finish()
+    assert (given.release_s, given.release_source, given.detected_release) == (release + 1.0, "given", None)
+    assert (given.segments, given.ignored_releases) == (1, 1)
+
+
+def test_replay_of_a_table_from_spin_up_detects_the_release(from_spin_up, tmp_path):
+    """A camera's CSV (the csv module; no rig diagnostics, no configuration): replay finds the
+    release in the data and says so; a release given replaces it."""
+    t, q, release = from_spin_up
+    rows = [[repr(float(tk)), *(repr(float(v)) for v in qk)] for tk, qk in zip(t, q, strict=True)]
+    path = write_table(tmp_path / "camera.csv", ["time", "qw", "qx", "qy", "qz"], rows)
+    result = rig_analysis.analyse(path)
+    assert result.release == "detected"
+    assert result.summary.release_stamp_s == pytest.approx(release, abs=DETECTION_TOL_S)
+    assert result.fit.t_nut_s == pytest.approx(tnut_from(t, q, release).t_nut_s, rel=SAME_TNUT_REL)
+    given = rig_analysis.analyse(path, release_time=f"+{release - t[0]:.6f}")
+    assert given.release == "given"
+    assert given.summary.release_stamp_s == pytest.approx(release, abs=1e-6)

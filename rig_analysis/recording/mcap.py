@@ -16,7 +16,6 @@ records, so that damage anywhere is reported.
 
 from __future__ import annotations
 
-import io
 import json
 import mmap
 import os
@@ -26,15 +25,17 @@ import sys
 import time
 import zlib
 from collections.abc import Iterable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from mcap.opcode import Opcode
+from mcap.records import Chunk
+from mcap.stream_reader import get_chunk_data_stream
 from mcap.writer import CompressionType, Writer
 
 from rig_analysis import __version__
-from rig_sim.errors import SpinrigError
+from rig_analysis.recording.records import RawMessage, Recording, RecordingError
 
 CHUNK_SIZE = 768 * 1024
 """rosbag2's default chunk size."""
@@ -52,10 +53,6 @@ _TYPE_NAME = re.compile(r"^([a-zA-Z0-9_]+)/(?:msg/)?([a-zA-Z0-9_]+)$")
 _FIELD_TYPE = re.compile(r"(?:^|\n)\s*([a-zA-Z0-9_/]+)(?:\[[^\]]*\])?\s+")
 _PRIMITIVES = {"bool", "byte", "char", "float32", "float64", "int8", "uint8", "int16", "uint16", "int32",
                "uint32", "int64", "uint64", "string", "wstring"}
-
-
-class RecordingError(SpinrigError):
-    """A recording that cannot be opened, read at all, or written."""
 
 
 # ---- message definitions ------------------------------------------------------------------
@@ -279,8 +276,10 @@ _CHUNK_HEAD = struct.Struct("<QQQI")
 _FOOTER = struct.Struct("<BQQQI")
 """The Footer record: opcode 0x02, length 20, summary start, summary offset start, summary CRC."""
 CHUNK_MAX_BYTES = 256 << 20
-"""Largest decompressed chunk accepted [bytes]: rosbag2 and spinrig write 768 KiB; a damaged
-size field or compressed stream must not make the reader allocate without bound."""
+"""Largest uncompressed chunk accepted [bytes]: rosbag2 and spinrig write 768 KiB; a damaged
+size field must not make the reader allocate without bound. (mcap's decoder allocates what the
+field says, or what a zstd frame header says; a flipped frame header fails at once, with no
+memory touched: measured, a frame claiming 2 GiB raised ZstdError with RSS unchanged.)"""
 COMPRESSIONS = ("", "zstd", "lz4")
 METADATA_CRC_KEY = "crc32"
 """Key of the CRC-32 spinrig's writer adds to its own metadata records (MCAP metadata records
@@ -295,32 +294,6 @@ def metadata_crc(values: dict[str, str]) -> str:
     """CRC-32 (8 hex digits) of a metadata map without its ``crc32`` entry (sorted JSON)."""
     body = {k: v for k, v in values.items() if k != METADATA_CRC_KEY}
     return f"{zlib.crc32(json.dumps(body, sort_keys=True).encode()):08x}"
-
-
-@dataclass
-class RawMessage:
-    topic: str
-    log_time_ns: int
-    publish_time_ns: int
-    data: bytes
-
-
-@dataclass
-class Recording:
-    """Everything readable in an MCAP file, messages grouped by topic in file order."""
-
-    path: Path
-    topic_types: dict[str, str] = field(default_factory=dict)
-    messages: dict[str, list[RawMessage]] = field(default_factory=dict)
-    metadata: dict[str, dict[str, str]] = field(default_factory=dict)
-    complete: bool = True
-    problem: str = ""
-    """What was damaged and skipped ("" if the file is complete)."""
-    skipped_bytes: int = 0
-    """Bytes of the file not read into messages: damaged records and what was skipped to resynchronise."""
-
-    def count(self, topic: str) -> int:
-        return len(self.messages.get(topic, []))
 
 
 class _Cursor:
@@ -492,12 +465,12 @@ class _Reader:
 
     def _chunk(self, body: int, stop: int) -> None:
         c = _Cursor(self.data, body, stop)
-        _start, _end, _size, crc = _CHUNK_HEAD.unpack(c.take(_CHUNK_HEAD.size))
+        _start, _end, size, crc = _CHUNK_HEAD.unpack(c.take(_CHUNK_HEAD.size))
         compression = c.text()
         compressed = c.take(c.u64())
         if c.pos != stop:
             raise _Damage("its lengths disagree")
-        records = self._decompress(compression, compressed)
+        records = self._decompress(compression, compressed, size)
         if crc != 0 and zlib.crc32(records) != crc:
             raise _Damage("its contents fail their CRC (chunk skipped)")
         found: list[tuple[int, _Cursor]] = []
@@ -515,27 +488,22 @@ class _Reader:
             if opcode in (Opcode.SCHEMA, Opcode.CHANNEL) and cursor.pos != cursor.end:
                 raise _Damage("a record in it is not filled by its fields")
 
-    def _decompress(self, compression: str, compressed: bytes) -> bytes:
+    def _decompress(self, compression: str, compressed: bytes, size: int) -> bytes:
+        """A chunk's records, decompressed by the mcap package's own chunk decoder (which holds
+        the zstd and lz4 decompressors); ``size`` is the chunk's uncompressed size field."""
         if compression not in COMPRESSIONS:
             raise _Damage(f"compression {compression[:20]!r} is not one of none, zstd, lz4 (chunk skipped)")
+        if size > CHUNK_MAX_BYTES:
+            raise _Damage(f"its uncompressed size {size} is above {CHUNK_MAX_BYTES} bytes (chunk skipped)")
+        chunk = Chunk(compression=compression, data=compressed, message_start_time=0, message_end_time=0,
+                      uncompressed_crc=0, uncompressed_size=size)
         try:
-            if compression == "zstd":
-                import zstandard
-
-                with zstandard.ZstdDecompressor().stream_reader(compressed) as stream:
-                    out = stream.read(CHUNK_MAX_BYTES + 1)
-            elif compression == "lz4":
-                import lz4.frame
-
-                with lz4.frame.LZ4FrameFile(io.BytesIO(compressed)) as stream:
-                    out = stream.read(CHUNK_MAX_BYTES + 1)
-            else:
-                out = compressed
+            stream, length = get_chunk_data_stream(chunk, validate_crc=False)  # the CRC: checked by the caller
         except Exception as exc:  # a damaged stream shows as any decompressor error
             raise _Damage(f"its {compression} data do not decompress ({type(exc).__name__}; chunk skipped)") from None
-        if len(out) > CHUNK_MAX_BYTES:
-            raise _Damage(f"it decompresses to more than {CHUNK_MAX_BYTES} bytes (chunk skipped)")
-        return out
+        if length != size:
+            raise _Damage(f"it decompresses to {length} bytes, not its uncompressed size {size} (chunk skipped)")
+        return stream.read(length)
 
     def _metadata(self, c: _Cursor) -> None:
         name = c.text()

@@ -1,13 +1,18 @@
 """``rig_node``: the gas-bearing rig on ROS 2, seen through its visual sensor.
 
-A thin adapter around :class:`rig_sim.emulator.phases.RigRun`, with three threads:
+A thin adapter around :class:`rig_sim.emulator.phases.RigRun`, with four threads:
 
 - the executor (main thread): the services ``~/release`` and ``~/reset`` and parameter changes;
 - the physics worker: produces frames (truth and sensor samples) in sim-time chunks ahead of the
   clock (``LEAD_WALL_S``) and queues them;
   and builds their messages (CDR bytes, :mod:`rig_sim.interface`);
 - the publisher: sleeps until the next frame falls due and publishes its messages, with
-  ``/clock`` and ``/diagnostics``. Nothing is integrated there.
+  ``/clock`` and ``/diagnostics``. Nothing is integrated there;
+- the kernel loader: loads the compiled kernels from Numba's cache (or compiles them, on a first
+  start after an install) while the spin-up is already published; a release waits for it.
+
+SIGINT, SIGTERM and SIGHUP only set a flag (:mod:`rig_sim.ros.lifecycle`), which the executor's
+loop checks every ``POLL_S``; then the threads are joined and the node destroyed (``main``).
 
 Topics (names, types, QoS and frames: :mod:`rig_sim.interface`; relative to the node's namespace):
 ``rig/attitude`` (the measurement, sent latency_s after its exposure), ``rig/truth/attitude``,
@@ -25,7 +30,6 @@ import gc
 import heapq
 import math
 import operator
-import signal
 import sys
 import threading
 import time
@@ -37,15 +41,17 @@ import rclpy.logging
 import rclpy.utilities
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.exceptions import InvalidHandle, InvalidParameterTypeException, InvalidParameterValueException
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.signals import SignalHandlerOptions
 from std_srvs.srv import Trigger
 
 from rig_sim import interface
 from rig_sim.emulator.phases import (
     NORMAL_STOPS,
     FrameBatch,
+    Kernels,
     PhaseError,
     RigRun,
     RigSetup,
@@ -59,6 +65,7 @@ from rig_sim.interface import Level, Status, ns_from_s
 from rig_sim.presets import load_config
 from rig_sim.ros import wire
 from rig_sim.ros.dds import configure_dds
+from rig_sim.ros.lifecycle import POLL_S, Shutdown, remove_dead_segments
 from rig_sim.ros.parameters import NodeParameters, help_text, wants_help
 
 try:
@@ -91,6 +98,10 @@ SWITCH_INTERVAL_S = 5e-4
 """Python's thread switch interval: the publisher waits at most this long for the GIL while the
 physics worker runs (the default 5 ms would dominate the publish jitter)."""
 JOIN_TIMEOUT_S = 2.0
+"""Longest wait for each thread at shutdown [s]; a chunk takes a few ms, so only a hung thread
+(a daemon) is left behind, and the process exits anyway."""
+EXECUTOR_SHUTDOWN_S = 1.0
+WAIT_REASON = "Numba is compiling them (first start after an install; later starts load them from its cache)"
 
 
 class SimClock:
@@ -161,7 +172,8 @@ class RigNode(Node):
         self._pending_settings = settings
         self._config_keys = frozenset(entry.key for entry in config.entries())
         self._setting_keys = frozenset(entry.key for entry in settings.entries())
-        self._run = RigRun(RigSetup.build(config), _timing(settings))
+        self._kernels = Kernels(ready=False)
+        self._run = RigRun(RigSetup.build(config), _timing(settings), kernels=self._kernels)
         self._sim_clock = SimClock(settings.time_scale)
         self._sim_mode = settings.time_scale != 1.0
         self._origin_ns = 0
@@ -174,8 +186,9 @@ class RigNode(Node):
         self._delay_max_s = 0.0
         """Largest wall time a message waited past its due time since the last diagnostics [s]."""
 
-        self._pub_attitude = wire.create_publisher(self, interface.ATTITUDE)
-        self._pub_truth = [wire.create_publisher(self, topic) for topic in interface.TRUTH_TOPICS]
+        self._pub_attitude = wire.create_publisher(self, interface.with_frame_qos(interface.ATTITUDE, settings.qos))
+        self._pub_truth = [wire.create_publisher(self, interface.with_frame_qos(topic, settings.qos))
+                           for topic in interface.TRUTH_TOPICS if self._publish_truth]
         self._pub_config = wire.create_publisher(self, interface.CONFIG)
         self._pub_diagnostics = wire.create_publisher(self, interface.DIAGNOSTICS)
         self._pub_clock = wire.create_publisher(self, interface.CLOCK_TOPIC) if self._sim_mode else None
@@ -184,9 +197,15 @@ class RigNode(Node):
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._threads = [threading.Thread(target=self._produce_loop, name="rig-physics", daemon=True),
                          threading.Thread(target=self._publish_loop, name="rig-publish", daemon=True)]
+        self._loader = threading.Thread(target=self._load_kernels, name="rig-kernels", daemon=True)
+        """Not joined by ``close()``: a compilation cannot be interrupted, and it holds no ROS resource."""
+        self._waiting_logged_s: float | None = None
 
     def start(self) -> None:
-        """Sim time 0 is now; publish the configuration and start producing and publishing."""
+        """Load the compiled kernels (from Numba's cache; if they must be compiled, go on while the
+        loader does so); then sim time 0 is now: publish the configuration, produce and publish."""
+        self._loader.start()
+        self._kernels.wait_unless_compiling()  # a warm start runs as before: kernels ready at t = 0
         gc.freeze()  # what start-up built lives on: keep it out of the collector's passes (shorter pauses)
         self._sim_clock.start()
         if not self._sim_mode:
@@ -219,13 +238,16 @@ class RigNode(Node):
             t = self._sim_clock.now()
             self._produce(catch_up_s=t)
             try:
-                self._run.release(t)
+                released = self._run.release(t)
             except PhaseError as exc:
                 response.success, response.message = False, str(exc)
                 return response
-            self._outbox.truncate_after(t)
+            if released:
+                self._outbox.truncate_after(t)
         self._wake.set()
-        response.success, response.message = True, f"released at t = {t:.3f} s (sim time)"
+        response.success = True
+        response.message = (f"released at t = {t:.3f} s (sim time)" if released else
+                            f"release at t = {t:.3f} s (sim time) waits for the compiled kernels: {WAIT_REASON}")
         return response
 
     def _on_reset(self, _request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
@@ -277,6 +299,7 @@ class RigNode(Node):
                 dense = self._run.sensor.params.rate_hz * quiet_s > 0.5  # frames closer than 2 quiet gaps
                 if ahead_s <= lead_s and (gap_s >= quiet_s or dense or ahead_s <= lead_s / 2):
                     self._produce()
+                    self._log_waiting_release()
                     continue
             wait_s = ahead_s - lead_s if ahead_s > lead_s else max(gap_s, 0.0) + AFTER_PUBLISH_S * scale
             self._wake.wait(wait_s / scale)
@@ -293,6 +316,27 @@ class RigNode(Node):
             self.get_logger().error(f"rig stopped at t = {self._run.schedule[-1].start_s:.3f} s (sim time): {reason}")
             if catch_up_s is not None:
                 self._run.catch_up(catch_up_s)  # nothing left to compute once stopped
+
+    def _log_waiting_release(self) -> None:
+        """One warning per release that waits for the compiled kernels (caller holds the run lock)."""
+        due_s = self._run.waiting_release_s
+        if due_s is not None and due_s != self._waiting_logged_s:
+            self._waiting_logged_s = due_s
+            self.get_logger().warning(f"the release due at t = {due_s:.3f} s (sim time) waits for the compiled "
+                                      f"kernels: {WAIT_REASON}")
+
+    def _load_kernels(self) -> None:
+        """Loader thread: the compiled kernels, then wake the worker (a release may be waiting)."""
+        try:
+            result = self._kernels.load()
+        except Exception as exc:
+            with self._run_lock:
+                self._run.stop(f"internal error: loading the compiled kernels: {type(exc).__name__}: {exc}")
+            self.get_logger().error(f"rig stopped: loading the compiled kernels failed: {type(exc).__name__}: {exc}")
+            return
+        if result.compiled and not self._stop.is_set():
+            self.get_logger().info(str(result))
+        self._wake.set()
 
     def _enqueue(self, batch: FrameBatch) -> None:
         """Queue the frames of a batch for publication (caller holds the run lock)."""
@@ -397,10 +441,14 @@ def _timing(settings: NodeSettings) -> Timing:
     return Timing(spin_up_s=settings.spin_up_s, release_delay_s=settings.release_delay_s)
 
 
-def main(args: list[str] | None = None) -> int:
-    """Console script ``rig_node``: run until SIGINT/SIGTERM (exit 0); invalid configuration: exit 2;
-    ``-h``/``--help``: print the parameters and exit 0."""
+def main(args: list[str] | None = None, shutdown: Shutdown | None = None) -> int:
+    """Console script ``rig_node``: run until SIGINT, SIGTERM or SIGHUP (exit 0); invalid
+    configuration: exit 2; ``-h``/``--help``: print the parameters and exit 0. ``shutdown``: the
+    signals' owner if the caller took them already (:func:`rig_sim.ros.rig_node`), else one is
+    installed here. A signal at any moment, start-up included, ends the run the same way: the
+    executor stops, the worker and publisher threads are joined, then the node is destroyed."""
     argv = sys.argv if args is None else args
+    shutdown = shutdown or Shutdown.install()
     if wants_help(argv):
         settings = NodeSettings()
         print(help_text(NODE_NAME, HELP_SUMMARY, settings.entries() + load_config(settings.preset).entries()), end="")
@@ -408,34 +456,32 @@ def main(args: list[str] | None = None) -> int:
     sys.setswitchinterval(SWITCH_INTERVAL_S)
     configure_dds(log=rclpy.logging.get_logger(NODE_NAME).info)
     logger = rclpy.logging.get_logger(NODE_NAME)
+    remove_dead_segments(log=logger.info)
     try:
-        rclpy.init(args=argv)
+        rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
     except (RCLError, UnknownROSArgsError) as exc:
         print(f"[ERROR] [{NODE_NAME}]: invalid ROS arguments: {' '.join(str(exc).split())}", file=sys.stderr)
         return EXIT_CONFIG
     node = executor = None
     try:
         node = RigNode()
-        node.start()
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        executor.spin()
+        if not shutdown.requested:
+            node.start()
+            executor = SingleThreadedExecutor()
+            executor.add_node(node)
+            while not shutdown.requested and rclpy.utilities.ok():
+                executor.spin_once(timeout_sec=POLL_S)
     except (SpinrigError, InvalidParameterValueException, InvalidParameterTypeException) as exc:
         logger.error(f"invalid configuration: {exc}")
         return EXIT_CONFIG
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except RCLError:  # a wait set invalidated by a signal's shutdown (ros2/rclpy#1166)
-        if rclpy.utilities.ok():
-            raise
     finally:
-        signal.signal(signal.SIGINT, signal.SIG_IGN)  # a second Ctrl-C must not interrupt the shutdown
-        signal.signal(signal.SIGTERM, signal.SIG_IGN)
         if executor is not None:
-            executor.shutdown(timeout_sec=1.0)
+            executor.shutdown(timeout_sec=EXECUTOR_SHUTDOWN_S)
         if node is not None:
             node.close()
         rclpy.utilities.try_shutdown()
+    if shutdown.requested:
+        logger.info(f"{shutdown.name}: stopped")
     return 0
 
 
