@@ -32,11 +32,14 @@ class RunRecord:
     wall_s: float
 
 
-MIN_E_FOLDS = 0.05
-"""Least |fit window / T_nut| of a run whose T_nut is used: theta_nut must change by at least
-5 % over the window. Below, the fitted slope is that of the integrator's tolerances, not the
-liquid's (C* = 1e9 locks the liquid: T_nut = -2.2e7 s over 9000 s, a 0.04 % change).
-Every calibration run of the default C* range changes theta_nut by a factor >= 1.5."""
+MIN_GROWTH_SIGMAS = 3.0
+"""Least |1/T_nut| / sigma(1/T_nut) = |T_nut| / stderr(T_nut) of a run whose T_nut is used: the
+fitted growth rate must lie at least three of the fit's own standard errors from zero. How much
+theta_nut changes over the window is no criterion: a 40 s window of the water rig (a 4 % change,
+T_nut = 999 +- 19 s, ratio 53) and the nominal rig at C* = 1e-7 (0.06 % over 9000 s,
+T_nut = 1.56e7 +- 0.38e7 s, ratio 4; ten times the T_nut of C* = 1e-6, as friction predicts) are
+measured growth. With no friction (C* = 0) the slope is the integrator's: ratios 0.01-0.015 on the
+nominal, water and space rigs."""
 
 
 class NoGrowthError(SpinrigError):
@@ -45,16 +48,17 @@ class NoGrowthError(SpinrigError):
 
 def simulate_run(config: RigConfig, role: str, progress: Progress | None = None) -> RunRecord:
     """Simulate ``config`` and fit T_nut (Eq. 18), as ``spinrig simulate`` does; NoGrowthError if
-    theta_nut changes by less than MIN_E_FOLDS over the fit window."""
+    the fitted growth rate is within MIN_GROWTH_SIGMAS standard errors of zero."""
     summary = summarize(config, progress)
     t_nut = float(summary.t_nut_s)
+    stderr = float(summary.t_nut_stderr_s)
     span = summary.fit_window_s[1] - summary.fit_window_s[0]
-    if not math.isfinite(t_nut) or abs(span / t_nut) < MIN_E_FOLDS:
+    if not (math.isfinite(t_nut) and abs(t_nut) >= MIN_GROWTH_SIGMAS * stderr):  # NaN stderr: refused too
         raise NoGrowthError(
-            f"{config.name} ({config.run.environment}, C* = {config.friction.cstar_s:.4g}): theta_nut changes by "
-            f"{100 * math.expm1(abs(span / t_nut)):.2g} % over the {span:.0f} s fit window (fitted T_nut = "
-            f"{t_nut:.4g} s): no measurable growth or decay, hence no T_nut; C* or the run is far outside the "
-            f"model's range (the default calibration range is C* = 1e-4 to 0.1)")
+            f"{config.name} ({config.run.environment}, C* = {config.friction.cstar_s:.4g}): fitted T_nut = "
+            f"{t_nut:.4g} +- {stderr:.2g} s over the {span:.0f} s fit window: the growth rate 1/T_nut is within "
+            f"{MIN_GROWTH_SIGMAS:g} standard errors of zero, no measurable growth or decay, hence no T_nut; "
+            f"C* or the run is outside the model's range (the default calibration range is C* = 1e-4 to 0.1)")
     return RunRecord(role, summary.environment, config.run.spin_rps, config.friction.cstar_s,
                      t_nut, summary.exponential, summary.simulated_s, summary.wall_s)
 
