@@ -38,6 +38,8 @@ class AnalysisSettings(Section):
     target_rel: float = param(DEFAULT_TARGET_REL, "1", "converged once the T_nut interval half-width is below "
                               "this fraction of T_nut", ge=TARGET_REL_MIN, le=TARGET_REL_MAX)
     exit_on_converged: bool = param(False, "", "shut down once the fit has converged (spinrig pipeline)")
+    overwrite: bool = param(False, "", "replace existing mcap_path, rrd_path and summary_path files (otherwise "
+                            "the node refuses to start)")
     attitude_type: str = param("", "", "message type of the attitude topic (rig/attitude, remappable), e.g. "
                                "geometry_msgs/msg/PoseStamped (empty: the rig's own on its own topic, else the type "
                                "its publishers announce in the graph)")

@@ -11,14 +11,13 @@ from the storage files it holds, in natural name order, with a note saying so.
 
 from __future__ import annotations
 
-import io
 import re
 import tempfile
 from collections.abc import Iterable
 from pathlib import Path, PurePosixPath
 from typing import Any
 
-from rig_analysis.recording.mcap import read_stream
+from rig_analysis.recording.mcap import read_buffer, read_recording
 from rig_analysis.recording.records import RawMessage, Recording, RecordingError
 from rig_analysis.recording.sqlite import read_db3
 
@@ -104,12 +103,11 @@ def read_storage(file: Path, topics: list[str] | None = None, listed_in: Path | 
         raise RecordingError(f"cannot open {file}: No such file" + (f" (listed in {listed_in})" if listed_in else ""))
     if not file.name.endswith(ZSTD_SUFFIX):
         if storage == "mcap":
-            with open(file, "rb") as handle:
-                return read_stream(handle, file, topics)
+            return read_recording(file, topics)
         return read_db3(file, topics)
     data = _unzstd(file.read_bytes(), file)
     if storage == "mcap":
-        recording = read_stream(io.BytesIO(data), file, topics)
+        recording = read_buffer(data, file, topics)
     else:
         with tempfile.TemporaryDirectory(prefix="spinrig-bag-") as tmp:  # sqlite reads files only
             plain = Path(tmp) / file.name[:-len(ZSTD_SUFFIX)]

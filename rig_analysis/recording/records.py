@@ -40,7 +40,10 @@ class Recording:
     """MCAP metadata records by name (none in sqlite3 storage)."""
     complete: bool = True
     problem: str = ""
-    """Why reading stopped early ("" if the file is complete)."""
+    """What was damaged and skipped, or why reading stopped early ("" if the file is complete)."""
+    skipped_bytes: int = 0
+    """Bytes of the file not read into messages: damaged records and what was skipped to
+    resynchronise (the MCAP reader's count)."""
     container: str = "MCAP"
     """What was read: ``MCAP``, ``sqlite3``, ``rosbag2 directory (mcap, 2 files)``."""
 

@@ -43,6 +43,7 @@ from rclpy.subscription import Subscription
 from std_srvs.srv import Trigger
 
 from rig_analysis.nutation import NutationSample
+from rig_analysis.outputs import OutputError, output_file
 from rig_analysis.recording.mcap import SPINRIG_METADATA, Ros2McapWriter, qos_profile
 from rig_analysis.replay import Batcher
 from rig_analysis.rerun_log import RerunLog
@@ -65,6 +66,11 @@ from rig_sim.ros.lifecycle import FINALIZING_MARK, POLL_S, Shutdown, remove_dead
 from rig_sim.ros.parameters import NodeParameters, help_text, wants_help
 from rig_sim.rotations import euler_xyz_series
 
+try:
+    from rclpy._rclpy_pybind11 import RCLError, UnknownROSArgsError
+except ImportError:  # pragma: no cover - layout of other rclpy builds
+    RCLError = UnknownROSArgsError = RuntimeError
+
 NODE_NAME = "analysis_node"
 EXIT_USAGE = 2
 HELP_SUMMARY = ("The rig's instrument on ROS 2: records the rig's topics (MCAP, Rerun), estimates theta_nut from "
@@ -77,6 +83,7 @@ EXECUTOR_SHUTDOWN_S = 1.0
 PARTIAL_SUFFIX = ".partial"
 """The summary is written under its name plus this, then renamed."""
 LEVELS = {"converged": Level.OK, "not_yet": Level.WARN, "not_exponential": Level.ERROR}
+OVERWRITE_HINT = "set -p overwrite:=true to replace it"
 
 SUBSCRIBED = (*(t for t in interface.RIG_TOPICS if t != interface.ATTITUDE), interface.DIAGNOSTICS,
               interface.CLOCK_TOPIC)
@@ -96,6 +103,7 @@ class AnalysisNode(Node):
     def __init__(self, files: ExitStack) -> None:
         super().__init__(NODE_NAME)
         p = NodeParameters(self).section(AnalysisSettings)
+        check_outputs(p)
         given = load_config(str(p.rig_config)) if p.rig_config is not None else None
         release = ReleaseTime(p.release_time_s) if p.release_time_s >= 0.0 else None
         self.session = AnalysisSession(window_s=p.window_s, target_rel=p.target_rel, given_config=given,
@@ -290,6 +298,18 @@ class AnalysisNode(Node):
             partial.replace(self.summary_path)  # atomic: a kill leaves the whole summary or none
 
 
+def check_outputs(settings: AnalysisSettings) -> None:
+    """Every file the node writes, before it starts (rig_analysis.outputs): three distinct files in
+    writable folders, existing ones replaced only with ``overwrite``."""
+    paths = {name: path for name, path in (("mcap_path", settings.mcap_path), ("rrd_path", settings.rrd_path),
+                                           ("summary_path", settings.summary_path)) if path is not None}
+    for name, path in paths.items():
+        output_file(path, settings.overwrite, f"parameter {name}", OVERWRITE_HINT)
+    resolved = [path.resolve() for path in paths.values()]
+    if len(set(resolved)) < len(resolved):
+        raise OutputError(f"{' and '.join(paths)} must name different files ({', '.join(map(str, paths.values()))})")
+
+
 def _recorded_qos(topic: Topic) -> dict[str, Any]:
     """The QoS a topic's publishers offer, as rosbag2 records it."""
     return qos_profile(reliability=topic.qos.reliability.value, durability=topic.qos.durability.value)
@@ -314,7 +334,11 @@ def main(args: list[str] | None = None, shutdown: Shutdown | None = None) -> int
     faulthandler.enable()  # a crash in native code prints the Python stack
     configure_dds(log=rclpy.logging.get_logger(NODE_NAME).info)
     remove_dead_segments(log=rclpy.logging.get_logger(NODE_NAME).info)
-    rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
+    try:
+        rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
+    except (RCLError, UnknownROSArgsError) as exc:  # bad --ros-args, -p syntax or --params-file
+        print(f"[ERROR] [{NODE_NAME}]: invalid ROS arguments: {' '.join(str(exc).split())}", file=sys.stderr)
+        return EXIT_USAGE
     node = executor = None
     try:
         with ExitStack() as files:  # closes the MCAP and .rrd files once, whatever happens

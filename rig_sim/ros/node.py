@@ -460,7 +460,7 @@ def main(args: list[str] | None = None, shutdown: Shutdown | None = None) -> int
     try:
         rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
     except (RCLError, UnknownROSArgsError) as exc:
-        print(f"[ERROR] [{NODE_NAME}]: invalid ROS arguments: {exc}", file=sys.stderr)
+        print(f"[ERROR] [{NODE_NAME}]: invalid ROS arguments: {' '.join(str(exc).split())}", file=sys.stderr)
         return EXIT_CONFIG
     node = executor = None
     try:
