@@ -295,7 +295,8 @@ def test_nodes_started_as_the_launch_files_say_take_their_names_parameters_and_r
     analysis_launch = describe_xml(launch_path("rig_analysis", "analysis.launch", "xml"))
     rig_args = launch_arguments(rig_launch, {"ns": "/launch_test/rig_a", "time_scale": "5"})  # an int on purpose
     analysis_args = launch_arguments(analysis_launch, {"out_dir": str(tmp_path / "out"), "run_name": "t",
-                                                       "attitude_topic": "/launch_test/camera/pose"})
+                                                       "attitude_topic": "/launch_test/camera/pose",
+                                                       "attitude_type": "geometry_msgs/msg/PoseStamped"})
     rig_command, rig_values = node_command(rig_launch.nodes[0], rig_args, tmp_path / "rig.yaml")
     analysis_command, analysis_values = node_command(analysis_launch.nodes[0], analysis_args, tmp_path / "an.yaml")
     assert rig_values["time_scale"] == 5.0 and isinstance(rig_values["time_scale"], float)

@@ -1,11 +1,12 @@
 """The analysis alone: ``ros2 launch rig_analysis analysis.launch.py [ns:=/lab/rig_a]
 [out_dir:=out] [run_name:=live] [use_sim_time:=false] [exit_on_converged:=false]
-[attitude_topic:=rig/attitude]`` (docs/ros2-workspace.md; analysis.launch.xml is the same).
+[attitude_topic:=rig/attitude] [attitude_type:=]`` (docs/ros2-workspace.md; analysis.launch.xml is the same).
 
 Records ``<out_dir>/<run_name>.mcap`` and ``.rrd`` and writes ``<out_dir>/<run_name>-summary.json``
 at exit. Its names are relative to ``ns``; ``attitude_topic`` remaps the measured attitude
-(relative to ``ns``, or absolute), e.g. to a camera that publishes elsewhere. The launch ends when
-the node does (``exit_on_converged``, or an error).
+(relative to ``ns``, or absolute), e.g. to a camera that publishes elsewhere; ``attitude_type``
+names its message type (empty: the rig's own on rig/attitude, else the type its publisher
+announces). The launch ends when the node does (``exit_on_converged``, or an error).
 """
 
 from launch import LaunchDescription
@@ -20,8 +21,9 @@ ARGUMENTS = {
     "run_name": ("live", "file name stem of the recording and the summary"),
     "use_sim_time": ("false", "follow /clock: true when the rig runs at time_scale other than 1"),
     "exit_on_converged": ("false", "shut down (and end the launch) once the T_nut fit has converged"),
-    "attitude_topic": ("rig/attitude",
-                       "measured attitude (PoseWithCovarianceStamped) to analyse, relative to ns or absolute"),
+    "attitude_topic": ("rig/attitude", "measured attitude to analyse, relative to ns or absolute"),
+    "attitude_type": ("", "its message type, e.g. geometry_msgs/msg/PoseStamped (empty: the rig's own on "
+                          "rig/attitude, else the type its publisher announces)"),
 }
 """Launch argument: (default, description)."""
 
@@ -43,6 +45,7 @@ def generate_launch_description() -> LaunchDescription:
             "summary_path": ParameterValue(output("-summary.json"), value_type=str),
             "use_sim_time": ParameterValue(arg("use_sim_time"), value_type=bool),
             "exit_on_converged": ParameterValue(arg("exit_on_converged"), value_type=bool),
+            "attitude_type": ParameterValue(arg("attitude_type"), value_type=str),
         }],
         remappings=[("rig/attitude", arg("attitude_topic"))],
         output="screen",

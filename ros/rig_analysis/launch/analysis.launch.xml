@@ -1,9 +1,10 @@
 <!-- The analysis alone: ros2 launch rig_analysis analysis.launch.xml [ns:=/lab/rig_a] [out_dir:=out]
-     [run_name:=live] [use_sim_time:=false] [exit_on_converged:=false] [attitude_topic:=rig/attitude]
+     [run_name:=live] [use_sim_time:=false] [exit_on_converged:=false] [attitude_topic:=rig/attitude] [attitude_type:=]
      (docs/ros2-workspace.md; analysis.launch.py is the same).
      Records <out_dir>/<run_name>.mcap and .rrd and writes <out_dir>/<run_name>-summary.json at exit.
      Its names are relative to ns; attitude_topic remaps the measured attitude (relative to ns, or
-     absolute), e.g. to a camera that publishes elsewhere. The launch ends when the node does
+     absolute), e.g. to a camera that publishes elsewhere; attitude_type names its message type
+     (empty: the rig's own on rig/attitude, else the type its publisher announces). The launch ends when the node does
      (exit_on_converged, or an error). -->
 <launch>
   <arg name="ns" default="" description="namespace of the analysis node: that of the rig it follows, e.g. /lab/rig_a"/>
@@ -11,7 +12,8 @@
   <arg name="run_name" default="live" description="file name stem of the recording and the summary"/>
   <arg name="use_sim_time" default="false" description="follow /clock: true when the rig runs at time_scale other than 1"/>
   <arg name="exit_on_converged" default="false" description="shut down (and end the launch) once the T_nut fit has converged"/>
-  <arg name="attitude_topic" default="rig/attitude" description="measured attitude (PoseWithCovarianceStamped) to analyse, relative to ns or absolute"/>
+  <arg name="attitude_topic" default="rig/attitude" description="measured attitude to analyse, relative to ns or absolute"/>
+  <arg name="attitude_type" default="" description="its message type, e.g. geometry_msgs/msg/PoseStamped (empty: the rig's own on rig/attitude, else the type its publisher announces)"/>
 
   <node pkg="rig_analysis" exec="analysis_node" namespace="$(var ns)" output="screen" on_exit="shutdown">
     <param name="mcap_path" value="$(var out_dir)/$(var run_name).mcap" type="str"/>
@@ -19,6 +21,7 @@
     <param name="summary_path" value="$(var out_dir)/$(var run_name)-summary.json" type="str"/>
     <param name="use_sim_time" value="$(var use_sim_time)" type="bool"/>
     <param name="exit_on_converged" value="$(var exit_on_converged)" type="bool"/>
+    <param name="attitude_type" value="$(var attitude_type)" type="str"/>
     <remap from="rig/attitude" to="$(var attitude_topic)"/>
   </node>
 </launch>
