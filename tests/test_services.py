@@ -17,6 +17,18 @@ CLIENT_QOS = QoSProfile(depth=CALLS_PER_CLIENT, reliability=ReliabilityPolicy.RE
 """Each client keeps room for all its replies: what is measured is the service's side."""
 START_TIMEOUT_S = 120.0
 ANSWER_TIMEOUT_S = 60.0
+WARM_UP_ATTEMPTS = 10
+WARM_UP_ATTEMPT_S = 10.0
+"""A warm-up call unanswered this long [s] is sent again (its reply may have preceded the match)."""
+
+
+def answered_once(client) -> Trigger.Response | None:
+    """A reply to one call, repeated (up to WARM_UP_ATTEMPTS) until one comes back."""
+    for _ in range(WARM_UP_ATTEMPTS):
+        future = client.call_async(Trigger.Request())
+        if wait_until(future.done, WARM_UP_ATTEMPT_S):
+            return future.result()
+    return None
 
 
 def test_a_hundred_calls_at_once_get_a_hundred_replies(tmp_path, ros_env):
@@ -27,10 +39,14 @@ def test_a_hundred_calls_at_once_get_a_hundred_replies(tmp_path, ros_env):
         clients = [probe.node.create_client(Trigger, "/services/rig_node/release", qos_profile=CLIENT_QOS)
                    for _ in range(CLIENTS)]
         assert all(c.wait_for_service(timeout_sec=START_TIMEOUT_S) for c in clients), node.output()
+        # one answered call per client first: its reply reader is then matched at the service too
+        # (wait_for_service sees only the request side; a reply sent before that match is lost)
+        first = [answered_once(client) for client in clients]
+        assert all(first), node.output()
         futures = [client.call_async(Trigger.Request()) for client in clients for _ in range(CALLS_PER_CLIENT)]
         answered = wait_until(lambda: all(f.done() for f in futures), ANSWER_TIMEOUT_S)
         replies = [f.result() for f in futures if f.done()]
         assert answered, f"{len(replies)} of {len(futures)} calls answered"
         # the first call that comes after the ramp releases the rig; every other one is refused, with a reason
-        released = [r for r in replies if r.success]
+        released = [r for r in [r for r in first if r] + replies if r.success]
         assert len(released) <= 1 and all(r.message for r in replies)
