@@ -7,16 +7,35 @@ attitudes (stamps [s], quaternions (w, x, y, z) body -> sensor), or the body rat
 without orientation; a table's samples come the same way. The node feeds what it receives, replay
 a recording in log-time order, in the same kind of batches, so both reach the same fit. Bad input
 never raises: non-finite or zero quaternions, duplicate and out-of-order stamps and undecodable
-messages are dropped and counted. A new release (after the rig's ``~/reset``) starts a new
-segment: the windows and the fit start again. The release is the one given
+messages are dropped and counted; so are inputs inconsistent with the data (see "Implausible and
+refused inputs" below). A new release (after the rig's ``~/reset``) starts a new segment: the
+windows and the fit start again. The release is the one given
 (:class:`ReleaseTime`), else the rig's diagnostics', else detected from the attitude
 (:mod:`rig_analysis.release`; not from body rates); found nowhere, it is unknown (``release_s``
 None: the fit's t = 0 is the first sample). Without the rig's configuration the sensor period
 comes from the stamps.
+
+Implausible and refused inputs (counted in :class:`InputCounts`; docs/recordings.md):
+
+- A stamp that jumps ahead of the latest accepted one by more than :func:`jump_bound_s`
+  (max(JUMP_MIN_S, JUMP_PERIODS sensor periods)) is held as a candidate and counted
+  ``implausible``; the reference stays. Only CONFIRM_SAMPLES consecutive candidates, each
+  continuing from the previous one within the bound, adopt the new time base (the held samples
+  are then used and no longer counted implausible); a sample accepted in the old time base drops
+  the candidates. A jump is never adopted from one message, and the gap to a candidate is never
+  counted as missing frames.
+- A release stamp from the rig's diagnostics is refused (``refused_releases``) when it is ahead of
+  the latest accepted attitude stamp by more than the bound (the rig stamps its release with the
+  clock of its frames), or, once the rig's statuses report their ``phase``, when no ``spin_up``
+  phase was reported since the release in use (a release follows a spin-up, ``~/reset``).
+- A /rig/config that differs from the one in use is refused (``refused_configs``) once attitude
+  samples have been used; before, the newest is adopted.
+- Samples whose ``frame_id`` differs from the first one seen are dropped (``foreign_frame``).
 """
 
 from __future__ import annotations
 
+import itertools
 import math
 import tomllib
 from collections.abc import Sequence
@@ -44,6 +63,10 @@ READY_MARK = "analysis_node ready"
 HISTORY_S = 30.0
 """Accepted attitude kept this long, so that a release reported late (the rig's diagnostics come
 about once per sim second) still sees every frame after it, however the input was batched."""
+PHASE_KEY = "phase"
+SPIN_UP_PHASE = "spin_up"
+"""The rig status' phase key and its spin-up value (rig_sim.emulator.phases.Phase.SPIN_UP, not
+imported: that module brings the model and numba)."""
 RIG_DIAGNOSTICS = "rig diagnostics"
 GIVEN = "given"
 DETECTED = "detected"
@@ -51,6 +74,17 @@ DETECTED = "detected"
 PERIOD_SAMPLES = 100
 """Without the rig's configuration, the sensor period is the median spacing of the first this many
 accepted stamps (1 s at 100 Hz); the frames missing among them are counted once it is known."""
+JUMP_MIN_S = 10.0
+"""A stamp further ahead of the latest accepted one than this [s] is implausible by itself: ten
+times the rig's diagnostics period, far above any sensor dropout run or batching delay."""
+JUMP_PERIODS = 1000
+"""... or than this many sensor periods, for a slow sensor (10 s at 100 Hz)."""
+CONFIRM_SAMPLES = 20
+"""Consecutive samples continuing from a jumped stamp that adopt it as the new time base (0.2 s at
+100 Hz): a clock step or a restarted publisher, not one stray message."""
+OPTIONAL_COUNTS = ("implausible", "foreign_frame", "refused_releases", "refused_configs")
+"""InputCounts fields written to the summary JSON only when non-zero (a clean run's file keeps the
+keys of earlier files; reading, an absent one is 0)."""
 
 
 class InputKind(StrEnum):
@@ -76,10 +110,32 @@ class InputCounts:
     duplicate: int = 0
     undecodable: int = 0
     """Messages of any topic (or rows of a table) that could not be decoded."""
+    implausible: int = 0
+    """Samples whose stamp jumped ahead of the latest accepted one by more than the bound and that
+    no following samples confirmed as a new time base."""
+    foreign_frame: int = 0
+    """Samples whose frame_id is not the first one seen."""
+    refused_releases: int = 0
+    """Release stamps of the rig's diagnostics refused: ahead of the attitude data, or a release
+    with no spin-up reported since the previous one."""
+    refused_configs: int = 0
+    """/rig/config messages refused: a changed configuration after attitude samples were used."""
 
     @property
     def dropped(self) -> int:
-        return self.non_finite + self.out_of_order + self.duplicate + self.undecodable
+        """Attitude samples or messages not used."""
+        return (self.non_finite + self.out_of_order + self.duplicate + self.undecodable + self.implausible
+                + self.foreign_frame)
+
+    def to_dict(self) -> dict[str, int]:
+        """The JSON object: every count, the OPTIONAL_COUNTS only when non-zero."""
+        return {k: v for k, v in asdict(self).items() if v or k not in OPTIONAL_COUNTS}
+
+
+def jump_bound_s(period_s: float | None) -> float:
+    """Largest plausible step [s] from the latest accepted stamp (or to a release stamp), for a
+    sensor period ``period_s`` [s] (None: unknown)."""
+    return max(JUMP_MIN_S, JUMP_PERIODS * period_s) if period_s is not None else JUMP_MIN_S
 
 
 @dataclass(frozen=True)
@@ -113,7 +169,7 @@ class AnalysisSummary:
             "release_stamp_s": self.release_stamp_s,
             "segments": self.segments,
             "n_windows": self.n_windows,
-            "inputs": asdict(self.inputs),
+            "inputs": self.inputs.to_dict(),
             "missing_fraction": self.missing_fraction,
             "sensor_dropout_prob": self.sensor_dropout_prob,
         }
@@ -190,9 +246,17 @@ class AnalysisSession:
     estimated_period_s: float | None = None
     """Without a received configuration: the sensor period, the median spacing of the first
     PERIOD_SAMPLES accepted stamps."""
+    frame_id: str | None = None
+    """The attitude's frame (the first one seen); samples in another are dropped."""
     _estimator: NutationEstimator | RateNutationEstimator | None = None
     _detector: ReleaseDetector | None = None
     _last_stamp: float = -math.inf
+    _held: list[tuple[float, np.ndarray, int]] = field(default_factory=list)
+    """Candidates of a jumped time base: (stamp [s], value row, index in the current batch or -1)."""
+    _phases_reported: bool = False
+    """The rig's statuses carry their phase (the rig node's always do)."""
+    _spun_up: bool = True
+    """A spin-up was reported since the release in use (True before any rig release)."""
     _first_gaps: list[float] = field(default_factory=list)
     _recent_t: np.ndarray = field(default_factory=lambda: np.empty(0))
     _recent_v: np.ndarray = field(default_factory=lambda: np.empty((0, 4)))
@@ -229,20 +293,28 @@ class AnalysisSession:
     # ---- inputs ----------------------------------------------------------------------------
 
     def on_config(self, toml_text: str) -> None:
-        """The rig's configuration (``rig/config``); invalid text is ignored."""
+        """The rig's configuration (``rig/config``); invalid text is counted undecodable, a changed
+        one after attitude samples were used is refused (``refused_configs``)."""
         try:
             config = RigConfig.from_dict(tomllib.loads(toml_text))
         except (tomllib.TOMLDecodeError, SpinrigError):
             self.counts.undecodable += 1
             return
-        if config != self.config:
+        if config != self.config and self.config is not None and self.counts.attitude:
+            self.counts.refused_configs += 1
+        elif config != self.config:
             self.config = config
             if self.rerun is not None:
                 self.rerun.log_config(config)
 
     def on_rig_status(self, values: dict[str, str]) -> None:
         """Key/values of the rig's DiagnosticStatus; a new ``release_stamp`` starts a segment
-        (unless a release was given)."""
+        (unless a release was given), if it is consistent with the data (else it is counted in
+        ``refused_releases``): not ahead of the latest attitude stamp by more than
+        :func:`jump_bound_s`, and, once the statuses report their phase, after a reported spin-up."""
+        if (phase := values.get(PHASE_KEY)) is not None:
+            self._phases_reported = True
+            self._spun_up |= phase == SPIN_UP_PHASE
         try:
             release = float(values.get(RELEASE_STAMP_KEY) or "nan")
         except ValueError:
@@ -253,6 +325,11 @@ class AnalysisSession:
         if self.release_time is not None:
             self.ignored_releases += 1
             return
+        ahead = math.isfinite(self._last_stamp) and release - self._last_stamp > jump_bound_s(self.sensor_period_s)
+        if ahead or (self._phases_reported and not self._spun_up):
+            self.counts.refused_releases += 1
+            return
+        self._spun_up = False
         self._detector = None  # the rig says when it releases
         self._start_segment(release, RIG_DIAGNOSTICS, new=self.detected_release is None)
         self.detected_release = None
@@ -288,26 +365,31 @@ class AnalysisSession:
             return RateNutationEstimator(system_inertia(rig), self.window_s, t0_s)
         return NutationEstimator(self.window_s, t0_s)
 
-    def on_attitude(self, t_s: np.ndarray, quaternions: np.ndarray) -> list[NutationSample]:
-        """Decoded attitude samples in arrival order: stamps [s] (N,) and (w, x, y, z) body ->
-        sensor (N, 4); returns completed windows. Non-finite and zero quaternions are dropped."""
+    def on_attitude(self, t_s: np.ndarray, quaternions: np.ndarray,
+                    frame_ids: Sequence[str] | None = None) -> list[NutationSample]:
+        """Decoded attitude samples in arrival order: stamps [s] (N,), (w, x, y, z) body ->
+        sensor (N, 4) and, if the messages carry one, each sample's frame_id (N,); returns completed
+        windows. Non-finite and zero quaternions are dropped."""
         q = np.asarray(quaternions, dtype=float).reshape(-1, 4)
         norms = np.linalg.norm(q, axis=1)
         valid = np.all(np.isfinite(q), axis=1) & (norms > 0.5)
         return self._on_samples(InputKind.ATTITUDE, np.asarray(t_s, dtype=float),
-                                q / np.where(valid, norms, 1.0)[:, None], valid)
+                                q / np.where(valid, norms, 1.0)[:, None], valid, frame_ids)
 
-    def on_body_rates(self, t_s: np.ndarray, omega: np.ndarray) -> list[NutationSample]:
+    def on_body_rates(self, t_s: np.ndarray, omega: np.ndarray,
+                      frame_ids: Sequence[str] | None = None) -> list[NutationSample]:
         """Body rates of an IMU that gives no orientation, in arrival order: stamps [s] (N,) and
         rates in the IMU's frame (N, 3) [rad/s] (rig_analysis.body_rates: it needs the rig's
-        configuration for its inertia); returns completed windows. Non-finite rates are dropped."""
+        configuration for its inertia), and optionally each sample's frame_id (N,); returns
+        completed windows. Non-finite rates are dropped."""
         if self.rig is None:
             raise SpinrigError("theta_nut from body rates needs the rig's inertia: give the rig's configuration")
         w = np.asarray(omega, dtype=float).reshape(-1, 3)
-        return self._on_samples(InputKind.RATES, np.asarray(t_s, dtype=float), w, np.all(np.isfinite(w), axis=1))
+        return self._on_samples(InputKind.RATES, np.asarray(t_s, dtype=float), w, np.all(np.isfinite(w), axis=1),
+                                frame_ids)
 
-    def _on_samples(self, kind: InputKind, t: np.ndarray, values: np.ndarray,
-                    valid: np.ndarray) -> list[NutationSample]:
+    def _on_samples(self, kind: InputKind, t: np.ndarray, values: np.ndarray, valid: np.ndarray,
+                    frame_ids: Sequence[str] | None) -> list[NutationSample]:
         if not len(t):
             return []
         if self.input_kind is None:
@@ -315,8 +397,8 @@ class AnalysisSession:
             self._recent_v = np.empty((0, values.shape[1]))
         elif kind != self.input_kind:
             raise SpinrigError(f"a session of {self.input_kind} samples was fed {kind}")
-        keep = self._accept(t, valid & np.isfinite(t))
-        t, values = t[keep], values[keep]
+        valid = valid & np.isfinite(t)
+        t, values = self._accept(t, values, valid, self._in_frame(frame_ids, valid))
         self.counts.attitude += len(t)
         if not len(t):
             return []
@@ -338,28 +420,74 @@ class AnalysisSession:
             return list(self.samples)
         return self._take(self._estimator.add(t, values))
 
-    def _accept(self, t: np.ndarray, valid: np.ndarray) -> np.ndarray:
-        """Which samples to use; counts the dropped ones and the frames missing between stamps."""
+    def _in_frame(self, frame_ids: Sequence[str] | None, valid: np.ndarray) -> np.ndarray:
+        """Which samples are in the attitude's frame (the first frame_id of a valid sample);
+        counts the others as ``foreign_frame``."""
+        if frame_ids is None:
+            return np.ones(len(valid), dtype=bool)
+        frames = np.asarray(frame_ids, dtype=object)
+        if self.frame_id is None and valid.any():
+            self.frame_id = str(frames[np.flatnonzero(valid)[0]])
+        ours = frames == self.frame_id
+        self.counts.foreign_frame += int(np.count_nonzero(~ours))
+        return ours
+
+    def _accept(self, t: np.ndarray, values: np.ndarray, valid: np.ndarray,
+                ours: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The samples to use (stamps, values), in order, of those in the attitude's frame
+        (``ours``, the others already counted); counts the dropped ones and the frames missing
+        between stamps. A stamp beyond the jump bound is held (module docstring)."""
         keep = np.zeros(len(t), dtype=bool)
+        adopted: list[tuple[float, np.ndarray, int]] = []  # candidates of earlier batches, now used
         period = self.sensor_period_s
         last = self._last_stamp
+        held = self._held
         for i in range(len(t)):  # sequential: the same decisions whatever the batch boundaries
+            ti = float(t[i])
+            if not ours[i]:
+                continue
             if not valid[i]:
                 self.counts.non_finite += 1
-            elif t[i] == last:
+            elif held and ti == held[-1][0]:
                 self.counts.duplicate += 1
-            elif t[i] < last:
+            elif held and 0.0 < ti - held[-1][0] <= jump_bound_s(period):
+                held.append((ti, values[i], i))
+                self.counts.implausible += 1
+                if len(held) >= CONFIRM_SAMPLES:  # a new time base: its samples are used
+                    self.counts.implausible -= len(held)
+                    for (t_a, _, _), (t_b, _, _) in itertools.pairwise(held):
+                        period = self._count_gap(t_b - t_a, period)
+                    for sample in held:
+                        if sample[2] >= 0:
+                            keep[sample[2]] = True
+                        else:
+                            adopted.append(sample)
+                    last, held = ti, []
+            elif math.isfinite(last) and ti - last > jump_bound_s(period):
+                held = [(ti, values[i], i)]  # a new candidate; earlier ones stay counted
+                self.counts.implausible += 1
+            elif ti == last:
+                self.counts.duplicate += 1
+            elif ti < last:
                 self.counts.out_of_order += 1
             else:
                 if math.isfinite(last):
-                    if period is not None:
-                        self.counts.missing += max(0, round((t[i] - last) / period) - 1)
-                    else:
-                        period = self._gap_before_period(float(t[i] - last))
+                    period = self._count_gap(ti - last, period)
                 keep[i] = True
-                last = t[i]
+                last, held = ti, []
         self._last_stamp = last
-        return keep
+        self._held = [(t_h, np.array(v_h), -1) for t_h, v_h, _ in held]
+        if not adopted:
+            return t[keep], values[keep]
+        return (np.concatenate([[a[0] for a in adopted], t[keep]]),
+                np.concatenate([np.array([a[1] for a in adopted]).reshape(-1, values.shape[1]), values[keep]]))
+
+    def _count_gap(self, gap: float, period: float | None) -> float | None:
+        """Count the frames missing in ``gap`` [s] between accepted stamps; returns the period."""
+        if period is not None:
+            self.counts.missing += max(0, round(gap / period) - 1)
+            return period
+        return self._gap_before_period(gap)
 
     def _gap_before_period(self, gap: float) -> float | None:
         """Collect the first gaps until the period can be estimated; then count their missing frames."""

@@ -19,8 +19,11 @@ if TYPE_CHECKING:
 Lines = list[tuple[str, str]]
 """(label, value) pairs."""
 NO_FIT = "no fit: too few nutation windows"
-NOT_DROPPED = ("attitude", "missing")
-"""InputCounts fields that count used messages and absent frames, not dropped messages."""
+REFUSED = ("refused_releases", "refused_configs")
+"""InputCounts fields that count refused rig messages (releases, configurations)."""
+NOT_DROPPED = ("attitude", "missing", *REFUSED)
+"""InputCounts fields that count used messages, absent frames and refused rig messages, not
+dropped attitude messages."""
 
 
 def format_interval(value: float, interval: Sequence[float] | None, fmt: str) -> str:
@@ -50,7 +53,8 @@ def tnut_lines(summary: AnalysisSummary) -> Lines:
 
 
 def input_lines(summary: AnalysisSummary) -> Lines:
-    """Attitude messages used and dropped by reason; frames missing against the sensor's dropouts."""
+    """Attitude messages used and dropped by reason; frames missing against the sensor's dropouts;
+    the rig messages refused, if any."""
     counts = summary.inputs
     dropped = ", ".join(f"{reason} {n}" for reason, n in dropped_counts(summary))
     lines = [("attitude messages", f"{counts.attitude} used, dropped: {dropped}")]
@@ -59,6 +63,10 @@ def input_lines(summary: AnalysisSummary) -> Lines:
                  else f"; the sensor drops {100 * summary.sensor_dropout_prob:.1f} %")
         lines.append(("frames missing", f"{counts.missing} between stamps ({100 * summary.missing_fraction:.1f} %"
                                         f"{drops})"))
+    refused = [f"{getattr(counts, name)} {name.removeprefix('refused_')}" for name in REFUSED
+               if getattr(counts, name)]
+    if refused:
+        lines.append(("rig messages refused", f"{', '.join(refused)} (inconsistent with the data)"))
     return lines
 
 
