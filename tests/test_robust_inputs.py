@@ -136,7 +136,7 @@ def test_a_release_after_a_reported_spin_up_starts_a_segment(run):
 
     session = analyse(config, t, q, between=reset)
     assert session.counts.refused_releases == 0
-    assert (session.segments, session.release_s) == (2, second)
+    assert session.segments == 2 and session.release_s == pytest.approx(second)
 
 
 def test_a_fake_config_after_the_real_one_is_refused(run, clean):
