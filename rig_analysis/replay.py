@@ -170,8 +170,8 @@ class Batcher:
         t = s_from_ns(batch.stamp_ns)
         if self.rates:
             assert batch.angular_velocity is not None, "a message type without orientation gives rates"
-            return self.session.on_body_rates(t, batch.angular_velocity)
-        return self.session.on_attitude(t, batch.quaternion)
+            return self.session.on_body_rates(t, batch.angular_velocity, batch.frame_id)
+        return self.session.on_attitude(t, batch.quaternion, batch.frame_id)
 
     def on_message(self, topic: Topic, data: bytes) -> None:
         """Low-rate topics go to the session at once, high-rate ones wait for the batch."""

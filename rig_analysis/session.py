@@ -366,7 +366,7 @@ class AnalysisSession:
         return NutationEstimator(self.window_s, t0_s)
 
     def on_attitude(self, t_s: np.ndarray, quaternions: np.ndarray,
-                    frame_ids: Sequence[str] | None = None) -> list[NutationSample]:
+                    frame_ids: np.ndarray | Sequence[str] | None = None) -> list[NutationSample]:
         """Decoded attitude samples in arrival order: stamps [s] (N,), (w, x, y, z) body ->
         sensor (N, 4) and, if the messages carry one, each sample's frame_id (N,); returns completed
         windows. Non-finite and zero quaternions are dropped."""
@@ -377,7 +377,7 @@ class AnalysisSession:
                                 q / np.where(valid, norms, 1.0)[:, None], valid, frame_ids)
 
     def on_body_rates(self, t_s: np.ndarray, omega: np.ndarray,
-                      frame_ids: Sequence[str] | None = None) -> list[NutationSample]:
+                      frame_ids: np.ndarray | Sequence[str] | None = None) -> list[NutationSample]:
         """Body rates of an IMU that gives no orientation, in arrival order: stamps [s] (N,) and
         rates in the IMU's frame (N, 3) [rad/s] (rig_analysis.body_rates: it needs the rig's
         configuration for its inertia), and optionally each sample's frame_id (N,); returns
@@ -389,7 +389,7 @@ class AnalysisSession:
                                 frame_ids)
 
     def _on_samples(self, kind: InputKind, t: np.ndarray, values: np.ndarray, valid: np.ndarray,
-                    frame_ids: Sequence[str] | None) -> list[NutationSample]:
+                    frame_ids: np.ndarray | Sequence[str] | None) -> list[NutationSample]:
         if not len(t):
             return []
         if self.input_kind is None:
@@ -420,7 +420,7 @@ class AnalysisSession:
             return list(self.samples)
         return self._take(self._estimator.add(t, values))
 
-    def _in_frame(self, frame_ids: Sequence[str] | None, valid: np.ndarray) -> np.ndarray:
+    def _in_frame(self, frame_ids: np.ndarray | Sequence[str] | None, valid: np.ndarray) -> np.ndarray:
         """Which samples are in the attitude's frame (the first frame_id of a valid sample);
         counts the others as ``foreign_frame``."""
         if frame_ids is None:

@@ -20,7 +20,7 @@ No rclpy here; the live node maps these names to rclpy classes itself.
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -115,7 +115,7 @@ def decode(type_name: str, blobs: Sequence[bytes]) -> tuple[AttitudeBatch, int]:
         return _from_samples(kind, []), 0
     if kind.batch is not None:
         try:
-            return kind.batch(blobs), 0
+            return replace(kind.batch(blobs), frame_id=cdr.frame_ids(blobs)), 0
         except CdrError:
             if len(blobs) > 1:
                 parts = [decode(kind.type_name, [blob]) for blob in blobs]
@@ -142,4 +142,5 @@ def _from_samples(kind: AttitudeType, samples: list[Sample]) -> AttitudeBatch:
                          dtype=float).reshape(n, 3)
         covariance = np.array([m.orientation_covariance[0] for m in imus], dtype=float)
         known = (covariance != cdr.NO_ORIENTATION) & np.any(quaternion != 0.0, axis=1)
-    return AttitudeBatch(stamps.reshape(n), quaternion, child, rates, known)
+    frames = np.array([s.header.frame_id for s in samples], dtype=object)
+    return AttitudeBatch(stamps.reshape(n), quaternion, child, rates, known, frames)

@@ -240,6 +240,8 @@ class AttitudeBatch:
     orientation_known: np.ndarray | None = None
     """(N,) bool, sensor_msgs/Imu only: False where the message gives no orientation (REP 145:
     orientation_covariance[0] = -1; or an all-zero quaternion)."""
+    frame_id: np.ndarray | None = None
+    """(N,) header.frame_id (str), where the decoder read it (rig_sim.attitude_types.decode)."""
 
     def __len__(self) -> int:
         return len(self.stamp_ns)
@@ -250,7 +252,7 @@ class AttitudeBatch:
             return None if column is None else column[rows]
 
         return AttitudeBatch(self.stamp_ns[rows], self.quaternion[rows], pick(self.child_frame),
-                             pick(self.angular_velocity), pick(self.orientation_known))
+                             pick(self.angular_velocity), pick(self.orientation_known), pick(self.frame_id))
 
     @staticmethod
     def concatenate(batches: Sequence[AttitudeBatch]) -> AttitudeBatch:
@@ -264,7 +266,23 @@ class AttitudeBatch:
 
         return AttitudeBatch(np.concatenate([b.stamp_ns for b in batches]),
                              np.concatenate([b.quaternion for b in batches]), joined("child_frame"),
-                             joined("angular_velocity"), joined("orientation_known"))
+                             joined("angular_velocity"), joined("orientation_known"), joined("frame_id"))
+
+
+def frame_ids(blobs: Sequence[bytes]) -> np.ndarray:
+    """(N,) header.frame_id (str) of stamped messages (the header opens each); CdrError past the end."""
+    names: dict[bytes, str] = {}  # one decode per distinct frame id
+    out = np.empty(len(blobs), dtype=object)
+    start = FRAME_ID_LENGTH_OFFSET + 4
+    for i, blob in enumerate(blobs):
+        length = int.from_bytes(blob[FRAME_ID_LENGTH_OFFSET:start], "little")
+        raw = bytes(blob[start:start + max(length - 1, 0)])  # the NUL is not part of the name
+        if len(blob) < start or len(raw) != max(length - 1, 0):
+            raise CdrError("frame_id runs past the end")
+        if (name := names.get(raw)) is None:
+            name = names[raw] = raw.decode("utf-8", errors="replace")
+        out[i] = name
+    return out
 
 
 def decode_pose_covariance(blobs: Sequence[bytes]) -> AttitudeBatch:

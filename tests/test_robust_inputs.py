@@ -7,10 +7,19 @@ import json
 import numpy as np
 import pytest
 
+from rig_analysis.replay import Batcher
 from rig_analysis.session import CONFIRM_SAMPLES, SPIN_UP_PHASE, AnalysisSession, AnalysisSummary, jump_bound_s
 from rig_analysis.text import input_lines
+from rig_sim import interface
 from rig_sim.emulator.phases import Phase
-from rig_sim.interface import RELEASE_STAMP_KEY, WORLD_FRAME
+from rig_sim.interface import (
+    RELEASE_STAMP_KEY,
+    WORLD_FRAME,
+    attitude_covariance,
+    ns_from_s,
+    pose_covariance_message,
+    pose_covariance_messages,
+)
 from rig_sim.presets import PRESETS
 
 from recordings_factory import T0_S, measured_attitude, rig_status, simulate_for_sensor
@@ -176,6 +185,21 @@ def test_samples_in_a_foreign_frame_are_dropped(run, clean):
     assert session.counts.foreign_frame == n_foreign and session.counts.attitude == clean.counts.attitude
     assert session.counts.missing == clean.counts.missing
     assert session.fit.t_nut_s == pytest.approx(clean.fit.t_nut_s, rel=SAME_FIT)
+
+
+def test_the_feeder_reads_each_messages_frame_id(run):
+    """Live and replay feed the session through the Batcher: the frame_id comes from the messages."""
+    _, t, q = run
+    covariance = attitude_covariance(np.zeros(3))
+    blobs = pose_covariance_messages(ns_from_s(t[:50]), q[:50], covariance)
+    spoof = pose_covariance_message(ns_from_s(t[10] + 0.001), (0.0, 1.0, 0.0, 0.0), covariance, frame_id="spoof")
+    session = AnalysisSession()
+    batcher = Batcher(session)
+    for blob in [*blobs[:11], spoof, *blobs[11:]]:
+        batcher.on_message(interface.ATTITUDE, blob)
+    batcher.flush()
+    assert session.frame_id == WORLD_FRAME
+    assert (session.counts.foreign_frame, session.counts.attitude, session.counts.dropped) == (1, 50, 1)
 
 
 def test_a_clean_runs_json_has_no_refusal_keys(clean):
