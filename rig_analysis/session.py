@@ -426,7 +426,9 @@ class AnalysisSession:
         if frame_ids is None:
             return np.ones(len(valid), dtype=bool)
         frames = np.asarray(frame_ids, dtype=object)
-        if self.frame_id is None and valid.any():
+        if self.frame_id is None:
+            if not valid.any():
+                return np.ones(len(valid), dtype=bool)
             self.frame_id = str(frames[np.flatnonzero(valid)[0]])
         ours = frames == self.frame_id
         self.counts.foreign_frame += int(np.count_nonzero(~ours))

@@ -202,6 +202,14 @@ def test_the_feeder_reads_each_messages_frame_id(run):
     assert (session.counts.foreign_frame, session.counts.attitude, session.counts.dropped) == (1, 50, 1)
 
 
+def test_the_frame_is_adopted_from_the_first_valid_sample():
+    session = AnalysisSession()
+    session.on_attitude(np.array([1.0, 1.01]), np.full((2, 4), np.nan), ["spoof", "spoof"])
+    session.on_attitude(np.array([1.02, 1.03]), np.array([[1.0, 0, 0, 0]] * 2), [WORLD_FRAME, "spoof"])
+    assert session.frame_id == WORLD_FRAME
+    assert (session.counts.non_finite, session.counts.foreign_frame, session.counts.attitude) == (2, 1, 1)
+
+
 def test_a_clean_runs_json_has_no_refusal_keys(clean):
     assert set(clean.summary().to_dict()["inputs"]) == {"attitude", "missing", "non_finite", "out_of_order",
                                                         "duplicate", "undecodable"}
