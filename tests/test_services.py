@@ -13,13 +13,14 @@ pytestmark = pytest.mark.slow
 CLIENTS = 8
 CALLS_PER_CLIENT = 13
 """104 calls in flight at once: the load at which rclpy's default service queue (10) answered 26-35."""
-CLIENT_QOS = QoSProfile(depth=CALLS_PER_CLIENT, reliability=ReliabilityPolicy.RELIABLE)
-"""Each client keeps room for all its replies: what is measured is the service's side."""
 START_TIMEOUT_S = 120.0
 ANSWER_TIMEOUT_S = 60.0
 WARM_UP_ATTEMPTS = 10
 WARM_UP_ATTEMPT_S = 10.0
 """A warm-up call unanswered this long [s] is sent again (its reply may have preceded the match)."""
+CLIENT_QOS = QoSProfile(depth=CALLS_PER_CLIENT + WARM_UP_ATTEMPTS, reliability=ReliabilityPolicy.RELIABLE)
+"""Each client keeps room for all its replies, late warm-up replies included: what is measured is
+the service's side."""
 
 
 def answered_once(client) -> Trigger.Response | None:
