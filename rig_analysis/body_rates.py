@@ -25,7 +25,7 @@ import math
 
 import numpy as np
 
-from rig_analysis.nutation import DEFAULT_WINDOW_S, MIN_FILL, MIN_SAMPLES, NutationSample
+from rig_analysis.nutation import DEFAULT_WINDOW_S, MIN_FILL, MIN_SAMPLES, NutationSample, WindowBuffer
 from rig_sim.config import RigConfig
 
 GAP_FACTOR = 1.5
@@ -83,9 +83,7 @@ class RateNutationEstimator:
         self.inertia_B = np.asarray(inertia_B, dtype=float)
         self.window_s = window_s
         self.t0_s = t0_s
-        self._t = np.empty(0)
-        self._omega = np.empty((0, 3))
-        self._index = 0
+        self._windows = WindowBuffer(window_s, t0_s, 3)
         self._rate_sum = np.zeros(3)
         """Sum of the rates of every closed window [rad/s] (their mean direction: the spin axis)."""
 
@@ -95,33 +93,16 @@ class RateNutationEstimator:
         t_s = np.asarray(t_s, dtype=float)
         if not len(t_s):
             return []
-        self._t = np.concatenate([self._t, t_s])
-        self._omega = np.concatenate([self._omega, np.asarray(omega, dtype=float)])
-        out = []
-        while len(self._t) and self._t[-1] >= self._window_end():
-            sample = self._close_window()
-            if sample is not None:
-                out.append(sample)
-        return out
+        return self._samples(self._windows.add(t_s, np.asarray(omega, dtype=float)))
 
     def flush(self) -> list[NutationSample]:
         """Close the last, partial window (end of a recording)."""
-        if not len(self._t):
-            return []
-        sample = self._close_window()
-        return [sample] if sample is not None else []
+        return self._samples(self._windows.flush())
 
-    def _window_end(self) -> float:
-        return self.t0_s + (self._index + 1) * self.window_s
+    def _samples(self, windows: list[tuple[np.ndarray, np.ndarray]]) -> list[NutationSample]:
+        return [sample for t_win, omega in windows if (sample := self._window_sample(t_win, omega)) is not None]
 
-    def _close_window(self) -> NutationSample | None:
-        start, end = self._window_end() - self.window_s, self._window_end()
-        first, last = np.searchsorted(self._t, [start, end])
-        t_win, omega = self._t[first:last], self._omega[first:last]
-        self._t, self._omega = self._t[last:], self._omega[last:]
-        self._index += 1
-        if len(self._t):  # skip empty windows after a gap in one step
-            self._index = max(self._index, int((self._t[0] - self.t0_s) // self.window_s))
+    def _window_sample(self, t_win: np.ndarray, omega: np.ndarray) -> NutationSample | None:
         self._rate_sum += omega.sum(axis=0)
         norm = float(np.linalg.norm(self._rate_sum))
         if len(t_win) < MIN_SAMPLES or norm == 0.0:

@@ -181,6 +181,44 @@ def fit_window(t_s: np.ndarray, axes: np.ndarray, spin_rad_s: float | None = Non
     return NutationSample(t_c, math.asin(amplitude), sigma, omega / (2.0 * math.pi), len(tau))
 
 
+class WindowBuffer:
+    """Samples (stamps [s] ascending, values (N, width)) cut into the contiguous windows
+    ``[t0 + k W, t0 + (k+1) W)``; a window is handed out once a later sample shows it complete,
+    whatever the batching. Empty windows after a gap are skipped."""
+
+    def __init__(self, window_s: float, t0_s: float, width: int) -> None:
+        self.window_s, self.t0_s = window_s, t0_s
+        self._t = np.empty(0)
+        self._v = np.empty((0, width))
+        self._index = 0
+
+    def add(self, t_s: np.ndarray, values: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
+        """Append samples; the (stamps, values) of every window they complete."""
+        self._t = np.concatenate([self._t, t_s])
+        self._v = np.concatenate([self._v, values])
+        out = []
+        while len(self._t) and self._t[-1] >= self._window_end():
+            out.append(self._close_window())
+        return out
+
+    def flush(self) -> list[tuple[np.ndarray, np.ndarray]]:
+        """The last, partial window (end of a recording), if it holds samples."""
+        return [self._close_window()] if len(self._t) else []
+
+    def _window_end(self) -> float:
+        return self.t0_s + (self._index + 1) * self.window_s
+
+    def _close_window(self) -> tuple[np.ndarray, np.ndarray]:
+        start, end = self._window_end() - self.window_s, self._window_end()
+        first, last = np.searchsorted(self._t, [start, end])
+        window = self._t[first:last], self._v[first:last]
+        self._t, self._v = self._t[last:], self._v[last:]
+        self._index += 1
+        if len(self._t):  # skip empty windows after a gap in one step
+            self._index = max(self._index, int((self._t[0] - self.t0_s) // self.window_s))
+        return window
+
+
 class NutationEstimator:
     """Streaming estimator: feed attitude samples in time order, collect one sample per window.
 
@@ -198,9 +236,7 @@ class NutationEstimator:
         self.spin_axis = SpinAxis()
         """The spin axis in the marker frame, from the first AXIS_SPAN_S of turning data."""
         self._axis_span_s = 0.0
-        self._t = np.empty(0)
-        self._q = np.empty((0, 4))
-        self._index = 0
+        self._windows = WindowBuffer(window_s, t0_s, 4)
 
     def add(self, t_s: np.ndarray, quaternions: np.ndarray) -> list[NutationSample]:
         """Add samples (stamps [s] ascending, quaternions (N, 4), marker -> sensor); return windows
@@ -209,33 +245,16 @@ class NutationEstimator:
         if len(t_s) == 0:
             return []
         q = np.asarray(quaternions, dtype=float)
-        self._t = np.concatenate([self._t, t_s])
-        self._q = np.concatenate([self._q, q / np.linalg.norm(q, axis=1, keepdims=True)])
-        out = []
-        while len(self._t) and self._t[-1] >= self._window_end():
-            sample = self._close_window()
-            if sample is not None:
-                out.append(sample)
-        return out
+        return self._samples(self._windows.add(t_s, q / np.linalg.norm(q, axis=1, keepdims=True)))
 
     def flush(self) -> list[NutationSample]:
         """Close the last, partial window (end of a recording)."""
-        if not len(self._t):
-            return []
-        sample = self._close_window()
-        return [sample] if sample is not None else []
+        return self._samples(self._windows.flush())
 
-    def _window_end(self) -> float:
-        return self.t0_s + (self._index + 1) * self.window_s
+    def _samples(self, windows: list[tuple[np.ndarray, np.ndarray]]) -> list[NutationSample]:
+        return [sample for t_win, q_win in windows if (sample := self._window_sample(t_win, q_win)) is not None]
 
-    def _close_window(self) -> NutationSample | None:
-        start, end = self._window_end() - self.window_s, self._window_end()
-        first, last = np.searchsorted(self._t, [start, end])
-        t_win, q_win = self._t[first:last], self._q[first:last]
-        self._t, self._q = self._t[last:], self._q[last:]
-        self._index += 1
-        if len(self._t):  # skip empty windows after a gap in one step
-            self._index = max(self._index, int((self._t[0] - self.t0_s) // self.window_s))
+    def _window_sample(self, t_win: np.ndarray, q_win: np.ndarray) -> NutationSample | None:
         turn = block_turn(t_win, q_win)
         if turn.pairs and self._axis_span_s < AXIS_SPAN_S:
             self.spin_axis.add(turn)
