@@ -71,6 +71,11 @@ RIG_DIAGNOSTICS = "rig diagnostics"
 GIVEN = "given"
 DETECTED = "detected"
 """Release sources (AnalysisSession.release_source)."""
+SAME_RELEASE_S = 1.0
+"""A rig's release this close to the detected one [s] is the same release (detection errs by
+0.044 s at worst, bench/bench_release.py); if the history no longer reaches back to it (the
+rig's statuses arrived late, e.g. /diagnostics matched late under load), the detected release and
+its windows stay."""
 PERIOD_SAMPLES = 100
 """Without the rig's configuration, the sensor period is the median spacing of the first this many
 accepted stamps (1 s at 100 Hz); the frames missing among them are counted once it is known."""
@@ -257,6 +262,8 @@ class AnalysisSession:
     """The rig's statuses carry their phase (the rig node's always do)."""
     _spun_up: bool = True
     """A spin-up was reported since the release in use (True before any rig release)."""
+    _rig_release_s: float = math.nan
+    """The rig's latest release taken (release_s, or the detected release it confirmed)."""
     _first_gaps: list[float] = field(default_factory=list)
     _recent_t: np.ndarray = field(default_factory=lambda: np.empty(0))
     _recent_v: np.ndarray = field(default_factory=lambda: np.empty((0, 4)))
@@ -320,7 +327,7 @@ class AnalysisSession:
         except ValueError:
             self.counts.undecodable += 1
             return
-        if not math.isfinite(release) or release == self.release_s:
+        if not math.isfinite(release) or release in (self.release_s, self._rig_release_s):
             return
         if self.release_time is not None:
             self.ignored_releases += 1
@@ -329,10 +336,13 @@ class AnalysisSession:
         if ahead or (self._phases_reported and not self._spun_up):
             self.counts.refused_releases += 1
             return
-        self._spun_up = False
+        self._spun_up, self._rig_release_s = False, release
         self._detector = None  # the rig says when it releases
-        self._start_segment(release, RIG_DIAGNOSTICS, new=self.detected_release is None)
-        self.detected_release = None
+        detected, self.detected_release = self.detected_release, None
+        if (detected is not None and abs(release - detected.t_s) <= SAME_RELEASE_S
+                and not (len(self._recent_t) and self._recent_t[0] <= release)):
+            return  # the detected release, reported too late to rebuild its windows: they stay
+        self._start_segment(release, RIG_DIAGNOSTICS, new=detected is None)
 
     def give_release(self, t_s: float) -> None:
         """A release given while the data come (the analysis node's ``~/set_release``) at ``t_s``

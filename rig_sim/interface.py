@@ -67,24 +67,38 @@ class Durability(StrEnum):
     TRANSIENT_LOCAL = "transient_local"
 
 
+class History(StrEnum):
+    KEEP_LAST = "keep_last"
+    KEEP_ALL = "keep_all"
+
+
 @dataclass(frozen=True)
 class QosSpec:
-    """A QoS profile with keep-last history (values named as rosbag2 records them)."""
+    """A QoS profile (values named as rosbag2 records them)."""
 
     reliability: Reliability
     durability: Durability
     depth: int
-    """Keep-last depth [messages]."""
+    """Keep-last depth [messages] (unused with KEEP_ALL)."""
+    history: History = History.KEEP_LAST
 
 
 SENSOR_QOS = QosSpec(Reliability.RELIABLE, Durability.VOLATILE, 1000)
 """Per-frame topics: reliable, keep last 1000 (10 s at 100 Hz: a subscriber that stalls for a
 moment, or a burst at high time_scale, loses nothing)."""
+RECEIVER_QOS = QosSpec(Reliability.RELIABLE, Durability.VOLATILE, SENSOR_QOS.depth, History.KEEP_ALL)
+"""Requested on the per-frame topics: reliable, keep all. A subscriber holds every frame that
+arrived until it takes it and acknowledges none it could not hold, so one that falls behind slows
+a keep-all publisher (``spinrig play``) instead of losing frames, and loses from the rig's
+keep-last publisher only beyond its 1000 (with keep last 1000 here, a node that fell behind under
+load lost frames played at 10x)."""
 SENSOR_DATA_QOS = QosSpec(Reliability.BEST_EFFORT, Durability.VOLATILE, 5)
 """rclpy's ``qos_profile_sensor_data`` (best effort, keep last 5): what camera drivers offer; a
 frame lost on the link is not resent (a RELIABLE subscriber gets nothing from such a publisher)."""
 FRAME_QOS = {"reliable": SENSOR_QOS, "sensor_data": SENSOR_DATA_QOS}
-"""The choices of both nodes' ``qos`` parameter: the QoS of the per-frame (100 Hz) topics."""
+"""The choices of both nodes' ``qos`` parameter: the QoS offered on the per-frame (100 Hz) topics ..."""
+FRAME_REQUESTED_QOS = {"reliable": RECEIVER_QOS, "sensor_data": SENSOR_DATA_QOS}
+"""... and requested on them."""
 LATCHED_QOS = QosSpec(Reliability.RELIABLE, Durability.TRANSIENT_LOCAL, 1)
 """The configuration: a late subscriber gets the last one."""
 DIAGNOSTICS_QOS = QosSpec(Reliability.RELIABLE, Durability.VOLATILE, 100)
@@ -121,12 +135,12 @@ class Topic:
         return self.subscriber_qos or self.qos
 
 
-ATTITUDE = Topic("rig/attitude", POSE_COVARIANCE_STAMPED, SENSOR_QOS)
+ATTITUDE = Topic("rig/attitude", POSE_COVARIANCE_STAMPED, SENSOR_QOS, subscriber_qos=RECEIVER_QOS)
 """The visual sensor's measurement, sent ``sensor.latency_s`` after its exposure (its stamp)."""
-TRUTH_ATTITUDE = Topic("rig/truth/attitude", POSE_STAMPED, SENSOR_QOS)
-TRUTH_STATE = Topic("rig/truth/state", JOINT_STATE, SENSOR_QOS)
+TRUTH_ATTITUDE = Topic("rig/truth/attitude", POSE_STAMPED, SENSOR_QOS, subscriber_qos=RECEIVER_QOS)
+TRUTH_STATE = Topic("rig/truth/state", JOINT_STATE, SENSOR_QOS, subscriber_qos=RECEIVER_QOS)
 """Positions [rad] named by :func:`joint_names`."""
-TRUTH_MOMENTUM = Topic("rig/truth/angular_momentum", VECTOR3_STAMPED, SENSOR_QOS)
+TRUTH_MOMENTUM = Topic("rig/truth/angular_momentum", VECTOR3_STAMPED, SENSOR_QOS, subscriber_qos=RECEIVER_QOS)
 """System angular momentum in rig_world [N m s]."""
 CONFIG = Topic("rig/config", STRING, LATCHED_QOS)
 """The active configuration, TOML."""
@@ -161,9 +175,11 @@ RESET = Service("~/reset", TRIGGER)
 
 
 def with_frame_qos(topic: Topic, qos: str) -> Topic:
-    """``topic`` offered and requested with ``FRAME_QOS[qos]`` if it is one of the
-    :data:`FRAME_TOPICS`; any other topic as it is."""
-    return replace(topic, qos=FRAME_QOS[qos]) if topic in FRAME_TOPICS else topic
+    """``topic`` offered with ``FRAME_QOS[qos]`` and requested with ``FRAME_REQUESTED_QOS[qos]``
+    if it is one of the :data:`FRAME_TOPICS`; any other topic as it is."""
+    if topic not in FRAME_TOPICS:
+        return topic
+    return replace(topic, qos=FRAME_QOS[qos], subscriber_qos=FRAME_REQUESTED_QOS[qos])
 
 
 def resolve(name: str, namespace: str = "/") -> str:

@@ -8,7 +8,7 @@ import math
 
 import numpy as np
 import pytest
-from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
 
 from rig_sim import cdr, interface
@@ -241,7 +241,8 @@ def test_qos_specs_become_rclpy_profiles():
         1, ReliabilityPolicy.RELIABLE, DurabilityPolicy.TRANSIENT_LOCAL)
     clock = wire.qos_profile(interface.CLOCK_TOPIC.requested_qos)
     assert clock.reliability == ReliabilityPolicy.BEST_EFFORT
-    assert wire.qos_profile(ATTITUDE.requested_qos).depth == 1000
+    assert wire.qos_profile(ATTITUDE.qos).depth == 1000  # the rig keeps the last 1000 frames ...
+    assert wire.qos_profile(ATTITUDE.requested_qos).history == HistoryPolicy.KEEP_ALL  # ... receivers all
 
 
 def test_only_the_interfaces_types_are_decoded():

@@ -99,7 +99,8 @@ def test_the_type_given_and_the_qos_offered():
     assert requested_qos([]).reliability == ReliabilityPolicy.RELIABLE
     assert requested_qos([True, True]).reliability == ReliabilityPolicy.RELIABLE
     assert requested_qos([True, False]).reliability == ReliabilityPolicy.BEST_EFFORT
-    assert requested_qos([True]).depth == interface.SENSOR_QOS.depth
+    assert requested_qos([True]).history == HistoryPolicy.KEEP_ALL  # holds what arrived
+    assert requested_qos([False]).depth == interface.SENSOR_QOS.depth
     assert requested_qos([True], "sensor_data").reliability == ReliabilityPolicy.BEST_EFFORT
 
 

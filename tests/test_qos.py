@@ -34,6 +34,9 @@ def test_sensor_data_is_rclpys_profile_and_only_the_frame_topics_take_it():
         chosen = interface.with_frame_qos(topic, "sensor_data")
         expected = interface.SENSOR_DATA_QOS if topic in interface.FRAME_TOPICS else topic.qos
         assert (chosen.name, chosen.qos) == (topic.name, expected)
+        if topic in interface.FRAME_TOPICS:  # requested as offered: a reliable request would not match
+            assert chosen.requested_qos == interface.SENSOR_DATA_QOS
+            assert interface.with_frame_qos(topic, "reliable").requested_qos == interface.RECEIVER_QOS
     assert {topic.name for topic in interface.FRAME_TOPICS} == {
         "rig/attitude", "rig/truth/attitude", "rig/truth/state", "rig/truth/angular_momentum"}
 

@@ -9,7 +9,7 @@ from input_writers import write_table
 import rig_analysis
 from rig_analysis.nutation import estimate_series
 from rig_analysis.release import ReleaseDetector, detect_release
-from rig_analysis.session import AnalysisSession, ReleaseTime
+from rig_analysis.session import HISTORY_S, AnalysisSession, ReleaseTime
 from rig_analysis.tnut import estimate_tnut
 from rig_sim import attitude_types, interface
 from rig_sim.emulator.sensor import VisualSensor
@@ -157,6 +157,24 @@ def test_the_session_detects_the_release_without_rig_diagnostics(from_spin_up):
     given.finish()
     assert (given.release_s, given.release_source, given.detected_release) == (release + 1.0, "given", None)
     assert (given.segments, given.ignored_releases) == (1, 1)
+
+
+def test_a_late_rig_report_of_the_detected_release_keeps_its_windows(from_spin_up):
+    """The rig's statuses first arrive long after the release (its /diagnostics matched late):
+    the history no longer holds the release's frames, so the detected release and its windows
+    stay (rebuilding would lose them: a fit published, then none), and the rig's later statuses
+    carrying the same stamp are neither refused nor a new segment."""
+    t, q, release = from_spin_up
+    received = as_received(t, q)
+    late = int(np.searchsorted(received[0], release + 3 * HISTORY_S))
+    session = feed(AnalysisSession(), (received[0][:late], received[1][:late]), BATCH, finish=False)
+    windows, fit = list(session.samples), session.fit
+    assert fit is not None and session.release_source == "detected"
+    for _ in range(3):
+        session.on_rig_status({"phase": "released", "release_stamp": f"{release:.9f}"})
+    assert (session.samples, session.fit, session.segments) == (windows, fit, 1)
+    assert (session.release_source, session.counts.refused_releases) == ("detected", 0)
+    assert session.detected_release is None
 
 
 def test_replay_of_a_table_from_spin_up_detects_the_release(from_spin_up, tmp_path):

@@ -18,7 +18,8 @@ from sensor_msgs.msg import Imu
 
 from rig_sim import attitude_types, interface
 from rig_sim.errors import SpinrigError
-from rig_sim.interface import SENSOR_QOS
+from rig_sim.interface import RECEIVER_QOS, SENSOR_QOS
+from rig_sim.ros import wire
 
 ATTITUDE_CLASSES: dict[str, type] = {
     interface.POSE_COVARIANCE_STAMPED: PoseWithCovarianceStamped,
@@ -69,10 +70,11 @@ def discovered_type(name: str, names_and_types: Iterable[tuple[str, Sequence[str
 
 
 def requested_qos(offered_reliable: Sequence[bool], qos: str = "reliable") -> QoSProfile:
-    """The attitude subscription's QoS: keep last SENSOR_QOS.depth; best effort if the node's
-    ``qos`` parameter is ``sensor_data``, else reliable if every publisher known offers reliable
-    (or none is known yet), else best effort (a reliable subscription would not match a
-    best-effort publisher, as camera and IMU drivers often are)."""
-    reliable = qos == "reliable" and all(offered_reliable)
+    """The attitude subscription's QoS: best effort, keep last SENSOR_QOS.depth, if the node's
+    ``qos`` parameter is ``sensor_data`` or a publisher known offers only best effort (a reliable
+    subscription would not match it, as camera and IMU drivers often are); else (every publisher
+    known offers reliable, or none is known yet) RECEIVER_QOS: reliable, keep all."""
+    if qos == "reliable" and all(offered_reliable):
+        return wire.qos_profile(RECEIVER_QOS)
     return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=SENSOR_QOS.depth,
-                      reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT)
+                      reliability=ReliabilityPolicy.BEST_EFFORT)

@@ -5,7 +5,8 @@ the recording's log time, so ``use_sim_time`` nodes (the analysis node among the
 Recorded ``/clock`` messages are not replayed: this player is the clock; neither are the
 analysis node's own outputs (``analysis/...`` under any namespace) unless named with ``--topic``.
 Only topics of the interface's message types (:mod:`rig_sim.interface`) are played, with the
-interface's QoS for the topics it names; the bytes go out as recorded.
+interface's QoS for the topics it names (reliable ones keep all: a receiver that falls behind
+slows the play instead of losing messages); the bytes go out as recorded.
 """
 
 from __future__ import annotations
@@ -13,7 +14,7 @@ from __future__ import annotations
 import heapq
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 from rig_analysis.recording.mcap import read_recording
@@ -128,6 +129,11 @@ def _check_types(recording: Recording, names: list[str]) -> None:
 
 
 def _qos(name: str) -> QosSpec:
-    """The interface's QoS of a topic it names, else that of the rig's data topics."""
+    """The interface's QoS of a topic it names, else that of the rig's data topics; keep all if
+    reliable and volatile: a receiver that falls behind (interface.RECEIVER_QOS) slows the play
+    instead of losing messages."""
     found = interface.find_topic(name)
-    return found[0].qos if found is not None else interface.SENSOR_QOS
+    qos = found[0].qos if found is not None else interface.SENSOR_QOS
+    if (qos.reliability, qos.durability) == (interface.Reliability.RELIABLE, interface.Durability.VOLATILE):
+        return replace(qos, history=interface.History.KEEP_ALL)
+    return qos

@@ -22,7 +22,7 @@ from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
 from rig_sim import interface
-from rig_sim.interface import Durability, InterfaceError, QosSpec, Reliability, Service, Topic
+from rig_sim.interface import Durability, History, InterfaceError, QosSpec, Reliability, Service, Topic
 
 MESSAGE_CLASSES: dict[str, type] = {
     interface.POSE_COVARIANCE_STAMPED: PoseWithCovarianceStamped,
@@ -38,6 +38,7 @@ _RELIABILITY = {Reliability.RELIABLE: ReliabilityPolicy.RELIABLE,
                 Reliability.BEST_EFFORT: ReliabilityPolicy.BEST_EFFORT}
 _DURABILITY = {Durability.VOLATILE: DurabilityPolicy.VOLATILE,
                Durability.TRANSIENT_LOCAL: DurabilityPolicy.TRANSIENT_LOCAL}
+_HISTORY = {History.KEEP_LAST: HistoryPolicy.KEEP_LAST, History.KEEP_ALL: HistoryPolicy.KEEP_ALL}
 
 
 def message_class(type_name: str) -> type:
@@ -50,7 +51,7 @@ def message_class(type_name: str) -> type:
 
 
 def qos_profile(spec: QosSpec) -> QoSProfile:
-    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=spec.depth, reliability=_RELIABILITY[spec.reliability],
+    return QoSProfile(history=_HISTORY[spec.history], depth=spec.depth, reliability=_RELIABILITY[spec.reliability],
                       durability=_DURABILITY[spec.durability])
 
 
