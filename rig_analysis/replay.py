@@ -310,7 +310,7 @@ def _analyze_bag(recording: Recording, options: InputOptions, rerun) -> tuple[An
     warnings = []
     if not recording.complete:
         warnings.append(f"{path} is damaged ({recording.problem or 'no footer'}): analysed the "
-                        f"{recording.count(topic)} attitude messages before the damage")
+                        f"{recording.count(topic)} attitude messages of its readable parts")
     if not recording.count(topic):
         raise ReplayError(f"{path} has no {topic} messages "
                           f"(topics: {', '.join(sorted(recording.topic_types)) or 'none'})")
@@ -423,6 +423,12 @@ def _result(path: Path, session: AnalysisSession, recorded_fit: dict | None, sou
         warnings.append(loss)
     if session.ignored_releases:
         warnings.append("the release given replaces the rig's release on /diagnostics")
+    if session.counts.refused_releases:
+        warnings.append(f"refused {session.counts.refused_releases} release stamps on /diagnostics: ahead of the "
+                        "attitude data, or without a spin-up before them")
+    if session.counts.refused_configs:
+        warnings.append(f"refused {session.counts.refused_configs} changed rig configurations (after attitude "
+                        "samples were used with the first)")
     if session.fit is None:
         warnings.append("too few nutation windows for a T_nut fit")
     return ReplayResult(path, session.fit, session.rig, summary, recorded_fit, warnings, source,

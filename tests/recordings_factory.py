@@ -47,9 +47,10 @@ def rig_run_frames(config: RigConfig, duration_s: float, spin_up_s: float = 5.0,
 
 
 def write_rig_recording(path, result: SimulationResult, attitude_hook=None, truth: bool = True,
-                        namespace: str = "/", truth_attitude: bool = False) -> int:
+                        namespace: str = "/", truth_attitude: bool = False, statuses=()) -> int:
     """The rig's topics (under ``namespace``) from release on (stamps T0_S + t); ``attitude_hook(t, q)``
-    may edit the measured series (returns new t, q); ``truth_attitude`` adds rig/truth/attitude.
+    may edit the measured series (returns new t, q); ``truth_attitude`` adds rig/truth/attitude;
+    ``statuses``: more (stamp [s], Status) on /diagnostics after the release's.
     Returns the number of attitude messages written."""
     config = result.config
     sensor = VisualSensor(config.sensor)
@@ -64,6 +65,9 @@ def write_rig_recording(path, result: SimulationResult, attitude_hook=None, trut
     writer.add_topic(interface.DIAGNOSTICS.name, interface.DIAGNOSTICS.type_name)
     writer.write(interface.DIAGNOSTICS.name, interface.diagnostics_message(
         ns_from_s(T0_S), [rig_status(config, T0_S, namespace)]), ns_from_s(T0_S))
+    for stamp_s, status in statuses:
+        writer.write(interface.DIAGNOSTICS.name, interface.diagnostics_message(ns_from_s(stamp_s), [status]),
+                     ns_from_s(stamp_s))
     attitude_topic = interface.ATTITUDE.resolve(namespace)
     writer.add_topic(attitude_topic, interface.ATTITUDE.type_name)
     covariance = interface.attitude_covariance(sensor.variance_rad2)

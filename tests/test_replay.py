@@ -82,7 +82,7 @@ def test_truncated_recording_is_analysed_up_to_the_damage(clean, tmp_path, capsy
     cut.write_bytes(data[: int(0.5 * len(data))])
     assert main(["replay", str(cut)]) == 0
     captured = capsys.readouterr()
-    assert "is damaged" in captured.err and "attitude messages before the damage" in captured.err
+    assert "is damaged" in captured.err and "attitude messages of its readable parts" in captured.err
     assert "s, 95 % interval" in captured.out
 
 

@@ -7,7 +7,7 @@ import json
 import numpy as np
 import pytest
 
-from rig_analysis.replay import Batcher
+from rig_analysis.replay import Batcher, analyze_recording
 from rig_analysis.session import CONFIRM_SAMPLES, SPIN_UP_PHASE, AnalysisSession, AnalysisSummary, jump_bound_s
 from rig_analysis.text import input_lines
 from rig_sim import interface
@@ -22,7 +22,7 @@ from rig_sim.interface import (
 )
 from rig_sim.presets import PRESETS
 
-from recordings_factory import T0_S, measured_attitude, rig_status, simulate_for_sensor
+from recordings_factory import T0_S, measured_attitude, rig_status, simulate_for_sensor, write_rig_recording
 
 DURATION_S = 200.0
 """Long enough for a converged T_nut fit of the nominal rig (a span over 0.5 T_nut ~ 155 s)."""
@@ -131,6 +131,18 @@ def test_three_fake_releases_are_refused(run, clean):
     assert session.fit.t_nut_s == pytest.approx(clean.fit.t_nut_s, rel=SAME_FIT)
     assert session.summary().to_dict()["inputs"]["refused_releases"] == 3
     assert "3 releases" in dict(input_lines(session.summary()))["rig messages refused"]
+
+
+def test_replay_says_what_it_refused(tmp_path):
+    """A recording carrying two fake releases (no spin-up reported before them): the replay's fit
+    is the clean one and its warnings name the refused stamps."""
+    config = PRESETS["nominal"]
+    fakes = [(T0_S + 20.0, rig_status(config, T0_S + 20.0)), (T0_S + 40.0, rig_status(config, T0_S + 40.0))]
+    path = tmp_path / "spoofed.mcap"
+    write_rig_recording(path, simulate_for_sensor(config, 90.0), statuses=fakes)
+    result = analyze_recording(path)
+    assert result.summary.inputs.refused_releases == 2 and result.summary.segments == 1
+    assert any(w.startswith("refused 2 release stamps on /diagnostics") for w in result.warnings), result.warnings
 
 
 def test_a_release_after_a_reported_spin_up_starts_a_segment(run):
