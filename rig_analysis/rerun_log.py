@@ -25,15 +25,22 @@ Entities (angles in degrees, unless stated):
 Time series are decimated to ``max_rate_hz``, the 3D and tilt views to SPATIAL_RATE_HZ.
 """
 
+# ruff: noqa: E402 - rerun is imported after RUST_LOG is set (below)
 from __future__ import annotations
 
 import math
+import os
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+os.environ.setdefault("RUST_LOG", "warn,re_log_encoding::rrd::file_sink=error")
+"""Set before rerun loads (it reads RUST_LOG once): hides the file sink's warning that a file
+without manifest is slower to seek (RerunLog(manifest=False) chooses that); a user's RUST_LOG wins."""
+
 import rerun as rr
 import rerun.blueprint as rrb
 from rerun.blueprint.encodings import TextLogColumn
@@ -278,11 +285,20 @@ class _Liquids:
 
 class RerunLog:
     """Writes one session to an .rrd file (and streams it to ``connect``, a viewer's gRPC address such
-    as ``rerun+http://127.0.0.1:9876/proxy``; an unreachable viewer costs only a warning at close)."""
+    as ``rerun+http://127.0.0.1:9876/proxy``; an unreachable viewer costs only a warning at close).
+
+    ``manifest``: end the file with Rerun's chunk manifest (its footer, for random access). The
+    file sink keeps each chunk's entry in memory until it writes the footer at close, about 0.9 KB
+    per chunk (rerun-sdk 0.41: +51 MiB for 60 000 chunks, +5 MiB without; the analysis node at
+    10x grew +199 MiB/h). Without it the file is a valid .rrd that the viewer opens alike, as
+    Rerun advises for long-running streams (``rerun rrd optimize`` adds the footer afterwards). The
+    analysis node, which runs until stopped, writes without; bounded runs (replay) with.
+    """
 
     def __init__(self, path: str | Path, recording_id: str, max_rate_hz: float = DEFAULT_MAX_RATE_HZ,
-                 connect: str | None = None) -> None:
+                 connect: str | None = None, manifest: bool = True) -> None:
         self.path = Path(path)
+        self.manifest = manifest
         try:
             self.path.parent.mkdir(parents=True, exist_ok=True)
             self.path.touch()
@@ -327,10 +343,8 @@ class RerunLog:
         self.origin_s = origin_s
         self._k = magnification(self.config)
         bp = blueprint(self.config)
-        if self._grpc is not None:
-            self.rec.set_sinks(rr.FileSink(str(self.path)), self._grpc, default_blueprint=bp)
-        else:
-            self.rec.save(str(self.path), default_blueprint=bp)
+        sinks = (rr.FileSink(str(self.path), write_footer=self.manifest),) + ((self._grpc,) if self._grpc else ())
+        self.rec.set_sinks(*sinks, default_blueprint=bp)
         name = self.config.name if self.config is not None else "unknown rig"
         self.rec.send_recording_name(f"{name} ({self.recording_id})")
         self._static_scene()

@@ -19,6 +19,7 @@ import socket
 import subprocess
 import sys
 import time
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TextIO
@@ -172,11 +173,14 @@ def push(rrd: str | Path, address: str) -> None:
     """Send a recording (and its blueprint) into a viewer someone else runs, at ``address``."""
     import rerun as rr
     from rerun.chunk import RrdReader
+    from rerun.error_utils import RerunWarning
 
     rrd = Path(rrd)
     if not rrd.is_file():
         raise ViewerError(f"{rrd} does not exist")
-    stores = RrdReader(str(rrd)).recordings()
+    with warnings.catch_warnings():  # "no footer": the analysis node writes none (RerunLog, manifest)
+        warnings.simplefilter("ignore", RerunWarning)
+        stores = RrdReader(str(rrd)).recordings()
     if not stores:
         raise ViewerError(f"{rrd} holds no recording")
     # the stream takes the file's own ids, so the viewer gets the recording and nothing else

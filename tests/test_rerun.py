@@ -116,6 +116,32 @@ def test_entities_and_row_counts(rrd):
     assert any(text.startswith("T_nut fit: ") for text in texts)
 
 
+def test_without_the_manifest_the_file_holds_the_same_recording(rrd, tmp_path):
+    """The analysis node's way (no chunk manifest: the binary stream appended to the file, so the
+    SDK's memory stays flat) writes the same recording, blueprint and rows as the file sink."""
+    recording = read_recording(rrd[0].with_suffix(".mcap"))
+
+    def written(name: str, manifest: bool) -> Path:
+        log = RerunLog(tmp_path / name, recording_id="same", manifest=manifest)
+        session = AnalysisSession(rerun=log)
+        replay_into(recording, session)
+        session.finish()
+        log.close()
+        return tmp_path / name
+
+    def rows(path: Path) -> Counter:
+        counts = Counter()
+        for chunk in RrdReader(str(path)).stream():
+            counts[chunk.entity_path, chunk.is_static] += chunk.num_rows
+        return counts
+
+    streamed, saved = written("streamed.rrd", manifest=False), written("saved.rrd", manifest=True)
+    reader = RrdReader(str(streamed))
+    assert len(reader.recordings()) == 1 and len(reader.blueprints()) == 1
+    assert blueprint_views(streamed) == blueprint_views(saved)
+    assert rows(streamed) == rows(saved) and rows(streamed)["/plots/nutation/measured", False] > 0
+
+
 def test_one_timeline_with_its_origin_at_the_release(rrd):
     path, _ = rrd
     entities = temporal(path)

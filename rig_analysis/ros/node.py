@@ -129,7 +129,7 @@ class AnalysisNode(Node):
                                "(the .rrd is written too)")
         if p.rrd_path is not None:
             self.session.rerun = RerunLog(p.rrd_path, recording_id=f"live:{p.rrd_path.stem}:{time.time_ns()}",
-                                          connect=p.rerun_connect or None)
+                                          connect=p.rerun_connect or None, manifest=False)
             files.callback(self.session.rerun.close)
             euler_xyz_series(np.array([[1.0, 0.0, 0.0, 0.0]]))  # load its compiled kernel (~0.6 s) before callbacks
             self.get_logger().info(f"logging to {p.rrd_path}"
