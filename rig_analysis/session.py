@@ -72,10 +72,10 @@ GIVEN = "given"
 DETECTED = "detected"
 """Release sources (AnalysisSession.release_source)."""
 SAME_RELEASE_S = 1.0
-"""A rig's release this close to the detected one [s] is the same release (detection errs by
-0.044 s at worst, bench/bench_release.py); if the history no longer reaches back to it (the
-rig's statuses arrived late, e.g. /diagnostics matched late under load), the detected release and
-its windows stay."""
+"""Windows from this close after a rig's release [s] (a detected release errs by 0.044 s at
+worst, bench/bench_release.py) are windows of its segment: when its report comes after the
+history no longer reaches back to it (/diagnostics matched late under load: 30 s of statuses
+arrived at once), they stay and the release becomes the fit's origin."""
 PERIOD_SAMPLES = 100
 """Without the rig's configuration, the sensor period is the median spacing of the first this many
 accepted stamps (1 s at 100 Hz); the frames missing among them are counted once it is known."""
@@ -339,10 +339,28 @@ class AnalysisSession:
         self._spun_up, self._rig_release_s = False, release
         self._detector = None  # the rig says when it releases
         detected, self.detected_release = self.detected_release, None
-        if (detected is not None and abs(release - detected.t_s) <= SAME_RELEASE_S
-                and not (len(self._recent_t) and self._recent_t[0] <= release)):
-            return  # the detected release, reported too late to rebuild its windows: they stay
-        self._start_segment(release, RIG_DIAGNOSTICS, new=detected is None)
+        if self._windows_stand(release):
+            self._adopt_release(release, new=detected is None)
+        else:
+            self._start_segment(release, RIG_DIAGNOSTICS, new=detected is None)
+
+    def _windows_stand(self, release: float) -> bool:
+        """Whether a release reported at ``release`` [s] keeps the current windows: the history no
+        longer reaches back to it (rebuilt from it, most windows would be lost), and the windows all
+        start after it (at the detected release, or at the first sample with no release known)."""
+        reaches_back = len(self._recent_t) > 0 and self._recent_t[0] <= release
+        return (self._estimator is not None and not reaches_back
+                and self._estimator.t0_s >= release - SAME_RELEASE_S)
+
+    def _adopt_release(self, release: float, new: bool) -> None:
+        """The rig's release for the windows there are (see :meth:`_windows_stand`): the fit's
+        origin moves to it."""
+        self.release_s, self.release_source = release, RIG_DIAGNOSTICS
+        self.segments += new
+        self.fit = estimate_tnut(self.samples, self.fit_origin_s, target_rel=self.target_rel)
+        if self.rerun is not None:
+            self.rerun.mark_release(release)
+            self.rerun.log_event(release, f"motor released (segment {self.segments}, reported late)")
 
     def give_release(self, t_s: float) -> None:
         """A release given while the data come (the analysis node's ``~/set_release``) at ``t_s``

@@ -159,22 +159,26 @@ def test_the_session_detects_the_release_without_rig_diagnostics(from_spin_up):
     assert (given.segments, given.ignored_releases) == (1, 1)
 
 
-def test_a_late_rig_report_of_the_detected_release_keeps_its_windows(from_spin_up):
-    """The rig's statuses first arrive long after the release (its /diagnostics matched late):
-    the history no longer holds the release's frames, so the detected release and its windows
-    stay (rebuilding would lose them: a fit published, then none), and the rig's later statuses
-    carrying the same stamp are neither refused nor a new segment."""
+@pytest.mark.parametrize("joined_s", [None, 20.0], ids=["from spin-up", "joined after the release"])
+def test_a_release_reported_late_keeps_the_windows(from_spin_up, joined_s):
+    """The rig's statuses first arrive long after the release (its /diagnostics matched late
+    under load), when the history no longer holds the release's frames: the windows (from the
+    detected release, or from the first frame of a node that joined after the release) stay and
+    the rig's release becomes the fit's origin (rebuilding would lose them: a fit published, then
+    none); the rig's later statuses carrying the same stamp are neither refused nor a new segment."""
     t, q, release = from_spin_up
     received = as_received(t, q)
-    late = int(np.searchsorted(received[0], release + 3 * HISTORY_S))
-    session = feed(AnalysisSession(), (received[0][:late], received[1][:late]), BATCH, finish=False)
+    first = 0 if joined_s is None else int(np.searchsorted(received[0], release + joined_s))
+    late = int(np.searchsorted(received[0], release + 5 * HISTORY_S))
+    session = feed(AnalysisSession(), (received[0][first:late], received[1][first:late]), BATCH, finish=False)
     windows, fit = list(session.samples), session.fit
-    assert fit is not None and session.release_source == "detected"
+    assert fit is not None and session.segments == (1 if joined_s is None else 0)
     for _ in range(3):
         session.on_rig_status({"phase": "released", "release_stamp": f"{release:.9f}"})
-    assert (session.samples, session.fit, session.segments) == (windows, fit, 1)
-    assert (session.release_source, session.counts.refused_releases) == ("detected", 0)
-    assert session.detected_release is None
+    assert (session.samples, session.segments, session.counts.refused_releases) == (windows, 1, 0)
+    assert (session.release_s, session.release_source) == (release, "rig diagnostics")
+    assert session.fit is not None and session.fit.n_windows >= fit.n_windows - 1
+    assert session.fit.t_nut_s == pytest.approx(fit.t_nut_s, rel=0.05)
 
 
 def test_replay_of_a_table_from_spin_up_detects_the_release(from_spin_up, tmp_path):
