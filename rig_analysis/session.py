@@ -74,7 +74,7 @@ DETECTED = "detected"
 SAME_RELEASE_S = 1.0
 """Windows from this close after a rig's release [s] (a detected release errs by 0.044 s at
 worst, bench/bench_release.py) are windows of its segment: when its report comes after the
-history no longer reaches back to it (/diagnostics matched late under load: 30 s of statuses
+history no longer reaches back to it (/diagnostics matched late under load: 150 s of statuses
 arrived at once), they stay and the release becomes the fit's origin."""
 PERIOD_SAMPLES = 100
 """Without the rig's configuration, the sensor period is the median spacing of the first this many
@@ -262,8 +262,6 @@ class AnalysisSession:
     """The rig's statuses carry their phase (the rig node's always do)."""
     _spun_up: bool = True
     """A spin-up was reported since the release in use (True before any rig release)."""
-    _rig_release_s: float = math.nan
-    """The rig's latest release taken (release_s, or the detected release it confirmed)."""
     _first_gaps: list[float] = field(default_factory=list)
     _recent_t: np.ndarray = field(default_factory=lambda: np.empty(0))
     _recent_v: np.ndarray = field(default_factory=lambda: np.empty((0, 4)))
@@ -327,7 +325,7 @@ class AnalysisSession:
         except ValueError:
             self.counts.undecodable += 1
             return
-        if not math.isfinite(release) or release in (self.release_s, self._rig_release_s):
+        if not math.isfinite(release) or release == self.release_s:
             return
         if self.release_time is not None:
             self.ignored_releases += 1
@@ -336,7 +334,7 @@ class AnalysisSession:
         if ahead or (self._phases_reported and not self._spun_up):
             self.counts.refused_releases += 1
             return
-        self._spun_up, self._rig_release_s = False, release
+        self._spun_up = False
         self._detector = None  # the rig says when it releases
         detected, self.detected_release = self.detected_release, None
         if self._windows_stand(release):
