@@ -288,11 +288,11 @@ class RerunLog:
     as ``rerun+http://127.0.0.1:9876/proxy``; an unreachable viewer costs only a warning at close).
 
     ``manifest``: end the file with Rerun's chunk manifest (its footer, for random access). The
-    file sink keeps each chunk's entry in memory until it writes the footer at close, about 0.9 KB
-    per chunk (rerun-sdk 0.41: +51 MiB for 60 000 chunks, +5 MiB without; the analysis node at
-    10x grew +199 MiB/h). Without it the file is a valid .rrd that the viewer opens alike, as
-    Rerun advises for long-running streams (``rerun rrd optimize`` adds the footer afterwards). The
-    analysis node, which runs until stopped, writes without; bounded runs (replay) with.
+    file sink keeps each chunk's entry in memory until it writes the footer at close, so memory
+    grows with the chunks sent (the analysis node at 10x: +199 MiB/h, docs/performance.md "Long
+    runs"). Without it the file is a valid .rrd that the viewer opens alike, as Rerun advises for
+    long-running streams (``rerun rrd optimize`` adds the footer afterwards). The analysis node,
+    which runs until stopped, writes without; bounded runs (replay) with.
     """
 
     def __init__(self, path: str | Path, recording_id: str, max_rate_hz: float = DEFAULT_MAX_RATE_HZ,
