@@ -17,6 +17,7 @@ Quaternions are (w, x, y, z) in every function here. Stamps are integer nanoseco
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, replace
 from enum import IntEnum, StrEnum
@@ -85,7 +86,11 @@ class QosSpec:
 
 SENSOR_QOS = QosSpec(Reliability.RELIABLE, Durability.VOLATILE, 1000)
 """Per-frame topics: reliable, keep last 1000 (10 s at 100 Hz: a subscriber that stalls for a
-moment, or a burst at high time_scale, loses nothing)."""
+moment loses nothing); the rig node keeps STALL_S of wall time (:func:`with_frame_qos`)."""
+STALL_S = 10.0
+"""A reliable frame publisher keeps this much wall time of frames for a receiver that stalls [s]."""
+MAX_DEPTH = 100_000
+"""... up to this many (10 s of 100 Hz frames at time_scale 100)."""
 RECEIVER_QOS = QosSpec(Reliability.RELIABLE, Durability.VOLATILE, SENSOR_QOS.depth, History.KEEP_ALL)
 """Requested on the per-frame topics: reliable, keep all. A subscriber holds every frame that
 arrived until it takes it and acknowledges none it could not hold, so one that falls behind slows
@@ -174,12 +179,17 @@ RELEASE = Service("~/release", TRIGGER)
 RESET = Service("~/reset", TRIGGER)
 
 
-def with_frame_qos(topic: Topic, qos: str) -> Topic:
+def with_frame_qos(topic: Topic, qos: str, frames_per_s: float = 0.0) -> Topic:
     """``topic`` offered with ``FRAME_QOS[qos]`` and requested with ``FRAME_REQUESTED_QOS[qos]``
-    if it is one of the :data:`FRAME_TOPICS`; any other topic as it is."""
+    if it is one of the :data:`FRAME_TOPICS`; any other topic as it is. ``frames_per_s``: the
+    publisher's frames per wall second (sensor rate x time_scale); a reliable one keeps STALL_S of
+    them (at least its depth, at most MAX_DEPTH): at 10x, 10 000 frames instead of 1 s of them."""
     if topic not in FRAME_TOPICS:
         return topic
-    return replace(topic, qos=FRAME_QOS[qos], subscriber_qos=FRAME_REQUESTED_QOS[qos])
+    offered = FRAME_QOS[qos]
+    if offered.reliability == Reliability.RELIABLE:
+        offered = replace(offered, depth=min(MAX_DEPTH, max(offered.depth, math.ceil(STALL_S * frames_per_s))))
+    return replace(topic, qos=offered, subscriber_qos=FRAME_REQUESTED_QOS[qos])
 
 
 def resolve(name: str, namespace: str = "/") -> str:
@@ -224,6 +234,8 @@ def joint_names(tank_numbers: Iterable[int]) -> list[str]:
 
 RIG_STATUS_NAME = "rig_sim: rig"
 FIT_STATUS_NAME = "rig_analysis: T_nut"
+RIG_READY_MARK = "spin-up to"
+"""In the rig node's log line once it runs (``rig nominal: spin-up to 2 rps in 5 s, ...``)."""
 RIG_STATUS_KEYS = {
     "phase": "spin_up, released or stopped",
     "sim_time_s": "sim time of the report [s]",

@@ -37,6 +37,10 @@ def test_sensor_data_is_rclpys_profile_and_only_the_frame_topics_take_it():
         if topic in interface.FRAME_TOPICS:  # requested as offered: a reliable request would not match
             assert chosen.requested_qos == interface.SENSOR_DATA_QOS
             assert interface.with_frame_qos(topic, "reliable").requested_qos == interface.RECEIVER_QOS
+            # the rig keeps 10 s of wall time: 1000 frames at 100 Hz and 1x, 10 000 at 10x, capped
+            cases = (("reliable", 100.0), ("reliable", 1000.0), ("reliable", 1e6), ("sensor_data", 1e3))
+            depths = [interface.with_frame_qos(topic, q, rate).qos.depth for q, rate in cases]
+            assert depths == [1000, 10_000, interface.MAX_DEPTH, 5]
     assert {topic.name for topic in interface.FRAME_TOPICS} == {
         "rig/attitude", "rig/truth/attitude", "rig/truth/state", "rig/truth/angular_momentum"}
 

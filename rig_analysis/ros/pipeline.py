@@ -27,6 +27,7 @@ from rig_analysis.outputs import OutputFolder
 from rig_analysis.progress import note
 from rig_analysis.session import READY_MARK, AnalysisSummary
 from rig_analysis.tnut import DEFAULT_TARGET_REL
+from rig_sim import interface
 from rig_sim.errors import SpinrigError
 from rig_sim.presets import PRESETS, load_config
 from rig_sim.ros.dds import configure_dds
@@ -34,7 +35,9 @@ from rig_sim.ros.lifecycle import Shutdown, die_with_parent, remove_dead_segment
 
 READY_TIMEOUT_S = 60.0
 STOP_TIMEOUT_S = 10.0
-"""A node still running this long after its stop signal is killed (a clean stop takes ~1 s)."""
+"""A running node still running this long after its stop signal is killed (a clean stop takes
+~1 s); one still starting up gets READY_TIMEOUT_S: it stops once started (beside a test suite,
+a CPU burner and a soak, an analysis node took over 10 s to start)."""
 PUMP_JOIN_S = 5.0
 """Longest wait for a node's log lines after it exited (its pipe then holds at most a few lines)."""
 POLL_S = 0.2
@@ -102,13 +105,14 @@ class _Child:
                 os.killpg(self.proc.pid, signum)
 
     def stop(self, signum: int = signal.SIGINT) -> int:
-        """Signal (see :meth:`send`), wait, SIGKILL after STOP_TIMEOUT_S; the exit code, once
-        the node's last log line is echoed."""
+        """Signal (see :meth:`send`), wait, SIGKILL after STOP_TIMEOUT_S (READY_TIMEOUT_S while it
+        starts up); the exit code, once the node's last log line is echoed."""
         self.send(signum)
+        timeout_s = STOP_TIMEOUT_S if self.ready.is_set() else READY_TIMEOUT_S
         try:
-            self.proc.wait(STOP_TIMEOUT_S)
+            self.proc.wait(timeout_s)
         except subprocess.TimeoutExpired:
-            note(f"pipeline: the {self.name} node did not stop within {STOP_TIMEOUT_S:g} s; killing it")
+            note(f"pipeline: the {self.name} node did not stop within {timeout_s:g} s; killing it")
             with contextlib.suppress(ProcessLookupError):
                 os.killpg(self.proc.pid, signal.SIGKILL)
             self.proc.wait()
@@ -180,7 +184,7 @@ def run_pipeline(source: str, out_dir: Path, time_scale: float, timeout_s: float
                 if not shutdown.requested:
                     raise PipelineError("the analysis node did not come up (see its log above)")
             else:
-                nodes["rig"] = _Child("rig", _node_command("rig", rig_args), env)
+                nodes["rig"] = _Child("rig", _node_command("rig", rig_args), env, marker=interface.RIG_READY_MARK)
                 note(f"pipeline: {config.name} at time_scale {time_scale:g}; waiting for the T_nut fit to converge")
                 _watch(nodes["analysis"], nodes["rig"], start + timeout_s, shutdown)
         finally:

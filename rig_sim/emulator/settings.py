@@ -29,8 +29,9 @@ class NodeSettings(Section):
                              runtime=True)
     publish_truth: bool = param(True, "", "publish /rig/truth/attitude, /rig/truth/state and "
                                 "/rig/truth/angular_momentum")
-    qos: str = param("reliable", "", "QoS of the 100 Hz topics (/rig/attitude, /rig/truth/*): reliable (keep last "
-                     "1000, nothing lost) or sensor_data (rclpy's qos_profile_sensor_data: best effort, keep last 5)",
+    qos: str = param("reliable", "", "QoS of the 100 Hz topics (/rig/attitude, /rig/truth/*): reliable (keep the "
+                     "last 10 s of wall time, nothing lost) or sensor_data (rclpy's qos_profile_sensor_data: best "
+                     "effort, keep last 5)",
                      choices=tuple(FRAME_QOS))
 
     @property

@@ -186,8 +186,10 @@ class RigNode(Node):
         self._delay_max_s = 0.0
         """Largest wall time a message waited past its due time since the last diagnostics [s]."""
 
-        self._pub_attitude = wire.create_publisher(self, interface.with_frame_qos(interface.ATTITUDE, settings.qos))
-        self._pub_truth = [wire.create_publisher(self, interface.with_frame_qos(topic, settings.qos))
+        frames_per_s = self._config.sensor.rate_hz * self._sim_clock.time_scale
+        self._pub_attitude = wire.create_publisher(
+            self, interface.with_frame_qos(interface.ATTITUDE, settings.qos, frames_per_s))
+        self._pub_truth = [wire.create_publisher(self, interface.with_frame_qos(topic, settings.qos, frames_per_s))
                            for topic in interface.TRUTH_TOPICS if self._publish_truth]
         self._pub_config = wire.create_publisher(self, interface.CONFIG)
         self._pub_diagnostics = wire.create_publisher(self, interface.DIAGNOSTICS)
@@ -216,8 +218,9 @@ class RigNode(Node):
         timing = self._run.timing
         auto = timing.release_delay_s >= 0
         release = f"release after {timing.release_delay_s:g} s" if auto else "release on ~/release"
-        self.get_logger().info(f"rig {self._config.name}: spin-up to {self._config.run.spin_rps:g} rps in "
-                               f"{timing.spin_up_s:g} s, {release}, sensor at {self._config.sensor.rate_hz:g} Hz, "
+        config = self._config
+        self.get_logger().info(f"rig {config.name}: {interface.RIG_READY_MARK} {config.run.spin_rps:g} rps in "
+                               f"{timing.spin_up_s:g} s, {release}, sensor at {config.sensor.rate_hz:g} Hz, "
                                f"time_scale {self._sim_clock.time_scale:g}")
 
     def close(self) -> None:
