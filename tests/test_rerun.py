@@ -117,8 +117,8 @@ def test_entities_and_row_counts(rrd):
 
 
 def test_without_the_manifest_the_file_holds_the_same_recording(rrd, tmp_path):
-    """The analysis node's way (no chunk manifest: the binary stream appended to the file, so the
-    SDK's memory stays flat) writes the same recording, blueprint and rows as the file sink."""
+    """The analysis node's way (no chunk manifest, so Rerun's file sink keeps no entry per chunk in
+    memory) writes the same recording, blueprint and rows as the file sink with its footer."""
     recording = read_recording(rrd[0].with_suffix(".mcap"))
 
     def written(name: str, manifest: bool) -> Path:
