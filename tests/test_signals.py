@@ -57,7 +57,7 @@ from rig_sim.presets import PRESETS
 from rig_sim.ros.lifecycle import FASTDDS_SEGMENT_LOCK, SHM_DIR, remove_dead_segments
 
 from recordings_factory import simulate_for_sensor, write_rig_recording
-from ros_helpers import Recording, RosProbe
+from ros_helpers import Recording, RosProbe, wait_until
 
 pytestmark = pytest.mark.slow
 
@@ -240,12 +240,10 @@ class Proc:
         expected = -signal.SIGKILL if kill.signum == signal.SIGKILL else CLEAN_EXIT[kill.process]
         if kill.returncode != expected:
             kill.problems.append(f"exit code {kill.returncode}, expected {expected}")
-        deadline = time.monotonic() + DEADLINE_S  # children of a SIGKILLed parent get SIGTERM (PR_SET_PDEATHSIG)
-        while True:  # (a process whose main thread has exited shows no environment: its sockets tell)
-            left, still = pids_of(self.case), set(sockets) & set(bound_sockets())
-            if not (left or still) or time.monotonic() > deadline:
-                break
-            time.sleep(0.05)
+        # children of a SIGKILLed parent get SIGTERM (PR_SET_PDEATHSIG); a process whose main thread
+        # has exited shows no environment: its sockets tell
+        wait_until(lambda: not (pids_of(self.case) or set(sockets) & set(bound_sockets())), DEADLINE_S, period=0.05)
+        left, still = pids_of(self.case), set(sockets) & set(bound_sockets())
         if left:
             kill.problems.append(f"processes left: {sorted(left)}")
         if still:

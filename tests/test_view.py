@@ -8,7 +8,6 @@ import signal
 import socket
 import subprocess
 import sys
-import time
 import urllib.request
 from pathlib import Path
 from urllib.parse import parse_qs, unquote, urlsplit
@@ -20,6 +19,7 @@ from rig_analysis import viewer
 from rig_analysis.replay import analyze_recording
 from rig_sim.presets import PRESETS
 
+import ros_helpers
 from recordings_factory import simulate_for_sensor, write_rig_recording
 
 pytestmark = pytest.mark.slow
@@ -82,10 +82,7 @@ def listening_ports() -> set[int]:
 
 
 def wait_until(condition, what: str) -> None:
-    deadline = time.monotonic() + DEADLINE_S
-    while not condition():
-        assert time.monotonic() < deadline, what
-        time.sleep(0.05)
+    assert ros_helpers.wait_until(condition, DEADLINE_S, period=0.05), what
 
 
 def recording_id(rrd: Path) -> str:
