@@ -2,8 +2,9 @@
 
 The node must record what it receives as rosbag2 would, give the same fit as `spinrig replay`
 on its own recording, finalize its files on SIGINT/SIGTERM and keep what it flushed on SIGKILL.
-The tests wait for data: the node's MCAP file holds every message played (it flushes about once
-a second while it records) before a signal is sent. How long the node takes to stop and how much a
+The tests wait for data: the node's MCAP file holds the last message played and every one before
+it from the first it received (it flushes about once a second while it records) before a signal
+is sent. How long the node takes to stop and how much a
 SIGKILL loses are wall-clock figures: bench/bench_analysis.py.
 """
 
@@ -98,18 +99,32 @@ def stop(proc, sig=signal.SIGINT):
     return proc.returncode, out
 
 
-def on_disk(mcap, topic=ATTITUDE) -> int:
-    """Messages of ``topic`` in the node's MCAP file so far (flushed while it records)."""
+def attitude_on_disk(mcap) -> list[bytes]:
+    """The attitude messages (CDR bytes) in the node's MCAP file so far (flushed while it records)."""
     try:
-        return read_recording(mcap, topics=[topic]).count(topic)
+        return [m.data for m in read_recording(mcap, topics=[ATTITUDE]).messages.get(ATTITUDE, [])]
     except RecordingError:  # not even the channels are flushed yet
-        return 0
+        return []
 
 
-def wait_for_every_message(mcap, sent: int) -> None:
-    """Until the node's file holds ``sent`` attitude messages (what was played)."""
-    assert wait_until(lambda: on_disk(mcap) >= sent, ARRIVAL_TIMEOUT_S, period=DISK_POLL_S), \
-        f"the node recorded {on_disk(mcap)} of the {sent} attitude messages played"
+def on_disk(mcap) -> int:
+    return len(attitude_on_disk(mcap))
+
+
+def wait_for_every_message(mcap, source) -> int:
+    """Until the node's file holds the last attitude message played, then that it holds every one
+    from its first on, byte for byte; returns how many of the first ones it missed.
+
+    The node's reader may match the player's writer after the first messages went out (volatile
+    topics, as with ``ros2 bag play``; under load that took 0.2-0.4 s of wall time), and those
+    it does not get; every later one it must."""
+    played = [m.data for m in read_recording(source).messages[ATTITUDE]]
+    assert wait_until(lambda: played[-1] in attitude_on_disk(mcap)[-1:], ARRIVAL_TIMEOUT_S, period=DISK_POLL_S), \
+        f"the node recorded {on_disk(mcap)} of the {len(played)} attitude messages played, not the last"
+    recorded = attitude_on_disk(mcap)
+    missed = len(played) - len(recorded)
+    assert recorded == played[missed:], "the node's recording is not the tail of what was played"
+    return missed
 
 
 def read_until(proc: subprocess.Popen, mark: str) -> str:
@@ -129,14 +144,13 @@ def read_until(proc: subprocess.Popen, mark: str) -> str:
 def test_live_fit_equals_replay_of_its_recording(tmp_path, ros_env, source, sig):
     proc, files, _ = start_node(tmp_path, ros_env, f"live{int(sig)}")
     play(source, ros_env)
-    sent = read_recording(source).count(ATTITUDE)
-    wait_for_every_message(files["mcap"], sent)
+    missed = wait_for_every_message(files["mcap"], source)
     code, out = stop(proc, sig)
     assert code == 0 and "Traceback" not in out, out
     live = json.loads(files["json"].read_text())
     recorded = read_recording(files["mcap"])
     assert recorded.complete  # finalized: summary and footer present
-    assert recorded.count(ATTITUDE) == sent
+    assert recorded.count(ATTITUDE) == read_recording(source).count(ATTITUDE) - missed
     replay = analyze_recording(files["mcap"])
     assert replay.fit.t_nut_s == live["fit"]["t_nut_s"]
     assert replay.fit.interval_s == tuple(live["fit"]["interval_s"])
@@ -191,7 +205,7 @@ def test_double_sigint_still_finalizes(tmp_path, ros_env, source):
     signal, sent during the finalization, does not cut it short."""
     proc, files, _ = start_node(tmp_path, ros_env, "twice")
     play(source, ros_env, rate=30.0)
-    wait_for_every_message(files["mcap"], read_recording(source).count(ATTITUDE))
+    wait_for_every_message(files["mcap"], source)
     proc.send_signal(signal.SIGINT)
     before = read_until(proc, FINALIZING_MARK)
     code, out = stop(proc)  # the second Ctrl-C, during the finalization

@@ -4,8 +4,10 @@ clients, each get their reply (a refusal is a reply with its reason)."""
 from __future__ import annotations
 
 import pytest
-from rclpy.qos import QoSProfile, ReliabilityPolicy
 from std_srvs.srv import Trigger
+
+from rig_sim import interface
+from rig_sim.ros import wire
 
 from ros_helpers import NodeProcess, RosProbe, module_command, wait_until
 
@@ -18,9 +20,12 @@ ANSWER_TIMEOUT_S = 60.0
 WARM_UP_ATTEMPTS = 10
 WARM_UP_ATTEMPT_S = 10.0
 """A warm-up call unanswered this long [s] is sent again (its reply may have preceded the match)."""
-CLIENT_QOS = QoSProfile(depth=CALLS_PER_CLIENT + WARM_UP_ATTEMPTS, reliability=ReliabilityPolicy.RELIABLE)
-"""Each client keeps room for all its replies, late warm-up replies included: what is measured is
-the service's side."""
+CLIENT_QOS = wire.qos_profile(interface.SERVICE_QOS)
+"""The service's own profile (keep last 1000), so that what is measured is the service's side:
+rmw_fastrtps delivers every reply of a service to every client's reply reader and picks out a
+client's own only as it takes them from that reader's history (custom_client_info.hpp), so
+each history must hold the replies to all clients; with room for one client's 23 (keep last
+23), 2 of 7 runs lost 5-18 of 104 replies."""
 
 
 def answered_once(client) -> Trigger.Response | None:
@@ -44,10 +49,13 @@ def test_a_hundred_calls_at_once_get_a_hundred_replies(tmp_path, ros_env):
         # (wait_for_service sees only the request side; a reply sent before that match is lost)
         first = [answered_once(client) for client in clients]
         assert all(first), node.output()
-        futures = [client.call_async(Trigger.Request()) for client in clients for _ in range(CALLS_PER_CLIENT)]
+        calls = [[client.call_async(Trigger.Request()) for _ in range(CALLS_PER_CLIENT)] for client in clients]
+        futures = [f for per_client in calls for f in per_client]
         answered = wait_until(lambda: all(f.done() for f in futures), ANSWER_TIMEOUT_S)
         replies = [f.result() for f in futures if f.done()]
-        assert answered, f"{len(replies)} of {len(futures)} calls answered"
+        unanswered = {k: [j for j, f in enumerate(per_client) if not f.done()] for k, per_client in enumerate(calls)}
+        assert answered, (f"{len(replies)} of {len(futures)} calls answered; unanswered (client: calls) "
+                          f"{ {k: v for k, v in unanswered.items() if v} }\n{node.output()}")
         # the first call that comes after the ramp releases the rig; every other one is refused, with a reason
         released = [r for r in [r for r in first if r] + replies if r.success]
         assert len(released) <= 1 and all(r.message for r in replies)
