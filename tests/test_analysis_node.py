@@ -116,7 +116,7 @@ def wait_for_every_message(mcap, source) -> int:
     from its first on, byte for byte; returns how many of the first ones it missed.
 
     The node's reader may match the player's writer after the first messages went out (volatile
-    topics, as with ``ros2 bag play``; under load that took 0.2-0.4 s of wall time), and those
+    topics, as with ``ros2 bag play``; under load that took 0.1-0.2 s of wall time), and those
     it does not get; every later one it must."""
     played = [m.data for m in read_recording(source).messages[ATTITUDE]]
     assert wait_until(lambda: played[-1] in attitude_on_disk(mcap)[-1:], ARRIVAL_TIMEOUT_S, period=DISK_POLL_S), \

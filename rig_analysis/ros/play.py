@@ -6,7 +6,9 @@ Recorded ``/clock`` messages are not replayed: this player is the clock; neither
 analysis node's own outputs (``analysis/...`` under any namespace) unless named with ``--topic``.
 Only topics of the interface's message types (:mod:`rig_sim.interface`) are played, with the
 interface's QoS for the topics it names (reliable ones keep all: a receiver that falls behind
-slows the play instead of losing messages); the bytes go out as recorded.
+slows the play instead of losing messages); the bytes go out as recorded. A receiver whose
+reader matches a publisher only after its first messages went out misses those (volatile topics,
+as with ``ros2 bag play``): play waits for every topic to count a subscriber, and SETTLE_S more.
 """
 
 from __future__ import annotations
