@@ -4,8 +4,8 @@ The node must record what it receives as rosbag2 would, give the same fit as `sp
 on its own recording, finalize its files on SIGINT/SIGTERM and keep what it flushed on SIGKILL.
 The tests wait for data: the node's MCAP file holds the last message played and every one before
 it from the first it received (it flushes about once a second while it records) before a signal
-is sent. How long the node takes to stop and how much a
-SIGKILL loses are wall-clock figures: bench/bench_analysis.py.
+is sent. How long the node takes to stop and how much a SIGKILL loses are wall-clock figures:
+bench/bench_analysis.py.
 """
 
 import json

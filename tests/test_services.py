@@ -25,7 +25,7 @@ CLIENT_QOS = wire.qos_profile(interface.SERVICE_QOS)
 rmw_fastrtps delivers every reply of a service to every client's reply reader and picks out a
 client's own only as it takes them from that reader's history (custom_client_info.hpp), so
 each history must hold the replies to all clients; with room for one client's 23 (keep last
-23), 2 of 7 runs lost 5-18 of 104 replies."""
+23), 2 of 7 runs lost 5-18 of 104 replies, with keep last 1000 none of 80 runs."""
 
 
 def answered_once(client) -> Trigger.Response | None:
