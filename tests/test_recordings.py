@@ -38,11 +38,18 @@ def test_no_message_was_lost(shipped):
     assert result.summary.inputs.attitude > 15_000
 
 
+PLATFORM_REL = 1e-9
+"""Relative agreement of the same computation on another CPU: NumPy and SciPy choose SIMD kernels
+by CPU, and their last bits differ. The shipped recordings were made on another machine; on one
+with AVX-512 replay's T_nut differed from the recorded one by 3e-12 (relative). On one machine
+live and replay agree exactly (test_analysis_node, test_namespace)."""
+
+
 def test_replay_equals_the_live_nodes_fit(shipped):
     name, result = shipped
-    assert float(result.recorded_fit["t_nut_s"]) == result.fit.t_nut_s
+    assert float(result.recorded_fit["t_nut_s"]) == pytest.approx(result.fit.t_nut_s, rel=PLATFORM_REL)
     summary = json.loads((RECORDINGS / f"{name}-summary.json").read_text())
-    assert summary["fit"]["t_nut_s"] == result.fit.t_nut_s
+    assert summary["fit"]["t_nut_s"] == pytest.approx(result.fit.t_nut_s, rel=PLATFORM_REL)
 
 
 def test_rosbags_reads_every_message(shipped):
