@@ -266,6 +266,8 @@ class AnalysisSession:
     _recent_t: np.ndarray = field(default_factory=lambda: np.empty(0))
     _recent_v: np.ndarray = field(default_factory=lambda: np.empty((0, 4)))
     """Accepted samples of the last HISTORY_S: quaternions (N, 4) or rates (N, 3)."""
+    _forgot: bool = False
+    """Whether an accepted sample has left the history (else it holds every one)."""
 
     def __post_init__(self) -> None:
         if self.rerun is not None and self.given_config is not None:
@@ -344,9 +346,11 @@ class AnalysisSession:
 
     def _windows_stand(self, release: float) -> bool:
         """Whether a release reported at ``release`` [s] keeps the current windows: the history no
-        longer reaches back to it (rebuilt from it, most windows would be lost), and the windows all
-        start after it (at the detected release, or at the first sample with no release known)."""
-        reaches_back = len(self._recent_t) > 0 and self._recent_t[0] <= release
+        longer holds every sample after it (rebuilt from it, most windows would be lost), and the
+        windows all start after it (at the detected release, or at the first sample with no release
+        known). A history that holds every sample accepted rebuilds, as if the release had come
+        first: so the outcome does not depend on how the input was batched (live and replay agree)."""
+        reaches_back = len(self._recent_t) > 0 and (self._recent_t[0] <= release or not self._forgot)
         return (self._estimator is not None and not reaches_back
                 and self._estimator.t0_s >= release - SAME_RELEASE_S)
 
@@ -436,6 +440,7 @@ class AnalysisSession:
                     and self.release_time is None):
                 self._detector = ReleaseDetector()
         recent = self._recent_t >= t[-1] - HISTORY_S
+        self._forgot |= not recent.all()
         self._recent_t = np.concatenate([self._recent_t[recent], t])
         self._recent_v = np.concatenate([self._recent_v[recent], values])
         if self.rerun is not None and kind == InputKind.ATTITUDE:

@@ -181,6 +181,28 @@ def test_a_release_reported_late_keeps_the_windows(from_spin_up, joined_s):
     assert session.fit.t_nut_s == pytest.approx(fit.t_nut_s, rel=0.05)
 
 
+def test_a_release_reported_after_the_first_batch_of_a_late_joiner_equals_it_reported_first(from_spin_up):
+    """A node that joined after the release gets the rig's status (with the release) after its
+    first batch, while its history still holds every sample (live, its timer had flushed that
+    batch; replay of its recording, the status came first): the same windows and fit either way
+    (a pipeline run under load once gave 278.29 s live and 278.52 s in replay)."""
+    t, q, release = from_spin_up
+    received = as_received(t, q)
+    first = int(np.searchsorted(received[0], release + 5.0))
+    joined = (received[0][first:], received[1][first:])
+    status = {"phase": "released", "release_stamp": f"{release:.9f}"}
+    status_first = AnalysisSession()
+    status_first.on_rig_status(status)
+    feed(status_first, joined, BATCH)
+    batch_first = AnalysisSession()
+    batch_first.on_attitude(joined[0][:BATCH], joined[1][:BATCH])
+    batch_first.on_rig_status(status)
+    feed(batch_first, (joined[0][BATCH:], joined[1][BATCH:]), BATCH)
+    assert status_first.fit is not None and status_first.release_s == batch_first.release_s == release
+    assert batch_first.samples == status_first.samples
+    assert batch_first.fit.t_nut_s == status_first.fit.t_nut_s
+
+
 def test_replay_of_a_table_from_spin_up_detects_the_release(from_spin_up, tmp_path):
     """A camera's CSV (the csv module; no rig diagnostics, no configuration): replay finds the
     release in the data and says so; a release given replaces it."""
