@@ -113,7 +113,7 @@ def on_disk(mcap) -> int:
 
 def wait_for_every_message(mcap, source) -> int:
     """Until the node's file holds the last attitude message played, then that it holds every one
-    from its first on, byte for byte; returns how many of the first ones it missed.
+    from its first on, byte for byte; returns how many it holds.
 
     The node's reader may match the player's writer after the first messages went out (volatile
     topics, as with ``ros2 bag play``; under load that took 0.1-0.2 s of wall time), and those
@@ -122,9 +122,8 @@ def wait_for_every_message(mcap, source) -> int:
     assert wait_until(lambda: played[-1] in attitude_on_disk(mcap)[-1:], ARRIVAL_TIMEOUT_S, period=DISK_POLL_S), \
         f"the node recorded {on_disk(mcap)} of the {len(played)} attitude messages played, not the last"
     recorded = attitude_on_disk(mcap)
-    missed = len(played) - len(recorded)
-    assert recorded == played[missed:], "the node's recording is not the tail of what was played"
-    return missed
+    assert recorded == played[len(played) - len(recorded):], "the node's recording is not the tail of what was played"
+    return len(recorded)
 
 
 def read_until(proc: subprocess.Popen, mark: str) -> str:
@@ -144,13 +143,13 @@ def read_until(proc: subprocess.Popen, mark: str) -> str:
 def test_live_fit_equals_replay_of_its_recording(tmp_path, ros_env, source, sig):
     proc, files, _ = start_node(tmp_path, ros_env, f"live{int(sig)}")
     play(source, ros_env)
-    missed = wait_for_every_message(files["mcap"], source)
+    received = wait_for_every_message(files["mcap"], source)
     code, out = stop(proc, sig)
     assert code == 0 and "Traceback" not in out, out
     live = json.loads(files["json"].read_text())
     recorded = read_recording(files["mcap"])
     assert recorded.complete  # finalized: summary and footer present
-    assert recorded.count(ATTITUDE) == read_recording(source).count(ATTITUDE) - missed
+    assert recorded.count(ATTITUDE) == received
     replay = analyze_recording(files["mcap"])
     assert replay.fit.t_nut_s == live["fit"]["t_nut_s"]
     assert replay.fit.interval_s == tuple(live["fit"]["interval_s"])

@@ -16,6 +16,11 @@ from rig_sim.presets import PRESETS
 pytestmark = pytest.mark.slow
 RECORDINGS = Path(__file__).resolve().parents[1] / "recordings"
 CASES = ["nominal", "tanks_inside"]
+PLATFORM_REL = 1e-9
+"""Relative agreement of the same computation on another CPU: NumPy and SciPy choose SIMD kernels
+by CPU, and their last bits differ. The shipped recordings were made on another machine; on one
+with AVX-512 replay's T_nut differed from the recorded one by 3e-12 (relative). On one machine
+live and replay agree exactly (test_analysis_node, test_namespace)."""
 
 
 @pytest.fixture(scope="module", params=CASES)
@@ -36,13 +41,6 @@ def test_no_message_was_lost(shipped):
     assert not result.warnings
     assert result.summary.missing_fraction <= result.config.sensor.dropout_prob + 0.005
     assert result.summary.inputs.attitude > 15_000
-
-
-PLATFORM_REL = 1e-9
-"""Relative agreement of the same computation on another CPU: NumPy and SciPy choose SIMD kernels
-by CPU, and their last bits differ. The shipped recordings were made on another machine; on one
-with AVX-512 replay's T_nut differed from the recorded one by 3e-12 (relative). On one machine
-live and replay agree exactly (test_analysis_node, test_namespace)."""
 
 
 def test_replay_equals_the_live_nodes_fit(shipped):
