@@ -177,6 +177,8 @@ class Service:
 
 RELEASE = Service("~/release", TRIGGER)
 RESET = Service("~/reset", TRIGGER)
+RESUME = Service("~/resume", TRIGGER)
+"""``spinrig play --start-paused``: start publishing (``/spinrig_play/resume``)."""
 
 
 def with_frame_qos(topic: Topic, qos: str, frames_per_s: float = 0.0) -> Topic:

@@ -2,32 +2,37 @@
 
 The node must record what it receives as rosbag2 would, give the same fit as `spinrig replay`
 on its own recording, finalize its files on SIGINT/SIGTERM and keep what it flushed on SIGKILL.
-The tests wait for data: the node's MCAP file holds the last message played and every one before
-it from the first it received (it flushes about once a second while it records) before a signal
-is sent. How long the node takes to stop and how much a SIGKILL loses are wall-clock figures:
-bench/bench_analysis.py.
+The tests wait for data: the player starts paused and is resumed once the node has logged that
+its readers match a publisher on every played topic; the node's MCAP file then holds every
+message played, byte for byte (it flushes about once a second while it records), before a
+signal is sent. How long the node takes to stop and how much a SIGKILL loses are wall-clock
+figures: bench/bench_analysis.py.
 """
 
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
-import time
 
 import pytest
 from rclpy.serialization import deserialize_message
 from rosbags.highlevel import AnyReader
+from std_srvs.srv import Trigger
 
 from rig_analysis.recording.mcap import RecordingError, read_recording
 from rig_analysis.replay import analyze_recording
+from rig_analysis.ros.node import MATCHED_MARK
 from rig_analysis.session import READY_MARK
+from rig_sim import interface
 from rig_sim.presets import PRESETS
+from rig_sim.ros import wire
 from rig_sim.ros.lifecycle import FINALIZING_MARK
 from rig_sim.ros.wire import message_class
 
 from recordings_factory import simulate_for_sensor, write_rig_recording
-from ros_helpers import STOP_TIMEOUT_S, wait_until
+from ros_helpers import STOP_TIMEOUT_S, NodeProcess, RosProbe, module_command, wait_until
 
 pytestmark = pytest.mark.slow
 PLAY_RATE = 10.0
@@ -36,7 +41,10 @@ START_TIMEOUT_S = 120.0
 PLAY_TIMEOUT_S = 300.0
 """Failure guard for ``spinrig play`` of the 90 s source [s] (9 s at rate 10)."""
 ARRIVAL_TIMEOUT_S = 120.0
-"""Failure guard for the played messages to reach the node's file [s]."""
+"""Failure guard for the played messages to reach the node's file, or for the node's readers to
+match the player's publishers [s]."""
+RESUME_ATTEMPT_S = 5.0
+"""A ~/resume call unanswered this long [s] is sent again."""
 DISK_POLL_S = 0.5
 """Period of the reads of the node's MCAP file while it records [s]."""
 ATTITUDE = "/rig/attitude"
@@ -49,8 +57,8 @@ def source(tmp_path_factory):
     return path
 
 
-_started: list[subprocess.Popen] = []
-"""Analysis nodes started by the current test."""
+_started: list[NodeProcess] = []
+"""Analysis nodes and players started by the current test."""
 
 
 @pytest.fixture(autouse=True)
@@ -59,44 +67,58 @@ def kill_leftover_nodes():
     (another test's parameter client found a leftover /analysis_node)."""
     yield
     while _started:
-        proc = _started.pop()
-        if proc.poll() is None:
-            proc.kill()
-            proc.communicate()
+        _started.pop().__exit__()
 
 
 def start_node(tmp_path, ros_env, name="live", sim_time=True):
     files = {k: tmp_path / f"{name}.{k}" for k in ("mcap", "rrd", "json")}
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "rig_analysis.ros.node", "--ros-args", "-p", f"use_sim_time:={str(sim_time).lower()}",
-         "-p", f"mcap_path:={files['mcap']}", "-p", f"rrd_path:={files['rrd']}",
-         "-p", f"summary_path:={files['json']}"],
-        env=ros_env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-    _started.append(proc)
-    lines = []
-    deadline = time.monotonic() + START_TIMEOUT_S
-    while time.monotonic() < deadline:
-        line = proc.stdout.readline()
-        lines.append(line)
-        if READY_MARK in line:
-            return proc, files, lines
-    proc.kill()
-    raise AssertionError("analysis node did not start:\n" + "".join(lines))
+    node = NodeProcess(module_command("rig_analysis.ros.node", "-p", f"use_sim_time:={str(sim_time).lower()}",
+                                      "-p", f"mcap_path:={files['mcap']}", "-p", f"rrd_path:={files['rrd']}",
+                                      "-p", f"summary_path:={files['json']}"),
+                       ros_env, tmp_path / f"{name}.log")
+    _started.append(node)
+    assert wait_until(lambda: READY_MARK in node.output() or not node.running(), START_TIMEOUT_S), node.output()
+    assert READY_MARK in node.output(), "analysis node did not start:\n" + node.output()
+    return node, files
 
 
-def play(source, ros_env, rate=PLAY_RATE, wait=True):
-    command = [sys.executable, "-m", "rig_analysis.cli.main", "play", str(source), "--rate", str(rate)]
+def matched(node: NodeProcess) -> dict[str, int]:
+    """The publishers the node's readers match on each topic, as it last logged them."""
+    return {topic: int(count) for topic, count in re.findall(rf"{MATCHED_MARK} (\S+): (\d+)", node.output())}
+
+
+def play(tmp_path, source, ros_env, node, rate=PLAY_RATE, wait=True):
+    """``spinrig play --start-paused``, resumed once the node has logged that its readers match a
+    publisher on every played topic and /clock, so that it gets every message from the first (a
+    reader that matches a publisher late misses what was sent before)."""
+    topics = {*read_recording(source).messages, interface.CLOCK_TOPIC.name}
+    player = NodeProcess([sys.executable, "-m", "rig_analysis.cli.main", "play", str(source), "--rate", str(rate),
+                          "--start-paused"], ros_env, tmp_path / f"play{len(_started)}.log")
+    _started.append(player)
+    assert wait_until(lambda: all(matched(node).get(t, 0) for t in topics), ARRIVAL_TIMEOUT_S), \
+        f"the node matched {matched(node)}, not each of {sorted(topics)}:\n{node.output()}\n{player.output()}"
+    with RosProbe("resumer") as probe:
+        client = probe.node.create_client(Trigger, "/spinrig_play/resume",
+                                          qos_profile=wire.qos_profile(interface.SERVICE_QOS))
+        assert client.wait_for_service(timeout_sec=START_TIMEOUT_S), player.output()
+
+        def resumed() -> bool:
+            """A call answered "resumed" or "playing", or the player done (a reply can be lost
+            if it went out before the service matched the client's reader: call again)."""
+            future = client.call_async(Trigger.Request())
+            wait_until(lambda: future.done() or not player.running(), RESUME_ATTEMPT_S)
+            return not player.running() or (future.done() and future.result().success)
+
+        assert wait_until(resumed, ARRIVAL_TIMEOUT_S), player.output()
     if wait:
-        subprocess.run(command, env=ros_env, check=True, timeout=PLAY_TIMEOUT_S, capture_output=True)
-        return None
-    return subprocess.Popen(command, env=ros_env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        assert player.wait(PLAY_TIMEOUT_S).returncode == 0, player.output()
+    return player
 
 
-def stop(proc, sig=signal.SIGINT):
+def stop(node: NodeProcess, sig=signal.SIGINT):
     """Signal the node and collect its exit code and output."""
-    proc.send_signal(sig)
-    out, _ = proc.communicate(timeout=STOP_TIMEOUT_S)
-    return proc.returncode, out
+    end = node.stop(sig)
+    return end.returncode, end.output
 
 
 def attitude_on_disk(mcap) -> list[bytes]:
@@ -113,36 +135,25 @@ def on_disk(mcap) -> int:
 
 def wait_for_every_message(mcap, source) -> int:
     """Until the node's file holds the last attitude message played, then that it holds every one
-    from its first on, byte for byte; returns how many it holds.
-
-    The node's reader may match the player's writer after the first messages went out (volatile
-    topics, as with ``ros2 bag play``; under load that took 0.1-0.2 s of wall time), and those
-    it does not get; every later one it must."""
+    played, byte for byte; returns how many."""
     played = [m.data for m in read_recording(source).messages[ATTITUDE]]
     assert wait_until(lambda: played[-1] in attitude_on_disk(mcap)[-1:], ARRIVAL_TIMEOUT_S, period=DISK_POLL_S), \
         f"the node recorded {on_disk(mcap)} of the {len(played)} attitude messages played, not the last"
-    recorded = attitude_on_disk(mcap)
-    assert recorded == played[len(played) - len(recorded):], "the node's recording is not the tail of what was played"
-    return len(recorded)
+    assert attitude_on_disk(mcap) == played, "the node's recording is not what was played"
+    return len(played)
 
 
-def read_until(proc: subprocess.Popen, mark: str) -> str:
-    """The node's output up to and including the first line holding ``mark`` (its stdout is a pipe)."""
-    lines = []
-    deadline = time.monotonic() + STOP_TIMEOUT_S
-    while time.monotonic() < deadline:
-        line = proc.stdout.readline()
-        lines.append(line)
-        if mark in line or not line:
-            break
-    assert mark in "".join(lines), "".join(lines)
-    return "".join(lines)
+def read_until(node: NodeProcess, mark: str) -> str:
+    """The node's output once it holds ``mark``."""
+    assert wait_until(lambda: mark in node.output() or not node.running(), STOP_TIMEOUT_S), node.output()
+    assert mark in node.output(), node.output()
+    return node.output()
 
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
 def test_live_fit_equals_replay_of_its_recording(tmp_path, ros_env, source, sig):
-    proc, files, _ = start_node(tmp_path, ros_env, f"live{int(sig)}")
-    play(source, ros_env)
+    proc, files = start_node(tmp_path, ros_env, f"live{int(sig)}")
+    play(tmp_path, source, ros_env, proc)
     received = wait_for_every_message(files["mcap"], source)
     code, out = stop(proc, sig)
     assert code == 0 and "Traceback" not in out, out
@@ -157,8 +168,9 @@ def test_live_fit_equals_replay_of_its_recording(tmp_path, ros_env, source, sig)
 
 
 def test_recording_decodes_with_rosbags_and_rclpy(tmp_path, ros_env, source):
-    proc, files, _ = start_node(tmp_path, ros_env, "decode")
-    play(source, ros_env, rate=30.0)
+    proc, files = start_node(tmp_path, ros_env, "decode")
+    play(tmp_path, source, ros_env, proc, rate=30.0)
+    wait_for_every_message(files["mcap"], source)
     assert stop(proc)[0] == 0
     with AnyReader([files["mcap"]]) as reader:
         topics = {c.topic for c in reader.connections}
@@ -175,14 +187,13 @@ def test_recording_decodes_with_rosbags_and_rclpy(tmp_path, ros_env, source):
 def test_sigkill_keeps_every_flushed_message(tmp_path, ros_env, source):
     """On SIGKILL the file keeps every message flushed before the kill: seen on disk while the node
     ran (it flushes about once a second; how much a kill loses in wall time: bench/bench_analysis.py)."""
-    proc, files, _ = start_node(tmp_path, ros_env, "killed", sim_time=False)
-    player = play(source, ros_env, rate=1.0, wait=False)
+    proc, files = start_node(tmp_path, ros_env, "killed", sim_time=False)
+    player = play(tmp_path, source, ros_env, proc, rate=1.0, wait=False)
     assert wait_until(lambda: on_disk(files["mcap"]) > 200, ARRIVAL_TIMEOUT_S, period=DISK_POLL_S)
     flushed = on_disk(files["mcap"])
-    os.kill(proc.pid, signal.SIGKILL)
-    proc.wait()
-    player.send_signal(signal.SIGINT)
-    player.wait(timeout=STOP_TIMEOUT_S)
+    os.kill(proc.process.pid, signal.SIGKILL)
+    proc.process.wait()
+    player.stop()
     recording = read_recording(files["mcap"])
     assert not recording.complete
     assert recording.count(ATTITUDE) >= flushed > 200
@@ -200,14 +211,29 @@ def test_bad_parameter_exits_2(ros_env, value, message):
 
 
 def test_double_sigint_still_finalizes(tmp_path, ros_env, source):
-    """Ctrl-C twice: once it is shutting down the node ignores SIGINT and SIGTERM, so the second
-    signal, sent during the finalization, does not cut it short."""
-    proc, files, _ = start_node(tmp_path, ros_env, "twice")
-    play(source, ros_env, rate=30.0)
+    """Ctrl-C twice: once it is shutting down the node ignores SIGINT and SIGTERM to its exit, so
+    the second signal, sent once it has said it is finalizing, does not cut it short (the
+    finalization takes milliseconds here, so the signal comes during it or in the ROS teardown and
+    the interpreter's exit after it, where Python would have restored the default action)."""
+    proc, files = start_node(tmp_path, ros_env, "twice")
+    play(tmp_path, source, ros_env, proc, rate=30.0)
     wait_for_every_message(files["mcap"], source)
-    proc.send_signal(signal.SIGINT)
+    proc.process.send_signal(signal.SIGINT)
     before = read_until(proc, FINALIZING_MARK)
     code, out = stop(proc)  # the second Ctrl-C, during the finalization
     assert code == 0 and "Traceback" not in before + out and "files finalized" in out
     assert read_recording(files["mcap"]).complete
     assert json.loads(files["json"].read_text())["fit"] is not None
+
+
+def test_a_paused_player_refuses_to_resume_without_subscribers_and_stops_on_sigint(tmp_path, ros_env, source):
+    """Nobody listens: ~/resume is refused, naming the topics without a subscriber, and the player
+    stays paused (it publishes nothing) until Ctrl-C, after which it exits 0."""
+    with NodeProcess([sys.executable, "-m", "rig_analysis.cli.main", "play", str(source), "--start-paused"],
+                     ros_env, tmp_path / "play.log") as player, RosProbe("resumer") as probe:
+        response = probe.call(Trigger, "/spinrig_play/resume")
+        assert not response.success and "still paused: no subscriber on" in response.message
+        assert set(response.message.split(" yet")[0].split("on ", 1)[1].split(", ")) == set(
+            read_recording(source).messages)
+        end = player.stop()
+        assert end.returncode == 0 and "played 0 messages" in end.output, end.output

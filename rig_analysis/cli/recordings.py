@@ -111,7 +111,7 @@ def cmd_play(args: argparse.Namespace) -> int:
     from rig_analysis.ros.play import play
 
     progress = ProgressLine(f"play {Path(args.recording).name}")
-    stats = play(args.recording, args.rate, args.topic or None, progress)
+    stats = play(args.recording, args.rate, args.topic or None, progress, start_paused=args.start_paused)
     progress.close()
     note(f"played {stats.messages} messages ({stats.duration_s:.1f} s recorded) in {stats.wall_s:.1f} s")
     return 0
@@ -202,6 +202,9 @@ def register(add) -> None:
     p.add_argument("--rate", type=bounded_float(RATE_MIN, RATE_MAX), default=1.0, metavar="X",
                    help=f"playback speed factor ({RATE_MIN:g} to {RATE_MAX:g})")
     p.add_argument("--topic", action="append", metavar="TOPIC", help="play only this topic (repeatable)")
+    p.add_argument("--start-paused", action="store_true",
+                   help="publish nothing until /spinrig_play/resume (std_srvs/Trigger) is called, e.g. once the "
+                        "analysis node has logged 'publishers matched on' each topic: none of its first messages lost")
 
     p = add("view", cmd_view, "open an .rrd file in a Rerun viewer of its own (bound to 127.0.0.1), or send it to one")
     p.add_argument("rrd", metavar="REC.rrd")

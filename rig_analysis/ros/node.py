@@ -84,6 +84,9 @@ PARTIAL_SUFFIX = ".partial"
 """The summary is written under its name plus this, then renamed."""
 LEVELS = {"converged": Level.OK, "not_yet": Level.WARN, "not_exponential": Level.ERROR}
 OVERWRITE_HINT = "set -p overwrite:=true to replace it"
+MATCHED_MARK = "publishers matched on"
+"""Logged with the topic and count whenever the publishers matched by the node's readers on a
+topic change: what it receives from then on (``spinrig play --start-paused`` waits for this)."""
 
 SUBSCRIBED = (*(t for t in interface.RIG_TOPICS if t != interface.ATTITUDE), interface.DIAGNOSTICS,
               interface.CLOCK_TOPIC)
@@ -115,6 +118,7 @@ class AnalysisNode(Node):
         self.batcher = Batcher(self.session, namespace=self.get_namespace(), child_frame=p.child_frame or None)
         self.attitude_subscription: Subscription | None = None
         self._input_errors: set[str] = set()
+        self._matched: dict[str, int] = {}
         self.exit_on_converged = p.exit_on_converged
         self.qos = p.qos
         self.summary_path = p.summary_path
@@ -235,7 +239,21 @@ class AnalysisNode(Node):
         ]
         return profiles or [qos_profile()]
 
+    def _report_matches(self) -> None:
+        """Log each change in the publishers matched on a topic: the fewest that any of the node's
+        readers on it (rclpy's /clock one too) counts. A reader's own count, not the graph's: a
+        publisher's messages sent before the reader matched it never arrive (volatile topics)."""
+        matched: dict[str, int] = {}
+        for subscription in self.subscriptions:
+            name = subscription.topic_name
+            matched[name] = min(matched.get(name, sys.maxsize), subscription.get_publisher_count())
+        for name, count in sorted(matched.items()):
+            if count != self._matched.get(name, 0):
+                self.get_logger().info(f"{MATCHED_MARK} {name}: {count}")
+        self._matched = matched
+
     def _process(self) -> None:
+        self._report_matches()
         if self.attitude_subscription is None:
             self._discover_attitude()
         try:
@@ -351,6 +369,7 @@ def main(args: list[str] | None = None, shutdown: Shutdown | None = None) -> int
             executor.add_node(node)
             while not shutdown.requested and not node.done and rclpy.utilities.ok():
                 executor.spin_once(timeout_sec=POLL_S)
+            shutdown.ignore_from_now()  # finalizing: a stop signal from now on, to the exit, is ignored
             if shutdown.requested:
                 node.get_logger().info(f"{shutdown.name}: {FINALIZING_MARK}")
             node.finish()

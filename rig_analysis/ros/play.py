@@ -6,9 +6,15 @@ Recorded ``/clock`` messages are not replayed: this player is the clock; neither
 analysis node's own outputs (``analysis/...`` under any namespace) unless named with ``--topic``.
 Only topics of the interface's message types (:mod:`rig_sim.interface`) are played, with the
 interface's QoS for the topics it names (reliable ones keep all: a receiver that falls behind
-slows the play instead of losing messages); the bytes go out as recorded. A receiver whose
-reader matches a publisher only after its first messages went out misses those (volatile topics,
-as with ``ros2 bag play``): play waits for every topic to count a subscriber, and SETTLE_S more.
+slows the play instead of losing messages); the bytes go out as recorded.
+
+A receiver whose reader matches a publisher only after its first messages went out misses those
+(volatile topics, as with ``ros2 bag play``), and a player sees only its own side of the match:
+by default play waits for every topic to count a subscriber, and SETTLE_S more, which under load
+is not always enough. With ``start_paused`` it publishes nothing until its ``~/resume`` service
+(std_srvs/Trigger) is called: start the receivers, wait until they say they have matched (the
+analysis node logs ``publishers matched on <topic>``), then call it; the call is refused, and
+play stays paused, while a played topic counts no subscriber (/clock aside). Play answers it whenever it waits.
 """
 
 from __future__ import annotations
@@ -35,6 +41,8 @@ NOT_REPLAYED = (interface.CLOCK_TOPIC, *interface.ANALYSIS_TOPICS)
 """Recorded topics left out unless asked for with --topic: this player's own /clock, and what an
 analysis node wrote."""
 ACK_WAIT_S = 2.0
+PAUSED_SPIN_S = 0.1
+"""Longest wait for a ~/resume call per spin while paused [s] (a signal is seen between spins)."""
 SETTLE_S = 0.5
 """Pause after the match: a reliable writer that has just matched can still miss its reader."""
 
@@ -48,13 +56,15 @@ class PlayStats:
 
 
 def play(path: str | Path, rate: float = 1.0, topics: list[str] | None = None,
-         progress: Callable[[float, float], None] | None = None) -> PlayStats:
-    """Publish the recording; returns when done or on SIGINT/SIGTERM (rclpy's handlers)."""
+         progress: Callable[[float, float], None] | None = None, start_paused: bool = False) -> PlayStats:
+    """Publish the recording; returns when done or on SIGINT/SIGTERM (rclpy's handlers).
+    ``start_paused``: publish nothing until ``~/resume`` is called (see the module's docstring)."""
     import rclpy
     import rclpy.utilities
     from rclpy._rclpy_pybind11 import RCLError
     from rclpy.duration import Duration
     from rclpy.executors import ExternalShutdownException
+    from std_srvs.srv import Trigger
 
     from rig_sim.ros import wire
 
@@ -80,10 +90,31 @@ def play(path: str | Path, rate: float = 1.0, topics: list[str] | None = None,
                                                    wire.qos_profile(_qos(topic)))
                       for topic in chosen}
         clock_pub = wire.create_publisher(node, interface.CLOCK_TOPIC)
-        deadline = time.monotonic() + MATCH_WAIT_S
-        while time.monotonic() < deadline and not all(p.get_subscription_count() for p in publishers.values()):
-            time.sleep(0.05)
-        time.sleep(SETTLE_S)
+        paused = start_paused
+
+        def on_resume(_request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+            nonlocal paused
+            alone = [topic for topic, publisher in publishers.items() if publisher.get_subscription_count() == 0]
+            if paused and alone:
+                response.message = (f"still paused: no subscriber on {', '.join(alone)} yet "
+                                    "(choose the topics to play with --topic)")
+            else:
+                response.success, response.message = True, "resumed" if paused else "playing"
+                paused = False
+            node.get_logger().info(f"~/resume: {response.message}")
+            return response
+
+        wire.create_service(node, interface.RESUME, on_resume)
+        if paused:
+            node.get_logger().info(f"paused; start with: ros2 service call "
+                                   f"{node.resolve_service_name(interface.RESUME.name)} {interface.TRIGGER}")
+        while paused:
+            rclpy.spin_once(node, timeout_sec=PAUSED_SPIN_S)
+        if not start_paused:
+            deadline = time.monotonic() + MATCH_WAIT_S
+            while time.monotonic() < deadline and not all(p.get_subscription_count() for p in publishers.values()):
+                time.sleep(0.05)
+            time.sleep(SETTLE_S)
         start = time.monotonic()
         next_clock = 0.0
         for message in queue:
@@ -97,7 +128,7 @@ def play(path: str | Path, rate: float = 1.0, topics: list[str] | None = None,
                     next_clock = now + CLOCK_PERIOD_S
                 if now >= due:
                     break
-                time.sleep(min(due - now, max(next_clock - now, 0.0)))
+                rclpy.spin_once(node, timeout_sec=min(due - now, max(next_clock - now, 0.0)))  # ~/resume
             publishers[message.topic].publish(message.data)
             sent += 1
             if progress is not None and sent % 500 == 0:

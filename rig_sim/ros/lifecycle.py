@@ -110,6 +110,13 @@ class Shutdown:
             time.sleep(min(left, POLL_S))
         return True
 
+    def ignore_from_now(self) -> None:
+        """Ignore the owned signals for the rest of the process, its exit included: the interpreter,
+        as it finalizes, gives each signal with a Python handler its default action back (a Ctrl-C
+        then kills it), but leaves an ignored one ignored."""
+        for signum in self._previous:
+            signal.signal(signum, signal.SIG_IGN)
+
     def restore(self) -> None:
         """Give the signals back to the handlers they had before :meth:`install`."""
         for signum, handler in self._previous.items():
