@@ -13,8 +13,9 @@ A receiver whose reader matches a publisher only after its first messages went o
 by default play waits for every topic to count a subscriber, and SETTLE_S more, which under load
 is not always enough. With ``start_paused`` it publishes nothing until its ``~/resume`` service
 (std_srvs/Trigger) is called: start the receivers, wait until they say they have matched (the
-analysis node logs ``publishers matched on <topic>``), then call it; the call is refused, and
-play stays paused, while a played topic counts no subscriber (/clock aside). Play answers it whenever it waits.
+analysis node logs ``publishers matched on <topic>``), then call it. The call is refused, and
+play stays paused, while a played topic counts no subscriber (/clock aside); play answers it
+whenever it waits, so a call repeated after a lost reply gets "playing".
 """
 
 from __future__ import annotations
@@ -44,7 +45,7 @@ ACK_WAIT_S = 2.0
 PAUSED_SPIN_S = 0.1
 """Longest wait for a ~/resume call per spin while paused [s] (a signal is seen between spins)."""
 SETTLE_S = 0.5
-"""Pause after the match: a reliable writer that has just matched can still miss its reader."""
+"""Pause after the player's side of the match, for the readers' side (not seen from here)."""
 
 
 @dataclass(frozen=True)
