@@ -1,12 +1,13 @@
 """`spinrig simulate`: JSON output and clean failures (exit code 2, no traceback)."""
 
 import json
+import os
 import subprocess
 import sys
 
 import pytest
 
-from rig_analysis.cli.main import main
+from rig_analysis.cli.main import EXIT_BROKEN_PIPE, main
 
 JSON_KEYS = {"t_nut_s", "c_deg", "t_nut_half_s", "equilibrium_deg", "slosh_hz", "h_drift_rel", "wall_s"}
 
@@ -48,3 +49,16 @@ def test_console_script_reports_bad_toml_without_traceback(tmp_path):
     assert proc.returncode == 2
     assert "liquid.density_kgm3 = 'heavy' must be a number" in proc.stderr
     assert "Traceback" not in proc.stderr
+
+
+def test_a_reader_that_leaves_early_ends_the_command_quietly(tmp_path):
+    """``spinrig params | head -1``: the reader closed the pipe; the command stops with the shell's
+    SIGPIPE code and no traceback (the read end is closed before the child starts, so every write fails)."""
+    read_end, write_end = os.pipe()
+    os.close(read_end)
+    try:
+        proc = subprocess.run([sys.executable, "-m", "rig_analysis.cli.main", "params"], stdout=write_end,
+                              stderr=subprocess.PIPE, text=True, timeout=120)
+    finally:
+        os.close(write_end)
+    assert proc.returncode == EXIT_BROKEN_PIPE and proc.stderr == ""

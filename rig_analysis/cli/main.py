@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from collections.abc import Callable, Sequence
 from typing import TYPE_CHECKING
@@ -22,6 +23,8 @@ if TYPE_CHECKING:
 
 EXIT_USAGE = 2
 EXIT_INTERRUPTED = 130
+EXIT_BROKEN_PIPE = 141
+"""Stdout closed by its reader: the shell's code for a process ended by SIGPIPE (128 + 13)."""
 
 
 # ---- simulate ------------------------------------------------------------------------------
@@ -225,7 +228,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
-        return args.func(args)
+        code = args.func(args)
+        sys.stdout.flush()  # here, not at the interpreter's exit, where a closed pipe is not caught
+        return code
+    except BrokenPipeError:  # the reader left (spinrig params | head): nothing more to say
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # Python flushes stdout again as it exits
+        return EXIT_BROKEN_PIPE
     except SpinrigError as exc:
         print(f"spinrig {args.command}: error: {exc}", file=sys.stderr)
         return EXIT_USAGE

@@ -203,8 +203,9 @@ def register(add) -> None:
                    help=f"playback speed factor ({RATE_MIN:g} to {RATE_MAX:g})")
     p.add_argument("--topic", action="append", metavar="TOPIC", help="play only this topic (repeatable)")
     p.add_argument("--start-paused", action="store_true",
-                   help="publish nothing until /spinrig_play/resume (std_srvs/Trigger) is called, e.g. once the "
-                        "analysis node has logged 'publishers matched on' each topic: none of its first messages lost")
+                   help="publish nothing until /spinrig_play/resume (std_srvs/srv/Trigger) is called; call it once "
+                        "the receivers have matched (the analysis node logs 'publishers matched on TOPIC: 1'), so "
+                        "they miss none of the first messages; refused while a played topic has no subscriber")
 
     p = add("view", cmd_view, "open an .rrd file in a Rerun viewer of its own (bound to 127.0.0.1), or send it to one")
     p.add_argument("rrd", metavar="REC.rrd")

@@ -97,8 +97,8 @@ def play(path: str | Path, rate: float = 1.0, topics: list[str] | None = None,
             nonlocal paused
             alone = [topic for topic, publisher in publishers.items() if publisher.get_subscription_count() == 0]
             if paused and alone:
-                response.message = (f"still paused: no subscriber on {', '.join(alone)} yet "
-                                    "(choose the topics to play with --topic)")
+                response.message = (f"still paused: no subscriber on {', '.join(alone)} yet"
+                                    + ("" if topics else " (choose the topics to play with --topic)"))
             else:
                 response.success, response.message = True, "resumed" if paused else "playing"
                 paused = False
