@@ -478,6 +478,7 @@ def main(args: list[str] | None = None, shutdown: Shutdown | None = None) -> int
         logger.error(f"invalid configuration: {exc}")
         return EXIT_CONFIG
     finally:
+        shutdown.ignore_from_now()  # stopping: a further signal, to the exit, cannot cut it short
         if executor is not None:
             executor.shutdown(timeout_sec=EXECUTOR_SHUTDOWN_S)
         if node is not None:
