@@ -3,7 +3,8 @@
 - :class:`NodeProcess`: a node started as a subprocess, its output in a file, stopped by a signal.
 - :class:`RosProbe`: a test-side node on a context of its own (no signal handlers), spun in a
   background thread: record topics (each message with its publisher's source timestamp), call
-  services, set and describe another node's parameters.
+  services, set and describe another node's parameters; :func:`call_until` calls again after a
+  lost or refused reply.
 - :func:`module_command`, :func:`ament_executable`: how to start a node (``python -m``, or the
   ``lib/<package>/<executable>`` that ``ros2 run`` finds).
 
@@ -91,6 +92,10 @@ class NodeProcess:
         return self
 
     def __exit__(self, *_exc: object) -> None:
+        self.close()
+
+    def close(self) -> None:
+        """Kill the process if it still runs; close its log."""
         if self.process.poll() is None:
             self.process.kill()
             self.process.wait()
@@ -218,6 +223,25 @@ class RosProbe:
     def _result(future: Any, timeout: float) -> Any:
         assert wait_until(future.done, timeout, period=RESPONSE_POLL_S), "timed out waiting for a response"
         return future.result()
+
+
+def call_until(client: Any, accepted: Callable[[Any], bool], timeout: float, attempt_s: float,
+               given_up: Callable[[], bool] = lambda: False) -> Any | None:
+    """Call a service (empty request) until a reply is ``accepted``, ``given_up()`` holds or
+    ``timeout`` [s] passes, calling again when a reply was refused or none came within
+    ``attempt_s`` [s] (a reply sent before the service matched the client's reply reader is
+    lost); the last reply, None if none came."""
+    replies = []
+
+    def answered() -> bool:
+        future = client.call_async(client.srv_type.Request())
+        wait_until(lambda: future.done() or given_up(), attempt_s)
+        if future.done():
+            replies.append(future.result())
+        return given_up() or (future.done() and accepted(future.result()))
+
+    wait_until(answered, timeout)
+    return replies[-1] if replies else None
 
 
 def wait_until(predicate: Callable[[], bool], timeout: float, period: float = POLL_S) -> bool:

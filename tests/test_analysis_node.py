@@ -32,7 +32,7 @@ from rig_sim.ros.lifecycle import FINALIZING_MARK
 from rig_sim.ros.wire import message_class
 
 from recordings_factory import simulate_for_sensor, write_rig_recording
-from ros_helpers import STOP_TIMEOUT_S, NodeProcess, RosProbe, module_command, wait_until
+from ros_helpers import STOP_TIMEOUT_S, NodeProcess, RosProbe, call_until, module_command, wait_until
 
 pytestmark = pytest.mark.slow
 PLAY_RATE = 10.0
@@ -67,7 +67,7 @@ def kill_leftover_nodes():
     (another test's parameter client found a leftover /analysis_node)."""
     yield
     while _started:
-        _started.pop().__exit__()
+        _started.pop().close()
 
 
 def start_node(tmp_path, ros_env, name="live", sim_time=True):
@@ -101,15 +101,10 @@ def play(tmp_path, source, ros_env, node, rate=PLAY_RATE, wait=True):
         client = probe.node.create_client(Trigger, "/spinrig_play/resume",
                                           qos_profile=wire.qos_profile(interface.SERVICE_QOS))
         assert client.wait_for_service(timeout_sec=START_TIMEOUT_S), player.output()
-
-        def resumed() -> bool:
-            """A call answered "resumed" or "playing", or the player done (a reply can be lost
-            if it went out before the service matched the client's reader: call again)."""
-            future = client.call_async(Trigger.Request())
-            wait_until(lambda: future.done() or not player.running(), RESUME_ATTEMPT_S)
-            return not player.running() or (future.done() and future.result().success)
-
-        assert wait_until(resumed, ARRIVAL_TIMEOUT_S), player.output()
+        # "resumed" (refused while its writers have not matched), or "playing" after a lost reply
+        reply = call_until(client, lambda reply: reply.success, ARRIVAL_TIMEOUT_S, RESUME_ATTEMPT_S,
+                           given_up=lambda: not player.running())
+        assert (reply is not None and reply.success) or not player.running(), f"{reply}\n{player.output()}"
     if wait:
         assert player.wait(PLAY_TIMEOUT_S).returncode == 0, player.output()
     return player

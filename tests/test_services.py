@@ -9,7 +9,7 @@ from std_srvs.srv import Trigger
 from rig_sim import interface
 from rig_sim.ros import wire
 
-from ros_helpers import NodeProcess, RosProbe, module_command, wait_until
+from ros_helpers import NodeProcess, RosProbe, call_until, module_command, wait_until
 
 pytestmark = pytest.mark.slow
 CLIENTS = 8
@@ -17,7 +17,7 @@ CALLS_PER_CLIENT = 13
 """104 calls in flight at once: the load at which rclpy's default service queue (10) answered 26-35."""
 START_TIMEOUT_S = 120.0
 ANSWER_TIMEOUT_S = 60.0
-WARM_UP_ATTEMPTS = 10
+WARM_UP_TIMEOUT_S = 100.0
 WARM_UP_ATTEMPT_S = 10.0
 """A warm-up call unanswered this long [s] is sent again (its reply may have preceded the match)."""
 CLIENT_QOS = wire.qos_profile(interface.SERVICE_QOS)
@@ -26,15 +26,6 @@ rmw_fastrtps delivers every reply of a service to every client's reply reader an
 client's own only as it takes them from that reader's history (custom_client_info.hpp), so
 each history must hold the replies to all clients; with room for one client's 23 (keep last
 23), 2 of 7 runs lost 5-18 of 104 replies, with keep last 1000 none of 80 runs."""
-
-
-def answered_once(client) -> Trigger.Response | None:
-    """A reply to one call, repeated (up to WARM_UP_ATTEMPTS) until one comes back."""
-    for _ in range(WARM_UP_ATTEMPTS):
-        future = client.call_async(Trigger.Request())
-        if wait_until(future.done, WARM_UP_ATTEMPT_S):
-            return future.result()
-    return None
 
 
 def test_a_hundred_calls_at_once_get_a_hundred_replies(tmp_path, ros_env):
@@ -47,7 +38,7 @@ def test_a_hundred_calls_at_once_get_a_hundred_replies(tmp_path, ros_env):
         assert all(c.wait_for_service(timeout_sec=START_TIMEOUT_S) for c in clients), node.output()
         # one answered call per client first: its reply reader is then matched at the service too
         # (wait_for_service sees only the request side; a reply sent before that match is lost)
-        first = [answered_once(client) for client in clients]
+        first = [call_until(client, lambda _reply: True, WARM_UP_TIMEOUT_S, WARM_UP_ATTEMPT_S) for client in clients]
         assert all(first), node.output()
         calls = [[client.call_async(Trigger.Request()) for _ in range(CALLS_PER_CLIENT)] for client in clients]
         futures = [f for per_client in calls for f in per_client]
