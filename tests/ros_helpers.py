@@ -34,6 +34,8 @@ from rclpy.parameter_client import AsyncParameterClient
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 
+from rig_sim.ros.lifecycle import remove_dead_segments
+
 RECORD_DEPTH = 10_000
 """Keep-last depth of a probe's subscriptions [messages]: more than any test's whole run of one
 topic (the rig node's main run sends 4500 frames), so a probe that falls behind (its Python
@@ -165,6 +167,7 @@ class RosProbe:
     """A test-side node spun in a background thread on its own context."""
 
     def __init__(self, name: str = "probe", use_sim_time: bool = False) -> None:
+        remove_dead_segments()  # as the nodes do: an unsized port left by a SIGKILL hangs rclpy.init
         self.context = rclpy.Context()
         rclpy.init(context=self.context, signal_handler_options=SignalHandlerOptions.NO)
         overrides = [Parameter("use_sim_time", value=True)] if use_sim_time else []

@@ -32,6 +32,7 @@ from rig_analysis.replay import ReplayError
 from rig_sim import interface
 from rig_sim.interface import QosSpec
 from rig_sim.ros.dds import configure_dds
+from rig_sim.ros.lifecycle import remove_dead_segments
 
 CLOCK_PERIOD_S = 0.01
 """Wall-clock period of /clock messages."""
@@ -82,6 +83,7 @@ def play(path: str | Path, rate: float = 1.0, topics: list[str] | None = None,
     first_ns = min(stamps, default=0)  # log time 0: a message recorded before any /clock
     last_ns = max(recording.messages[t][-1].log_time_ns for t in chosen)
     configure_dds()
+    remove_dead_segments()
     rclpy.init()
     node = rclpy.create_node("spinrig_play")
     sent = 0

@@ -48,9 +48,23 @@ EXIT_INTERRUPTED = 130
 SHM_DIR = Path("/dev/shm")
 FASTDDS_SEGMENT_LOCK = re.compile(r"fastrtps_[0-9a-z]{16}_el")
 """The lock file of a Fast DDS shared-memory segment: ``fastrtps_<16 random characters>`` (the
-segment, ~0.5 MB) and ``..._el``, which its process holds an exclusive flock on while it lives.
-(Port files, ``fastrtps_port<N>``, are left alone: their names are reused by the next
-participant of the domain, so they do not pile up.)"""
+segment, ~0.5 MB) and ``..._el``, which its process holds an exclusive flock on while it lives."""
+FASTDDS_PORT = re.compile(r"fastrtps_port([0-9]+)")
+"""A Fast DDS shared-memory port ``fastrtps_port<N>`` (a participant's receive queue, ~50 kB),
+named after the RTPS port number N of its participant. A port outlives its participant and is
+reused by the next one of that number, so ports do not pile up; but one whose creator was killed
+between creating and sizing it stays empty, and Fast DDS's open of an empty port spins until it
+is sized (eProsima/Fast-DDS#3878): the next participant to take that number would hang in
+``rclpy.init`` for good, deaf to SIGINT and SIGTERM."""
+RTPS_PORT_BASE, RTPS_DOMAIN_GAIN, RTPS_PARTICIPANT_GAIN, RTPS_DISCOVERY_OFFSET = 7400, 250, 2, 10
+"""RTPS port mapping (spec 2.2, 9.6.1.1): participant p of domain d receives discovery traffic on
+UDP port BASE + DOMAIN_GAIN d + DISCOVERY_OFFSET + PARTICIPANT_GAIN p, user traffic on the next
+one; a participant binds its discovery port before it creates its shared-memory port."""
+PROC_NET_UDP = (Path("/proc/net/udp"), Path("/proc/net/udp6"))
+FILE_TIME_MARGIN_S = 0.1
+"""An empty port younger than this [s] is left alone even if no socket holds its participant's
+discovery port: file times come from the kernel's coarse clock (up to a tick, 4-10 ms, behind
+``time.time()``), and the sockets are read after the clock."""
 DEAD_SEGMENT_MIN_AGE_S = 5.0
 """A segment counts as dead only if its lock file is at least this old [s]: a process creates the
 lock file and locks it at once, so an unlocked one that old belongs to no process."""
@@ -161,10 +175,15 @@ def remove_dead_segments(log: Callable[[str], object] | None = None, shm_dir: Pa
     and with ``log`` one line saying how many, if any.
 
     Dead means: the segment's lock file is held by nobody (an exclusive ``flock`` succeeds) and is
-    older than ``min_age_s``; the same test as Fast DDS's ``fastdds shm clean``. The nodes call it
-    before ``rclpy.init``, ``spinrig pipeline`` after its nodes exit."""
-    removed = []
+    older than ``min_age_s``, the same test as Fast DDS's ``fastdds shm clean``; for a port
+    (:data:`FASTDDS_PORT`): empty, and older than ``min_age_s`` or, if no socket holds its
+    participant's discovery port (its creator is gone), than :data:`FILE_TIME_MARGIN_S`. The
+    nodes and ``spinrig play`` call it before ``rclpy.init``, ``spinrig pipeline`` after its
+    nodes exit."""
     now = time.time()
+    bound = _bound_udp_ports()
+    removed = [port.name for port in sorted(shm_dir.glob("fastrtps_port*")) if _remove_if_unsized(
+        port, lambda number: now - (min_age_s if _discovery_port(number) in bound else FILE_TIME_MARGIN_S))]
     for lock in sorted(shm_dir.glob("fastrtps_*_el")):
         if not FASTDDS_SEGMENT_LOCK.fullmatch(lock.name):
             continue
@@ -182,6 +201,38 @@ def remove_dead_segments(log: Callable[[str], object] | None = None, shm_dir: Pa
     if removed and log is not None:
         log(f"removed {len(removed)} Fast DDS shared-memory segments left by dead processes in {shm_dir}")
     return removed
+
+
+def _remove_if_unsized(port: Path, created_before: Callable[[int], float]) -> bool:
+    """Delete ``port`` if it is an empty :data:`FASTDDS_PORT` whose file is older than
+    ``created_before(N)`` [s, epoch]."""
+    match = FASTDDS_PORT.fullmatch(port.name)
+    if match is None:
+        return False
+    try:
+        info = port.stat()
+        if info.st_size > 0 or info.st_mtime >= created_before(int(match[1])):
+            return False
+        port.unlink()
+    except FileNotFoundError:  # removed meanwhile by another cleaner
+        return False
+    return True
+
+
+def _discovery_port(number: int) -> int:
+    """The UDP discovery port of the participant that RTPS port ``number`` belongs to."""
+    offset = (number - RTPS_PORT_BASE) % RTPS_DOMAIN_GAIN - RTPS_DISCOVERY_OFFSET
+    return number - offset % RTPS_PARTICIPANT_GAIN
+
+
+def _bound_udp_ports() -> set[int]:
+    """Local port of every UDP socket of this network namespace (``/proc/net/udp``, ``udp6``)."""
+    ports = set()
+    for table in PROC_NET_UDP:
+        with contextlib.suppress(OSError):
+            for line in table.read_text().splitlines()[1:]:
+                ports.add(int(line.split()[1].rsplit(":", 1)[1], 16))
+    return ports
 
 
 def _locked(path: Path) -> bool:

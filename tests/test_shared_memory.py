@@ -1,0 +1,107 @@
+"""Fast DDS shared memory left by killed processes (issue 8): what ``remove_dead_segments``
+deletes and what it keeps, and a node that starts where an unsized port would hang it.
+
+A process SIGKILLed between creating a port file (``/dev/shm/fastrtps_port<N>``) and sizing it
+leaves it empty, and Fast DDS's open of an empty port spins until it is sized: the next
+participant to take port N hung in ``rclpy.init`` for good (test_signals lost node pairs to it on
+a machine that had run the campaign for hours).
+"""
+
+from __future__ import annotations
+
+import fcntl
+import os
+import re
+import socket
+import time
+from pathlib import Path
+
+from rig_sim import interface
+from rig_sim.ros import lifecycle
+from rig_sim.ros.lifecycle import SHM_DIR, remove_dead_segments
+
+from ros_helpers import NodeProcess, module_command, wait_until
+
+START_TIMEOUT_S = 120.0
+"""Failure guard for the node's start on a loaded machine [s] (it takes seconds)."""
+PARTICIPANTS = 32
+"""rmw_fastrtps' participants per host under LOCALHOST discovery (its maxInitialPeersRange)."""
+PORT_BYTES = 52_400
+"""Size of a port file Fast DDS has sized (what this machine's ports measure)."""
+UNIT_DOMAIN = 230
+"""The domain of the unit test's port numbers (its highest port, 65 399, exists): no test runs in it."""
+
+
+def ports_of(domain: int, participant: int) -> tuple[int, int]:
+    """(UDP discovery port, shared-memory port number) of a participant."""
+    discovery = (lifecycle.RTPS_PORT_BASE + lifecycle.RTPS_DOMAIN_GAIN * domain + lifecycle.RTPS_DISCOVERY_OFFSET
+                 + lifecycle.RTPS_PARTICIPANT_GAIN * participant)
+    return discovery, discovery + 1
+
+
+def make(path: Path, size: int = 0, age_s: float = 0.0) -> None:
+    path.write_bytes(b"\0" * size)
+    stamp = time.time() - age_s
+    os.utime(path, (stamp, stamp))
+
+
+def udp_port_free(port: int) -> bool:
+    """Whether no socket is bound to UDP ``port`` (a participant binds its discovery port alone)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
+        try:
+            probe.bind(("0.0.0.0", port))
+        except OSError:
+            return False
+    return True
+
+
+def test_dead_segments_and_unsized_ports_go_and_everything_alive_stays(tmp_path):
+    old, recent = 2 * lifecycle.DEAD_SEGMENT_MIN_AGE_S, 5 * lifecycle.FILE_TIME_MARGIN_S
+    (_, gone), (held_discovery, starting), (_, forgotten), (_, fresh), (_, sized) = (
+        ports_of(UNIT_DOMAIN, p) for p in range(5))
+    make(tmp_path / f"fastrtps_port{gone}", age_s=recent)  # unsized, its participant's socket gone: dead
+    make(tmp_path / f"fastrtps_port{starting}", age_s=recent)  # unsized, its participant holds its socket
+    make(tmp_path / f"fastrtps_port{forgotten}", age_s=old)  # unsized for long: dead whatever the sockets say
+    make(tmp_path / f"fastrtps_port{fresh}")  # unsized, created this instant: maybe not bound yet
+    make(tmp_path / f"fastrtps_port{sized}", PORT_BYTES, age_s=old)  # sized: reused by the next participant
+    make(tmp_path / f"fastrtps_port{sized}_el", age_s=old)  # a port's (empty) lock file
+    make(tmp_path / f"sem.fastrtps_port{gone}_mutex", 32, age_s=old)  # a port's mutex
+    for name in ("0123456789abcdef", "fedcba9876543210"):
+        make(tmp_path / f"fastrtps_{name}", 4096, age_s=old)
+        make(tmp_path / f"fastrtps_{name}_el", age_s=old)
+    lines: list[str] = []
+    with open(tmp_path / "fastrtps_fedcba9876543210_el", "rb") as held, \
+            socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as participant:
+        fcntl.flock(held, fcntl.LOCK_EX)  # a living process's segment
+        participant.bind(("127.0.0.1", held_discovery))  # a living participant, starting
+        removed = remove_dead_segments(log=lines.append, shm_dir=tmp_path)
+        again = remove_dead_segments(log=lines.append, shm_dir=tmp_path)
+    assert removed == [f"fastrtps_port{gone}", f"fastrtps_port{forgotten}", "fastrtps_0123456789abcdef"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted([
+        "fastrtps_fedcba9876543210", "fastrtps_fedcba9876543210_el", f"fastrtps_port{starting}",
+        f"fastrtps_port{fresh}", f"fastrtps_port{sized}", f"fastrtps_port{sized}_el", f"sem.fastrtps_port{gone}_mutex"])
+    assert lines == [f"removed 3 Fast DDS shared-memory segments left by dead processes in {tmp_path}"]
+    assert again == [] and len(lines) == 1  # nothing more, and no line for nothing
+
+
+def test_a_node_starts_where_unsized_ports_left_by_killed_processes_wait(tmp_path, ros_env):
+    domain = int(ros_env["ROS_DOMAIN_ID"])
+    free = [shm for discovery, shm in (ports_of(domain, p) for p in range(PARTICIPANTS)) if udp_port_free(discovery)]
+    assert free, "every participant number of this domain is taken: is another run using it?"
+    planted = [SHM_DIR / f"fastrtps_port{number}" for number in free]
+    try:
+        for port in planted:  # the port of every participant number the node may take, its owner gone
+            port.unlink(missing_ok=True)
+            make(port, age_s=2 * lifecycle.FILE_TIME_MARGIN_S)  # left just now by a participant killed while starting
+        with NodeProcess(module_command("rig_sim.ros.node", "-p", "time_scale:=20.0"), ros_env,
+                         tmp_path / "rig.log") as node:
+            assert wait_until(lambda: interface.RIG_READY_MARK in node.output() or not node.running(),
+                              START_TIMEOUT_S), f"the node did not come up:\n{node.output()}"
+            assert node.stop().returncode == 0
+        said = re.search(r"removed (\d+) Fast DDS shared-memory segments left by dead processes", node.output())
+        assert said and int(said[1]) >= len(planted), node.output()  # and any segment a SIGKILL left
+        assert not [port for port in planted if port.exists() and port.stat().st_size == 0]
+    finally:
+        for port in planted:
+            if port.exists() and port.stat().st_size == 0:
+                port.unlink()
