@@ -70,6 +70,8 @@ CLEAN_EXIT = {"rig": 0, "analysis": 0, "view": 0, "pipeline": 130}
 DEADLINE_S = 240.0
 """Failure guard of every wait (each ends as soon as its event happens; start-up on a loaded
 2-core machine takes seconds)."""
+MILESTONE_POLL_S = 0.02
+"""Period of the milestone polls [s] (fine: the delay drawn after a milestone starts from it)."""
 MAX_DELAY_S = 3.0
 """A moment is a milestone plus a delay drawn uniformly from [0, MAX_DELAY_S] [s]."""
 PAIRS_AT_ONCE = 3
@@ -210,17 +212,22 @@ class Proc:
 
     def wait_for(self, what: str, condition: Callable[[], bool]) -> None:
         """Until ``condition`` holds; AssertionError if the process exits first or the guard runs out."""
-        deadline = time.monotonic() + DEADLINE_S
-        while not condition():
-            assert self.popen.poll() is None, f"{self.name} exited ({self.popen.returncode}) before '{what}':\n" \
-                                              f"{self.output()[-3000:]}"
-            assert time.monotonic() < deadline, f"{self.name}: no '{what}' within {DEADLINE_S:g} s"
-            time.sleep(0.02)
+        reached = False
+
+        def settled() -> bool:  # the condition is evaluated once per poll: it may read files and topics
+            nonlocal reached
+            reached = condition()
+            return reached or self.popen.poll() is not None
+
+        wait_until(settled, DEADLINE_S, period=MILESTONE_POLL_S)
+        assert reached or self.popen.poll() is None, f"{self.name} exited ({self.popen.returncode}) before " \
+                                                     f"'{what}':\n{self.output()[-3000:]}"
+        assert reached, f"{self.name}: no '{what}' within {DEADLINE_S:g} s"
 
     def kill(self, kill: Kill, probe_fits: Recording | None, fits_from: int = 0) -> None:
         """Send the signal (after its delay), wait for the exit, check the tree, sockets and output.
         ``probe_fits``: the probe's recording of this process's fits (from message ``fits_from``)."""
-        time.sleep(kill.delay_s)
+        time.sleep(kill.delay_s)  # the stimulus: the moment is the milestone plus this drawn delay, not a wait for data
         pids = pids_of(self.case)
         bound = bound_sockets()
         sockets = {inode: bound[inode] for inode in socket_inodes(pids) if inode in bound}

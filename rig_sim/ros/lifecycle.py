@@ -182,8 +182,14 @@ def remove_dead_segments(log: Callable[[str], object] | None = None, shm_dir: Pa
     nodes exit."""
     now = time.time()
     bound = _bound_udp_ports()
-    removed = [port.name for port in sorted(shm_dir.glob("fastrtps_port*")) if _remove_if_unsized(
-        port, lambda number: now - (min_age_s if _discovery_port(number) in bound else FILE_TIME_MARGIN_S))]
+    removed = []
+    for port in sorted(shm_dir.glob("fastrtps_port*")):
+        match = FASTDDS_PORT.fullmatch(port.name)
+        if match is None:
+            continue
+        creator_alive = _discovery_port(int(match[1])) in bound
+        if _remove_if_empty(port, created_before=now - (min_age_s if creator_alive else FILE_TIME_MARGIN_S)):
+            removed.append(port.name)
     for lock in sorted(shm_dir.glob("fastrtps_*_el")):
         if not FASTDDS_SEGMENT_LOCK.fullmatch(lock.name):
             continue
@@ -203,15 +209,11 @@ def remove_dead_segments(log: Callable[[str], object] | None = None, shm_dir: Pa
     return removed
 
 
-def _remove_if_unsized(port: Path, created_before: Callable[[int], float]) -> bool:
-    """Delete ``port`` if it is an empty :data:`FASTDDS_PORT` whose file is older than
-    ``created_before(N)`` [s, epoch]."""
-    match = FASTDDS_PORT.fullmatch(port.name)
-    if match is None:
-        return False
+def _remove_if_empty(port: Path, created_before: float) -> bool:
+    """Delete ``port`` if it is empty and its file older than ``created_before`` [s, epoch]."""
     try:
         info = port.stat()
-        if info.st_size > 0 or info.st_mtime >= created_before(int(match[1])):
+        if info.st_size > 0 or info.st_mtime >= created_before:
             return False
         port.unlink()
     except FileNotFoundError:  # removed meanwhile by another cleaner
