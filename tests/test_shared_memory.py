@@ -39,8 +39,9 @@ def ports_of(domain: int, participant: int) -> tuple[int, int]:
     return discovery, discovery + 1
 
 
-def make(path: Path, size: int = 0, age_s: float = 0.0) -> None:
-    path.write_bytes(b"\0" * size)
+def make(path: Path, size: int = 0, age_s: float = 0.0, state: int = 0) -> None:
+    """A file of ``size`` bytes, ``age_s`` old; a port's boost segment ``state`` in its first 4."""
+    path.write_bytes(state.to_bytes(4, "little")[:size] + b"\0" * max(0, size - 4))
     stamp = time.time() - age_s
     os.utime(path, (stamp, stamp))
 
@@ -57,13 +58,14 @@ def udp_port_free(port: int) -> bool:
 
 def test_dead_segments_and_unsized_ports_go_and_everything_alive_stays(tmp_path):
     old, recent = 2 * lifecycle.DEAD_SEGMENT_MIN_AGE_S, 5 * lifecycle.FILE_TIME_MARGIN_S
-    (_, gone), (held_discovery, starting), (_, forgotten), (_, fresh), (_, sized) = (
-        ports_of(UNIT_DOMAIN, p) for p in range(5))
+    (_, gone), (held_discovery, starting), (_, forgotten), (_, fresh), (_, sized), (_, uninitialized) = (
+        ports_of(UNIT_DOMAIN, p) for p in range(6))
     make(tmp_path / f"fastrtps_port{gone}", age_s=recent)  # unsized, its participant's socket gone: dead
     make(tmp_path / f"fastrtps_port{starting}", age_s=recent)  # unsized, its participant holds its socket
     make(tmp_path / f"fastrtps_port{forgotten}", age_s=old)  # unsized for long: dead whatever the sockets say
     make(tmp_path / f"fastrtps_port{fresh}")  # unsized, created this instant: maybe not bound yet
-    make(tmp_path / f"fastrtps_port{sized}", PORT_BYTES, age_s=old)  # sized: reused by the next participant
+    make(tmp_path / f"fastrtps_port{sized}", PORT_BYTES, age_s=old, state=lifecycle.SEGMENT_INITIALIZED)  # reused
+    make(tmp_path / f"fastrtps_port{uninitialized}", PORT_BYTES, age_s=recent)  # sized, never initialized: dead
     make(tmp_path / f"fastrtps_port{sized}_el", age_s=old)  # a port's (empty) lock file
     make(tmp_path / f"sem.fastrtps_port{gone}_mutex", 32, age_s=old)  # a port's mutex
     for name in ("0123456789abcdef", "fedcba9876543210"):
@@ -76,11 +78,12 @@ def test_dead_segments_and_unsized_ports_go_and_everything_alive_stays(tmp_path)
         participant.bind(("127.0.0.1", held_discovery))  # a living participant, starting
         removed = remove_dead_segments(log=lines.append, shm_dir=tmp_path)
         again = remove_dead_segments(log=lines.append, shm_dir=tmp_path)
-    assert removed == [f"fastrtps_port{gone}", f"fastrtps_port{forgotten}", "fastrtps_0123456789abcdef"]
+    assert removed == [f"fastrtps_port{gone}", f"fastrtps_port{forgotten}", f"fastrtps_port{uninitialized}",
+                       "fastrtps_0123456789abcdef"]
     assert sorted(p.name for p in tmp_path.iterdir()) == sorted([
         "fastrtps_fedcba9876543210", "fastrtps_fedcba9876543210_el", f"fastrtps_port{starting}",
         f"fastrtps_port{fresh}", f"fastrtps_port{sized}", f"fastrtps_port{sized}_el", f"sem.fastrtps_port{gone}_mutex"])
-    assert lines == [f"removed 3 Fast DDS shared-memory segments left by dead processes in {tmp_path}"]
+    assert lines == [f"removed 4 Fast DDS shared-memory segments left by dead processes in {tmp_path}"]
     assert again == [] and len(lines) == 1  # nothing more, and no line for nothing
 
 

@@ -53,9 +53,12 @@ FASTDDS_PORT = re.compile(r"fastrtps_port([0-9]+)")
 """A Fast DDS shared-memory port ``fastrtps_port<N>`` (a participant's receive queue, ~50 kB),
 named after the RTPS port number N of its participant. A port outlives its participant and is
 reused by the next one of that number, so ports do not pile up; but one whose creator was killed
-between creating and sizing it stays empty, and Fast DDS's open of an empty port spins until it
-is sized (eProsima/Fast-DDS#3878): the next participant to take that number would hang in
-``rclpy.init`` for good, deaf to SIGINT and SIGTERM."""
+before it finished (empty, or sized with boost's segment header still not "initialized") stays
+so, and Fast DDS's open of it spins until it is (eProsima/Fast-DDS#3878): the next participant
+to take that number would hang in ``rclpy.init`` for good, deaf to SIGINT and SIGTERM."""
+SEGMENT_INITIALIZED = 2
+"""boost.interprocess's state of a finished segment, the little-endian uint32 at offset 0 of the
+file (0 uninitialized, 1 initializing, 2 initialized, 3 corrupted)."""
 RTPS_PORT_BASE, RTPS_DOMAIN_GAIN, RTPS_PARTICIPANT_GAIN, RTPS_DISCOVERY_OFFSET = 7400, 250, 2, 10
 """RTPS port mapping (spec 2.2, 9.6.1.1): participant p of domain d receives discovery traffic on
 UDP port BASE + DOMAIN_GAIN d + DISCOVERY_OFFSET + PARTICIPANT_GAIN p, user traffic on the next
@@ -176,7 +179,7 @@ def remove_dead_segments(log: Callable[[str], object] | None = None, shm_dir: Pa
 
     Dead means: the segment's lock file is held by nobody (an exclusive ``flock`` succeeds) and is
     older than ``min_age_s``, the same test as Fast DDS's ``fastdds shm clean``; for a port
-    (:data:`FASTDDS_PORT`): empty, and older than ``min_age_s`` or, if no socket holds its
+    (:data:`FASTDDS_PORT`): not initialized, and older than ``min_age_s`` or, if no socket holds its
     participant's discovery port (its creator is gone), than :data:`FILE_TIME_MARGIN_S`. The
     nodes and ``spinrig play`` call it before ``rclpy.init``, ``spinrig pipeline`` after its
     nodes exit."""
@@ -188,7 +191,7 @@ def remove_dead_segments(log: Callable[[str], object] | None = None, shm_dir: Pa
         if match is None:
             continue
         creator_alive = _discovery_port(int(match[1])) in bound
-        if _remove_if_empty(port, created_before=now - (min_age_s if creator_alive else FILE_TIME_MARGIN_S)):
+        if _remove_if_unfinished(port, created_before=now - (min_age_s if creator_alive else FILE_TIME_MARGIN_S)):
             removed.append(port.name)
     for lock in sorted(shm_dir.glob("fastrtps_*_el")):
         if not FASTDDS_SEGMENT_LOCK.fullmatch(lock.name):
@@ -209,12 +212,15 @@ def remove_dead_segments(log: Callable[[str], object] | None = None, shm_dir: Pa
     return removed
 
 
-def _remove_if_empty(port: Path, created_before: float) -> bool:
-    """Delete ``port`` if it is empty and its file older than ``created_before`` [s, epoch]."""
+def _remove_if_unfinished(port: Path, created_before: float) -> bool:
+    """Delete ``port`` if its segment is not initialized (empty, or its header says otherwise) and
+    its file older than ``created_before`` [s, epoch]."""
     try:
-        info = port.stat()
-        if info.st_size > 0 or info.st_mtime >= created_before:
+        if port.stat().st_mtime >= created_before:
             return False
+        with open(port, "rb") as file:
+            if int.from_bytes(file.read(4).ljust(4, b"\0"), "little") == SEGMENT_INITIALIZED:
+                return False
         port.unlink()
     except FileNotFoundError:  # removed meanwhile by another cleaner
         return False
