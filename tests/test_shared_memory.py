@@ -2,9 +2,10 @@
 deletes and what it keeps, and a node that starts where an unsized port would hang it.
 
 A process SIGKILLed between creating a port file (``/dev/shm/fastrtps_port<N>``) and sizing it
-leaves it empty, and Fast DDS's open of an empty port spins until it is sized: the next
-participant to take port N hung in ``rclpy.init`` for good (test_signals lost node pairs to it on
-a machine that had run the campaign for hours).
+leaves it empty (killed after sizing it and before initializing it: sized, boost's state 0), and
+Fast DDS's open of such a port spins until it is initialized: the next participant to take port N
+hung in ``rclpy.init`` for good (test_signals lost node pairs to it on a machine that had run the
+campaign for hours).
 """
 
 from __future__ import annotations
@@ -56,14 +57,17 @@ def udp_port_free(port: int) -> bool:
     return True
 
 
-def test_dead_segments_and_unsized_ports_go_and_everything_alive_stays(tmp_path):
+def test_dead_segments_and_unsized_ports_go_and_everything_alive_stays(tmp_path, monkeypatch):
+    now = time.time()
+    monkeypatch.setattr(time, "time", lambda: now)  # one clock for the files' ages and the cleaner's
     old, recent = 2 * lifecycle.DEAD_SEGMENT_MIN_AGE_S, 5 * lifecycle.FILE_TIME_MARGIN_S
     (_, gone), (held_discovery, starting), (_, forgotten), (_, fresh), (_, sized), (_, uninitialized) = (
         ports_of(UNIT_DOMAIN, p) for p in range(6))
     make(tmp_path / f"fastrtps_port{gone}", age_s=recent)  # unsized, its participant's socket gone: dead
     make(tmp_path / f"fastrtps_port{starting}", age_s=recent)  # unsized, its participant holds its socket
     make(tmp_path / f"fastrtps_port{forgotten}", age_s=old)  # unsized for long: dead whatever the sockets say
-    make(tmp_path / f"fastrtps_port{fresh}")  # unsized, created this instant: maybe not bound yet
+    make(tmp_path / f"fastrtps_port{fresh}", age_s=lifecycle.FILE_TIME_MARGIN_S / 2)  # unsized, just made: maybe
+    # not bound yet (made after the cleaner read its clock, but dated by the kernel's coarser one)
     make(tmp_path / f"fastrtps_port{sized}", PORT_BYTES, age_s=old, state=lifecycle.SEGMENT_INITIALIZED)  # reused
     make(tmp_path / f"fastrtps_port{uninitialized}", PORT_BYTES, age_s=recent)  # sized, never initialized: dead
     make(tmp_path / f"fastrtps_port{sized}_el", age_s=old)  # a port's (empty) lock file

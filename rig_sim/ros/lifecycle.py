@@ -65,7 +65,7 @@ UDP port BASE + DOMAIN_GAIN d + DISCOVERY_OFFSET + PARTICIPANT_GAIN p, user traf
 one; a participant binds its discovery port before it creates its shared-memory port."""
 PROC_NET_UDP = (Path("/proc/net/udp"), Path("/proc/net/udp6"))
 FILE_TIME_MARGIN_S = 0.1
-"""An empty port younger than this [s] is left alone even if no socket holds its participant's
+"""An unfinished port younger than this [s] is left alone even if no socket holds its participant's
 discovery port: file times come from the kernel's coarse clock (up to a tick, 4-10 ms, behind
 ``time.time()``), and the sockets are read after the clock."""
 DEAD_SEGMENT_MIN_AGE_S = 5.0
