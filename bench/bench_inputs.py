@@ -28,13 +28,14 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
+from rig_analysis.recording import attitude_types
 from rig_analysis.recording.mcap import read_recording
 from rig_analysis.recording.records import RawMessage
 from rig_analysis.recording.sqlite import read_db3
 from rig_analysis.recording.table import read_table
 from rig_analysis.replay import BATCH_S, analyze_recording
 from rig_analysis.session import AnalysisSession
-from rig_sim import attitude_types, interface
+from rig_sim import interface
 from rig_sim.presets import PRESETS
 
 from recordings_factory import measured_attitude, simulate_for_sensor, write_rig_recording

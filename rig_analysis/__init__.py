@@ -153,7 +153,7 @@ def analyse(path: str | os.PathLike[str], rrd_path: str | os.PathLike[str] | Non
         child frame); ``summary`` (an AnalysisSummary: the fit, ``truth_t_nut_s`` fitted to the
         truth over the same window, input counts, ``missing_fraction``); ``recorded_fit`` (the
         last fit the live node published, as strings); ``warnings`` (damage, dropped or lost
-        messages).
+        messages); ``to_dict()`` gives all of it as the record of ``spinrig replay --json``.
 
     Raises
     ------

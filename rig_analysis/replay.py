@@ -6,7 +6,7 @@ directory, MCAP, sqlite3, a CSV/TSV table). A bag's messages go through the same
 they come, the high-rate topics in batches of ``BATCH_S`` of log time (the live node batches on a
 wall-clock timer), so the fit equals the node's on the same data. The attitude topic is the rig's
 (``rig/attitude`` under the rig's namespace), or the one attitude-like topic, or the one named
-(``--topic``); :class:`Batcher` decodes it by its type (:mod:`rig_sim.attitude_types`; the rig's
+(``--topic``); :class:`Batcher` decodes it by its type (:mod:`rig_analysis.recording.attitude_types`; the rig's
 other topics with the interface's types, :mod:`rig_sim.interface`), never with a type named in the
 file. A table's samples go into the session directly.
 """
@@ -22,6 +22,7 @@ from typing import Any, TypedDict
 
 import numpy as np
 
+from rig_analysis.recording import attitude_types
 from rig_analysis.recording.mcap import SPINRIG_METADATA
 from rig_analysis.recording.records import Recording, RecordingError
 from rig_analysis.recording.sources import choose_attitude_topic, open_source
@@ -29,7 +30,7 @@ from rig_analysis.recording.table import Table, TableFormat
 from rig_analysis.session import AnalysisSession, AnalysisSummary, InputKind, ReleaseTime
 from rig_analysis.text import dropped_counts
 from rig_analysis.tnut import TnutEstimate
-from rig_sim import attitude_types, interface
+from rig_sim import interface
 from rig_sim.config import RigConfig
 from rig_sim.errors import SpinrigError
 from rig_sim.interface import (
@@ -122,6 +123,14 @@ class ReplayResult:
     release: str = ""
     """Where the release came from (AnalysisSession.release_source: ``given``, ``rig diagnostics``
     or ``detected``), or '' (unknown: the fit's t = 0 is the first sample)."""
+
+    def to_dict(self) -> dict[str, Any]:
+        """The analysis as JSON-ready values (``spinrig replay --json`` adds the .rrd written):
+        the summary's keys (AnalysisSummary.to_dict), ``recording``, ``input``, ``release``
+        (None if unknown), ``recorded_fit`` and ``warnings``."""
+        return {**self.summary.to_dict(), "recording": str(self.path),
+                "input": self.source.to_dict() if self.source else None, "release": self.release or None,
+                "recorded_fit": self.recorded_fit, "warnings": self.warnings}
 
 
 class Batcher:

@@ -165,7 +165,10 @@ def start(rrd: str | Path | None, *, web: bool, grpc_port: int | None = None,
     if rrd is not None:
         command.append(str(rrd))
     env = {**os.environ, "RUST_LOG": os.environ.get("RUST_LOG", CHILD_LOG_LEVEL)}
-    process = subprocess.Popen(command, env=env, stdin=subprocess.DEVNULL, preexec_fn=die_with_parent())
+    # the viewer's own output goes to file descriptor 2 (stderr, also where pytest replaces sys.stderr):
+    # stdout carries only the link or a command's --json record
+    process = subprocess.Popen(command, env=env, stdin=subprocess.DEVNULL, stdout=2,
+                               preexec_fn=die_with_parent())
     return Viewer(process, grpc, http)
 
 

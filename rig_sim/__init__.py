@@ -162,11 +162,12 @@ def simulate(config: RigConfig | str | os.PathLike[str] = "nominal", overrides: 
     >>> round(result.fit().t_nut_s, -1)
     310.0
     """
+    from rig_sim.aliases import apply_overrides
     from rig_sim.config import RigConfig
     from rig_sim.simulation import simulate as run_simulation
 
     if not isinstance(config, RigConfig):
         config = load_config(config, overrides)
     elif overrides:
-        config = config.replace(dict(overrides))
+        config = apply_overrides(config, dict(overrides))
     return run_simulation(config, progress)

@@ -1,9 +1,9 @@
 """The high-rate messages' CDR bytes as NumPy columns: batch decoders and encoders.
 
 The backend of :mod:`rig_sim.interface` for the topics sent at every frame, and of
-:mod:`rig_sim.attitude_types` for the attitude-like messages of other publishers. Decoding 90 000
-messages costs ~25 us each with rclpy and ~5 us with rosbags; these read whole columns at once
-(~10x faster than rosbags, ``bench/bench_inputs.py``). Messages of one type and one length have
+:mod:`rig_analysis.recording.attitude_types` for the attitude-like messages of other publishers.
+Decoding 90 000 messages costs ~25 us each with rclpy and ~5 us with rosbags; these read whole
+columns at once (~10x faster than rosbags, ``bench/bench_inputs.py``). Messages of one type and one length have
 their fields at fixed offsets, found from the first message of each length (types with a second
 string, ``child_frame_id``, also by the lengths of both strings, read as columns); an encoder
 writes the stamp and the float64 fields of N copies of a template message (one that rosbags
@@ -241,7 +241,7 @@ class AttitudeBatch:
     """(N,) bool, sensor_msgs/Imu only: False where the message gives no orientation (REP 145:
     orientation_covariance[0] = -1; or an all-zero quaternion)."""
     frame_id: np.ndarray | None = None
-    """(N,) header.frame_id (str), where the decoder read it (rig_sim.attitude_types.decode)."""
+    """(N,) header.frame_id (str), where the decoder read it (rig_analysis.recording.attitude_types.decode)."""
 
     def __len__(self) -> int:
         return len(self.stamp_ns)

@@ -308,14 +308,18 @@ derived from them) [bytes]: 1 GiB, 2.3 million samples of the nominal rig (32 ho
 0.05 s), where every paper case needs 0.1 million; several runs may be in memory at once."""
 
 
+def state_entries(config: RigConfig) -> int:
+    """Length of the state vector: 7 + 7 n on the ground, 10 + 7 n in space (n liquids). The
+    count of rig_sim.layout.StateLayout.size without importing the layout, whose helpers load
+    Numba; tests/test_dynamics.py checks that the two agree."""
+    return (10 if config.is_space else 7) + 7 * len(config.tanks)
+
+
 def output_bytes(config: RigConfig) -> int:
     """Estimated memory of one offline run's result [bytes]: per sample the time, the state twice
-    (the chunks and their concatenation; rig_sim.layout: 7 + 7 n entries on the ground, 10 + 7 n in
-    space) and the derived series (theta_nut, energy, H (3), main Euler angles (3), 3 per liquid),
-    8 bytes each."""
-    n = len(config.tanks)
-    n_states = (10 if config.is_space else 7) + 7 * n
-    floats = 1 + 2 * n_states + 1 + 1 + 3 + 3 + 3 * n
+    (the chunks and their concatenation) and the derived series (theta_nut, energy, H (3), main
+    Euler angles (3), 3 per liquid), 8 bytes each."""
+    floats = 1 + 2 * state_entries(config) + 1 + 1 + 3 + 3 + 3 * len(config.tanks)
     return 8 * floats * output_samples(config)
 
 

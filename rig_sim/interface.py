@@ -50,7 +50,7 @@ CLOCK = "rosgraph_msgs/msg/Clock"
 MESSAGE_TYPES = (POSE_COVARIANCE_STAMPED, POSE_STAMPED, JOINT_STATE, VECTOR3_STAMPED, STRING, DIAGNOSTIC_ARRAY,
                  CLOCK)
 """Every message type spinrig publishes, subscribes, records or plays; nothing else is decoded here
-(the attitude-like types spinrig reads from other publishers: :mod:`rig_sim.attitude_types`)."""
+(the attitude-like types spinrig reads from other publishers: :mod:`rig_analysis.recording.attitude_types`)."""
 TRIGGER = "std_srvs/srv/Trigger"
 SERVICE_TYPES = (TRIGGER,)
 

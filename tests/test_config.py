@@ -3,20 +3,23 @@ generated docs/parameters.md, aliases and the one loader."""
 
 import json
 import math
+import re
 from pathlib import Path
 
 import pytest
 
+import rig_sim
 from rig_analysis.cli.main import main, parameters_markdown
 from rig_analysis.settings import AnalysisSettings
 from rig_sim.aliases import ALIASES, apply_overrides, with_cstar
 from rig_sim.config import TYPE_NAMES, RigConfig, markdown_table, parse_assignment
 from rig_sim.emulator.settings import NodeSettings
 from rig_sim.errors import ConfigError
-from rig_sim.presets import PAPER_TNUT_S, PRESETS, load_config
+from rig_sim.presets import PAPER_TNUT_S, PRESET_DESCRIPTIONS, PRESETS, load_config
 
 NOMINAL = PRESETS["nominal"]
-PARAMETERS_DOC = Path(__file__).resolve().parents[1] / "docs" / "parameters.md"
+DOCS = Path(__file__).resolve().parents[1] / "docs"
+PARAMETERS_DOC = DOCS / "parameters.md"
 
 INVALID = [
     ({"tank2.radius_m": -0.1}, "tank2.radius_m = -0.1 m must be > 0"),
@@ -177,6 +180,15 @@ def test_every_entry_has_a_kind_and_a_table_row():
 def test_docs_parameters_md_is_the_generated_one():
     """docs/parameters.md is generated; regenerate it with `spinrig params > docs/parameters.md`."""
     assert PARAMETERS_DOC.read_text() == parameters_markdown(), "regenerate: spinrig params > docs/parameters.md"
+
+
+def test_docs_configuration_md_lists_every_preset_with_the_papers_t_nut():
+    """The preset table of docs/configuration.md: one row per preset, in the model's order, each
+    with the paper's T_nut of rig_sim.presets (or none)."""
+    rows = re.findall(r"^\| `(\w+)` \| .* \| ([^|]*) \|$", (DOCS / "configuration.md").read_text(), re.MULTILINE)
+    assert [name for name, _ in rows] == list(PRESETS) == list(PRESET_DESCRIPTIONS)
+    for name, paper in rows:
+        assert (float(paper.removesuffix(" s")) if name in PAPER_TNUT_S else paper) == PAPER_TNUT_S.get(name, "—"), name
     text = PARAMETERS_DOC.read_text()
     for entry in [*NOMINAL.entries(), *NodeSettings().entries(), *AnalysisSettings().entries()]:
         assert f"| `{entry.key}` |" in text
@@ -240,3 +252,12 @@ def test_simulate_takes_an_alias(capsys):
     out = json.loads(capsys.readouterr().out)
     assert out["paper_t_nut_s"] is None  # no longer the paper's system
     assert out["t_nut_s"] == pytest.approx(PAPER_TNUT_S["nominal"] * 5.5e-3 / 4e-3, rel=0.1)
+
+
+@pytest.mark.parametrize("source", ["nominal", PRESETS["nominal"]], ids=["preset name", "RigConfig"])
+def test_the_python_api_takes_aliases_from_any_source(source, monkeypatch):
+    """rig_sim.simulate(config, overrides) applies overrides as load_config does, aliases included,
+    whether the configuration is named or given as an object."""
+    monkeypatch.setattr("rig_sim.simulation.simulate", lambda config, progress: config)
+    config = rig_sim.simulate(source, {"friction.cstar": 4e-3, "run.spin_rps": 3.0})
+    assert (config.friction.cstar_a, config.friction.cstar_s, config.run.spin_rps) == (4e-3, 4e-3, 3.0)

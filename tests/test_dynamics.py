@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from rig_sim import layout
+from rig_sim.config import RigConfig, state_entries
 from rig_sim.dynamics import derivatives, invariants, mass_matrix_and_forces
 from rig_sim.layout import StateLayout
 from rig_sim.model import rigid_state
@@ -152,3 +153,13 @@ def test_parameter_layout_tiles_the_packed_array():
     second = layout.row_start(1)
     assert p[second + layout.ROW_MASS] == model.mass[1]
     assert np.array_equal(p[second + layout.ROW_R_L0_TO_B:second + layout.ROW_R_L0_TO_B + 9], model.frame0[1].ravel())
+
+
+@pytest.mark.parametrize("preset", ["nominal", "space"])
+@pytest.mark.parametrize("tank_count", [1, 2])
+def test_the_configurations_state_count_is_the_layouts(preset, tank_count):
+    """rig_sim.config.state_entries (the memory check's Numba-free count) is the length of the
+    release state and of rig_sim.layout's state vector."""
+    config = RigConfig.from_dict({"tank_count": tank_count}, base=PRESETS[preset])
+    _, _, y0 = prepare(config)
+    assert state_entries(config) == y0.size == StateLayout(config.is_space, tank_count).size

@@ -1,4 +1,4 @@
-"""The attitude-like type table (rig_sim.attitude_types): the NumPy batch decoders give what
+"""The attitude-like type table (rig_analysis.recording.attitude_types): the NumPy batch decoders give what
 rosbags' deserializer gives, message by message, whatever the frame ids' lengths; bad bytes among
 good ones are counted, never raised; big-endian CDR goes to rosbags."""
 
@@ -9,8 +9,8 @@ import pytest
 from input_writers import imu_message, rosbags_message
 from rosbags.typesys import Stores, get_typestore
 
-from rig_sim import attitude_types
-from rig_sim.attitude_types import ATTITUDE_TYPES, decode, normalize_type_name
+from rig_analysis.recording import attitude_types
+from rig_analysis.recording.attitude_types import ATTITUDE_TYPES, decode, normalize_type_name
 from rig_sim.interface import InterfaceError
 
 STORE = get_typestore(Stores.ROS2_JAZZY)

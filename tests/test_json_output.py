@@ -10,6 +10,9 @@ from pathlib import Path
 
 import pytest
 
+import rig_analysis
+from rig_analysis.cli.common import json_default
+
 RECORDING = Path(__file__).resolve().parents[1] / "recordings" / "nominal.mcap"
 SIMULATE_KEYS = ["name", "environment", "t_nut_s", "c_deg", "t_nut_half_s", "t_nut_stderr_s", "exponential",
                  "fit_window_s", "equilibrium_deg", "slosh_hz", "h_drift_rel", "stop_reason", "simulated_s",
@@ -38,6 +41,8 @@ def test_replay(ros_env, tmp_path):
     out, err = run_json(["replay", str(RECORDING), "--rrd", str(tmp_path / "replay.rrd")], ros_env)
     assert out["fit"]["verdict"] == "converged" and out["rrd"] == str(tmp_path / "replay.rrd")
     assert f"estimated T_nut    {out['fit']['t_nut_s']:.1f} s" in err
+    api = json.loads(json.dumps(rig_analysis.analyse(RECORDING).to_dict(), default=json_default))
+    assert api == {k: v for k, v in out.items() if k != "rrd"}  # the Python API's record is the CLI's
 
 
 def test_calibrate(ros_env, tmp_path):

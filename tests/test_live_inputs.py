@@ -26,6 +26,8 @@ from rclpy.serialization import serialize_message
 from std_srvs.srv import Trigger
 
 from rig_analysis.nutation import DEFAULT_WINDOW_S
+from rig_analysis.recording import attitude_types
+from rig_analysis.recording.attitude_types import ATTITUDE_TYPES
 from rig_analysis.replay import analyze_recording
 from rig_analysis.ros.attitude_input import (
     ATTITUDE_CLASSES,
@@ -35,8 +37,7 @@ from rig_analysis.ros.attitude_input import (
     requested_qos,
 )
 from rig_analysis.session import READY_MARK
-from rig_sim import attitude_types, interface
-from rig_sim.attitude_types import ATTITUDE_TYPES
+from rig_sim import interface
 from rig_sim.emulator.sensor import VisualSensor
 from rig_sim.fit import fit_exponential
 from rig_sim.presets import PRESETS

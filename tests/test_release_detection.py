@@ -8,10 +8,11 @@ from input_writers import write_table
 
 import rig_analysis
 from rig_analysis.nutation import estimate_series
+from rig_analysis.recording import attitude_types
 from rig_analysis.release import ReleaseDetector, detect_release
 from rig_analysis.session import HISTORY_S, AnalysisSession, ReleaseTime
 from rig_analysis.tnut import estimate_tnut
-from rig_sim import attitude_types, interface
+from rig_sim import interface
 from rig_sim.emulator.sensor import VisualSensor
 from rig_sim.interface import ns_from_s, s_from_ns
 from rig_sim.presets import PRESETS

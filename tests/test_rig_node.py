@@ -22,7 +22,6 @@ import pytest
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped, Vector3Stamped
 from rclpy.parameter import Parameter
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
@@ -41,9 +40,10 @@ from rig_sim.emulator.phases import (
     phase_at,
 )
 from rig_sim.emulator.sensor import VisualSensor, quat_conjugate, quat_multiply, quat_to_rotvec
-from rig_sim.interface import RIG_STATUS_KEYS, ns_from_s
+from rig_sim.interface import LATCHED_QOS, RIG_STATUS_KEYS, RIG_STATUS_NAME, WORLD_FRAME, ns_from_s
 from rig_sim.presets import PRESETS
 from rig_sim.ros.node import Outbox
+from rig_sim.ros.wire import qos_profile
 from rig_sim.simulation import Integrator
 
 from ros_helpers import (
@@ -60,7 +60,7 @@ from ros_helpers import (
 NOMINAL_50HZ = PRESETS["nominal"].replace({"sensor.rate_hz": 50.0})
 SPIN_RAD_S = 2.0 * 2.0 * math.pi
 EQUILIBRIUM_QX_DEG = -18.11
-CONFIG_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+CONFIG_QOS = qos_profile(LATCHED_QOS)
 JOINTS = ["phi", "psi", "lambda", "theta_nut", "tank2_qx", "tank2_qy", "tank2_qz", "tank3_qx", "tank3_qy", "tank3_qz"]
 START_TIMEOUT_S = 120.0
 """Failure guard for a node to start, answer or change phase [s] (seconds; generous under load)."""
@@ -371,7 +371,7 @@ def test_attitude_arrives_at_the_sensor_rate_minus_dropouts(main_run):
     lost = 1.0 - len(sent) / LAST_FRAME  # of the seeded pattern: a property of the seed, not of the run
     assert lost == pytest.approx(p, abs=5 * math.sqrt(p * (1 - p) / LAST_FRAME))
     msg = next(iter(measured.values()))
-    assert msg.header.frame_id == "rig_world"
+    assert msg.header.frame_id == WORLD_FRAME
     assert (msg.pose.pose.position.x, msg.pose.pose.position.y, msg.pose.pose.position.z) == (0.0, 0.0, 0.0)
     covariance = np.reshape(msg.pose.covariance, (6, 6))
     assert np.diag(covariance)[3:] == pytest.approx(np.radians(SENSOR["noise_deg"]) ** 2)
@@ -436,16 +436,16 @@ def test_truth_topics_through_spin_up_release_and_stop(main_run):
     momentum = sorted(main_run.momentum.messages(), key=stamp_s)
     h = np.array([[m.vector.x, m.vector.y, m.vector.z] for m in momentum])
     th = np.array([stamp_s(m) for m in momentum])
-    assert momentum[0].header.frame_id == "rig_world"
+    assert momentum[0].header.frame_id == WORLD_FRAME
     steady = (th > RUN["spin_up_s"]) & (th <= RELEASE_S)
     assert np.linalg.norm(h[th > RELEASE_S], axis=1) == pytest.approx(h[steady][-1, 2], rel=1e-3)
     truth = sorted(main_run.truth.messages(), key=stamp_s)
-    assert truth[0].header.frame_id == "rig_world"
+    assert truth[0].header.frame_id == WORLD_FRAME
 
 
 def test_diagnostics_report_phase_release_and_settings(main_run):
     found = statuses(main_run.diagnostics, "rig_node")
-    assert all(s.name == "rig_sim: rig" and s.level == DiagnosticStatus.OK for s in found)
+    assert all(s.name == RIG_STATUS_NAME and s.level == DiagnosticStatus.OK for s in found)
     phases = [values(s)["phase"] for s in found]
     order = ["spin_up", "released", "stopped"]
     assert {"released", "stopped"} <= set(phases)

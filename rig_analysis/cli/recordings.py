@@ -44,11 +44,7 @@ def cmd_replay(args: argparse.Namespace) -> int:
     result = analyze_recording(args.recording, args.rrd, input_options(args, rig))
     for warning in result.warnings:
         note(f"spinrig replay: warning: {warning}")
-    record = {**result.summary.to_dict(), "recording": str(result.path),
-              "input": result.source.to_dict() if result.source else None,
-              "release": result.release or None, "recorded_fit": result.recorded_fit, "rrd": args.rrd,
-              "warnings": result.warnings}
-    emit(record, format_replay(result, args.rrd), args.json)
+    emit({**result.to_dict(), "rrd": args.rrd}, format_replay(result, args.rrd), args.json)
     return 0
 
 

@@ -11,13 +11,13 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from rig_analysis.recording.attitude_types import ATTITUDE_TYPES, attitude_type, is_attitude_topic, normalize_type_name
 from rig_analysis.recording.bag import METADATA_FILE, ZSTD_SUFFIX, read_bag_directory, read_storage, storage_of
 from rig_analysis.recording.mcap import read_recording
 from rig_analysis.recording.records import Recording, RecordingError
 from rig_analysis.recording.sqlite import read_db3
 from rig_analysis.recording.table import TABLE_SUFFIXES, Table, TableFormat, read_table
 from rig_sim import interface
-from rig_sim.attitude_types import ATTITUDE_TYPES, attitude_type, is_attitude_topic, normalize_type_name
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 SQLITE_MAGIC = b"SQLite format 3\x00"

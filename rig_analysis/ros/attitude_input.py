@@ -1,4 +1,4 @@
-"""The analysis node's attitude input: a topic of any attitude-like type (:mod:`rig_sim.attitude_types`).
+"""The analysis node's attitude input: a topic of any attitude-like type (:mod:`rig_analysis.recording.attitude_types`).
 
 The type is the one given (parameter ``attitude_type``), else the rig's own on the rig's own
 topic name, else the type its publishers announce in the graph: the subscription is made once a
@@ -16,7 +16,8 @@ from nav_msgs.msg import Odometry
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import Imu
 
-from rig_sim import attitude_types, interface
+from rig_analysis.recording import attitude_types
+from rig_sim import interface
 from rig_sim.errors import SpinrigError
 from rig_sim.interface import RECEIVER_QOS, SENSOR_QOS
 from rig_sim.ros import wire
@@ -30,7 +31,7 @@ ATTITUDE_CLASSES: dict[str, type] = {
     attitude_types.IMU: Imu,
 }
 """The rclpy class of every attitude-like type followed live: all of
-rig_sim.attitude_types.ATTITUDE_TYPES but tf2_msgs/msg/TFMessage, whose package the ROS wheels
+rig_analysis.recording.attitude_types.ATTITUDE_TYPES but tf2_msgs/msg/TFMessage, whose package the ROS wheels
 spinrig installs lack (a TF stream is read offline, from a recording)."""
 
 
