@@ -4,7 +4,6 @@ summary apart from the configuration, the blueprint's views and time ranges, liv
 
 import math
 import shutil
-import signal
 import subprocess
 import sys
 from collections import Counter
@@ -25,6 +24,7 @@ from rig_sim.model import solve_equilibrium
 from rig_sim.presets import PRESETS
 
 from recordings_factory import simulate_for_sensor, write_rig_recording
+from rerun_server import saving_viewer
 
 pytestmark = pytest.mark.slow
 SECONDS = 120.0
@@ -290,18 +290,12 @@ def test_rerun_verify_accepts_the_file(rrd):
 def test_live_stream_reaches_a_viewer_and_the_file_is_written(tmp_path):
     """``connect``: the same data goes to a viewer's gRPC port (here rerun saving what it receives)."""
     port = viewer.free_port()
-    server = subprocess.Popen([str(viewer.rerun_binary()), "--bind", viewer.HOST, "--port", str(port),
-                               "--save", str(tmp_path / "received.rrd")], stderr=subprocess.DEVNULL)
-    try:
-        viewer.Viewer(server, port, None).wait_ready()
+    with saving_viewer(port, tmp_path / "received.rrd"):
         result = simulate_for_sensor(PRESETS["nominal"], 30.0)
         write_rig_recording(tmp_path / "rec.mcap", result)
         log = RerunLog(tmp_path / "rec.rrd", "live-test", connect=viewer.proxy_url(port))
         replay_into(read_recording(tmp_path / "rec.mcap"), AnalysisSession(rerun=log))
         log.close()  # flushes both sinks
-    finally:
-        server.send_signal(signal.SIGINT)
-        server.wait(30)
     received, written = temporal(tmp_path / "received.rrd"), temporal(tmp_path / "rec.rrd")
     assert sum(c.num_rows for c in received["/world/rig"]) == sum(c.num_rows for c in written["/world/rig"]) > 800
     assert times_s(received["/plots/main_body/measured"]).min() == pytest.approx(0.0, abs=0.02)  # the release

@@ -21,6 +21,7 @@ from rig_sim.presets import PRESETS
 
 import ros_helpers
 from recordings_factory import simulate_for_sensor, write_rig_recording
+from rerun_server import saving_viewer
 
 pytestmark = pytest.mark.slow
 DEADLINE_S = 120.0
@@ -154,15 +155,9 @@ def test_connect_sends_the_recording_to_that_viewer_only(rrd, tmp_path):
     """--connect ADDRESS: into a viewer someone else runs (here rerun saving what it receives)."""
     port = viewer.free_port()
     received = tmp_path / "received.rrd"
-    server = subprocess.Popen([str(viewer.rerun_binary()), "--bind", "127.0.0.1", "--port", str(port),
-                               "--save", str(received)], stderr=subprocess.DEVNULL)
-    try:
-        viewer.Viewer(server, port, None).wait_ready()
+    with saving_viewer(port, received):
         proc = spinrig("view", str(rrd), "--connect", viewer.proxy_url(port))
         assert proc.wait(DEADLINE_S) == 0, proc.stderr.read()
-    finally:
-        server.send_signal(signal.SIGINT)
-        server.wait(DEADLINE_S)
     reader = RrdReader(str(received))
     assert [s.recording_id for s in reader.recordings()] == [recording_id(rrd)]  # its own id, nothing else
     assert len(reader.blueprints()) == 1
@@ -185,16 +180,10 @@ def test_a_viewer_on_rerun_s_default_port_gets_nothing(rrd, tmp_path):
     if viewer.port_taken(RERUN_DEFAULT_PORT):
         pytest.skip(f"port {RERUN_DEFAULT_PORT} is in use on this machine")
     received = tmp_path / "received.rrd"
-    server = subprocess.Popen([str(viewer.rerun_binary()), "--bind", "127.0.0.1", "--port", str(RERUN_DEFAULT_PORT),
-                               "--save", str(received)], stderr=subprocess.DEVNULL)
-    try:
-        viewer.Viewer(server, RERUN_DEFAULT_PORT, None).wait_ready()
+    with saving_viewer(RERUN_DEFAULT_PORT, received):
         proc = spinrig("view", str(rrd), "--web")
         link = first_line(proc)
         assert f"%3A{RERUN_DEFAULT_PORT}%2F" not in link
         proc.send_signal(signal.SIGTERM)
         assert proc.wait(DEADLINE_S) == 0
-    finally:
-        server.send_signal(signal.SIGINT)
-        server.wait(DEADLINE_S)
     assert not received.exists() or received.stat().st_size == 0 or not RrdReader(str(received)).recordings()
