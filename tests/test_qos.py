@@ -7,8 +7,13 @@ import math
 
 import pytest
 from geometry_msgs.msg import PoseWithCovarianceStamped, Vector3Stamped
-from rclpy.event_handler import SubscriptionEventCallbacks
-from rclpy.qos import DurabilityPolicy, QoSPolicyKind, ReliabilityPolicy, qos_profile_sensor_data
+from rclpy.qos import (
+    DurabilityPolicy,
+    QoSCompatibility,
+    ReliabilityPolicy,
+    qos_check_compatible,
+    qos_profile_sensor_data,
+)
 from std_msgs.msg import String
 
 from rig_analysis.session import READY_MARK
@@ -49,19 +54,13 @@ def test_sensor_data_is_rclpys_profile_and_only_the_frame_topics_take_it():
 def test_a_sensor_data_rig_reaches_best_effort_subscribers_and_a_sensor_data_analysis_node(tmp_path, ros_env):
     rig = module_command("rig_sim.ros.node", *[arg for key, value in RIG.items() for arg in ("-p", f"{key}:={value}")])
     analysis = module_command("rig_analysis.ros.node", "-p", "use_sim_time:=true", "-p", "qos:=sensor_data")
-    incompatible: list[QoSPolicyKind] = []
     with RosProbe() as probe:
         best_effort = probe.record(PoseWithCovarianceStamped, "/rig/attitude", qos_profile_sensor_data)
-        probe.node.create_subscription(  # what a RELIABLE subscriber (today's default) sees of this rig
-            PoseWithCovarianceStamped, "/rig/attitude", lambda _msg: None, RELIABLE_QOS,
-            event_callbacks=SubscriptionEventCallbacks(
-                incompatible_qos=lambda info: incompatible.append(QoSPolicyKind(info.last_policy_kind))))
         nutation = probe.record(Vector3Stamped, "/analysis/nutation")
         with NodeProcess(analysis, ros_env, tmp_path / "analysis.log") as analysis_node:
             assert wait_until(lambda: READY_MARK in analysis_node.output(), START_TIMEOUT_S), analysis_node.output()
             with NodeProcess(rig, ros_env, tmp_path / "rig.log") as rig_node:
                 assert wait_until(lambda: len(best_effort) > 0, DATA_TIMEOUT_S), rig_node.output()
-                assert wait_until(lambda: bool(incompatible), DATA_TIMEOUT_S), rig_node.output()
                 assert wait_until(lambda: len(nutation) > 0, DATA_TIMEOUT_S), analysis_node.output()
                 config = probe.record(String, "/rig/config", wire.qos_profile(interface.LATCHED_QOS))
                 assert wait_until(lambda: len(config) > 0, DATA_TIMEOUT_S), rig_node.output()
@@ -69,9 +68,11 @@ def test_a_sensor_data_rig_reaches_best_effort_subscribers_and_a_sensor_data_ana
                            for name in ("/rig/attitude", "/rig/truth/state", "/rig/config")}
                 requested = probe.node.get_subscriptions_info_by_topic("/rig/attitude")
                 assert rig_node.running() and analysis_node.running()
-    assert incompatible[0] is QoSPolicyKind.RELIABILITY
     for name in ("/rig/attitude", "/rig/truth/state"):
         assert [info.qos_profile.reliability for info in offered[name]] == [ReliabilityPolicy.BEST_EFFORT], name
+    # what a RELIABLE subscriber (today's default) makes of this rig, by rmw's own rule: no match
+    compatibility, reason = qos_check_compatible(offered["/rig/attitude"][0].qos_profile, RELIABLE_QOS)
+    assert compatibility == QoSCompatibility.ERROR and "reliab" in reason.lower(), reason
     assert [(info.qos_profile.reliability, info.qos_profile.durability) for info in offered["/rig/config"]] == [
         (ReliabilityPolicy.RELIABLE, DurabilityPolicy.TRANSIENT_LOCAL)]
     analysis_qos = [info.qos_profile.reliability for info in requested if info.node_name == "analysis_node"]
