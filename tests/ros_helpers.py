@@ -34,7 +34,7 @@ from rclpy.parameter_client import AsyncParameterClient
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 
-from rig_sim.ros.lifecycle import remove_dead_segments
+from rig_sim.ros.lifecycle import die_with_parent, remove_dead_segments
 
 RECORD_DEPTH = 10_000
 """Keep-last depth of a probe's subscriptions [messages]: more than any test's whole run of one
@@ -83,12 +83,15 @@ class Exit:
 
 class NodeProcess:
     """A node subprocess; stdout and stderr go to ``log_path``. Use as a context manager (kills
-    the process on exit if a test left it running)."""
+    the process on exit if a test left it running). It gets SIGTERM if the test run dies (a
+    SIGKILLed pytest left a node running in the test domain, which then answered the next run's
+    parameter and topic queries)."""
 
     def __init__(self, command: list[str], env: dict[str, str], log_path: Path) -> None:
         self.log_path = log_path
         self._log = open(log_path, "w")  # noqa: SIM115 - closed in __exit__
-        self.process = subprocess.Popen(command, env=env, stdout=self._log, stderr=subprocess.STDOUT, text=True)
+        self.process = subprocess.Popen(command, env=env, stdout=self._log, stderr=subprocess.STDOUT, text=True,
+                                        preexec_fn=die_with_parent())
 
     def __enter__(self) -> NodeProcess:
         return self
