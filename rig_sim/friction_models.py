@@ -34,7 +34,7 @@ c_b with which it reproduces the paper's model with a given C* exactly.
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from rig_sim.liquid import RPS_TO_RAD_S, liquid_body
 
@@ -83,26 +83,29 @@ def gravity_tilt_factor(config: RigConfig, tank: Tank) -> float:
     return math.hypot(1.0, config.run.gravity_mps2 / (tank_offset_m(config, tank) * spin**2))
 
 
-def shear_term(config: RigConfig, tank: Tank, exponent: float) -> float:
-    """C* per unit c_i of ``boundary_shear``: the internal term times E^exponent / cos(alpha_g)."""
-    return internal_term(config, tank) * ekman_number(config, tank) ** exponent * gravity_tilt_factor(config, tank)
-
-
 def effective_cstar(config: RigConfig, tank: Tank) -> tuple[float, float]:
     """(C*_a, C*_s) that the liquid of ``tank`` gets under ``friction.model``, dimensionless."""
     fric = config.friction
     if fric.model == "paper":
         return fric.cstar_a, fric.cstar_s
-    if fric.model == "boundary_internal":
-        cstar = physical_lever_factor(config, tank) * (
-            fric.boundary_gain * boundary_term(config, tank) + fric.internal_gain * internal_term(config, tank))
-        return cstar, cstar
-    if fric.model == "boundary_shear":
-        cstar = physical_lever_factor(config, tank) * (
-            fric.boundary_gain * boundary_term(config, tank)
-            + fric.internal_gain * shear_term(config, tank, fric.internal_ekman_exponent))
+    if fric.model in ("boundary_internal", "boundary_shear"):
+        cstar = float(family_cstar(fric.model, config, tank, fric.boundary_gain, fric.internal_gain,
+                                   fric.internal_ekman_exponent))
         return cstar, cstar
     raise ValueError(f"unknown friction model {fric.model!r}")
+
+
+def family_cstar(model: str, config: RigConfig, tank: Tank, boundary_gain: Any, internal_gain: Any,
+                 internal_ekman_exponent: Any = 0.0) -> Any:
+    """C* (both modes) of the family ``model`` (boundary_internal, boundary_shear) for ``tank``; the
+    parameters may be numpy arrays (posterior samples), the result then is one."""
+    internal = internal_term(config, tank)
+    if model == "boundary_shear":
+        internal = internal * ekman_number(config, tank) ** internal_ekman_exponent * gravity_tilt_factor(config, tank)
+    elif model != "boundary_internal":
+        raise ValueError(f"{model!r} is not a friction model family")
+    return physical_lever_factor(config, tank) * (boundary_gain * boundary_term(config, tank)
+                                                   + internal_gain * internal)
 
 
 def physical_lever_factor(config: RigConfig, tank: Tank) -> float:

@@ -113,7 +113,7 @@ def fake_surrogate(campaign):
 def test_record_has_the_issue_fields_and_the_plots_are_written(tmp_path):
     """No simulation, but 12 emcee fits and 2 dynesty runs (about 20 s; 2 min on a loaded machine)."""
     from rig_analysis.identification import report
-    from rig_analysis.identification.identify import Identification, ModelResult
+    from rig_analysis.identification.identify import Identification, ModelResult, _fits
     from rig_analysis.identification.posterior import Posterior
 
     campaign = load_campaign("paper")
@@ -121,8 +121,8 @@ def test_record_has_the_issue_fields_and_the_plots_are_written(tmp_path):
     results = []
     for model in build_models(campaign, ["boundary_internal"]):
         posterior = Posterior(model, surrogate, 1e-3)
-        fits = [posterior.sample()] + [posterior.sample(np.arange(5) != j, seed=j + 1) for j in range(5)]
-        results.append(ModelResult(model, fits[0], posterior, fits[1:], [], posterior.log_evidence()))
+        fits = _fits(posterior, True, 0)
+        results.append(ModelResult(model, fits[0], posterior, fits[1:], log_evidence=posterior.log_evidence()))
     ident = Identification(campaign, results, surrogate, 1e-3, 0)
     rec = json.loads(json.dumps(report.record(ident)))
     for test in rec["tests"]:
@@ -136,6 +136,15 @@ def test_record_has_the_issue_fields_and_the_plots_are_written(tmp_path):
     assert all(m["log_evidence"] is not None and m["elpd_loo"] is not None for m in rec["models"])
     # the fake's truth is one C* per test: the paper model misses the geometry tests, as on the rig
     assert paper["within_measured"] < 5
+    # ... so its leave-one-out residuals are wider than their scatter: a model error, which widens
+    # every leave-one-out interval (each by the other tests' residuals)
+    assert paper["model_error"]["sigma_ln_cstar"] > 0.05 and len(paper["model_error"]["residuals"]) == 5
+    for row in paper["tests"]:
+        (lo, hi), (plain_lo, plain_hi) = row["loo_interval_s"], row["loo_interval_without_model_error_s"]
+        assert row["loo_model_error_sigma"] > 0.0 and lo < plain_lo and hi > plain_hi
+    assert paper["loo_within"] >= paper["loo_within_without_model_error"]
+    assert rec["conventions"]["friction"] == {"n_a": 1.0, "n_s": 1.0}
+    assert set(rec["tests"][0]["coordinates"]) == {"nu", "radius", "fill_ratio", "offset", "spin"}
     text = report.text(rec)
     assert text.count("| nominal |") == 1 and "model boundary_internal" in text
     report.plot_measured_vs_predicted(rec, tmp_path / "mvp.png")
@@ -144,7 +153,7 @@ def test_record_has_the_issue_fields_and_the_plots_are_written(tmp_path):
 
 
 def test_simulate_takes_an_identification_file(tmp_path):
-    from rig_analysis.identification.apply import apply_identification
+    from rig_sim.identification_file import apply_identification
     from rig_sim.presets import PRESETS
 
     path = tmp_path / "id.json"

@@ -244,10 +244,11 @@ def test_rig_launch_starts_rig_node_with_its_own_parameters():
     [rig] = described.nodes
     assert (rig.package, rig.executable, rig.namespace) == ("rig_sim", "rig_node", "$(var ns)")
     assert rig.parameters == {"preset": ("$(var preset)", "str"), "config_file": ("$(var config_file)", "str"),
+                              "identification_file": ("$(var identification_file)", "str"),
                               "time_scale": ("$(var time_scale)", "float")}
     assert set(rig.parameters) <= {entry.key for entry in NodeSettings().entries()}
     assert {name: default for name, (default, _) in described.arguments.items()} == {
-        "ns": "", "preset": "nominal", "config_file": "", "time_scale": "1.0"}
+        "ns": "", "preset": "nominal", "config_file": "", "identification_file": "", "time_scale": "1.0"}
 
 
 def test_analysis_launch_records_to_out_dir_and_remaps_the_attitude():
@@ -271,8 +272,8 @@ def test_pipeline_launch_includes_both_in_one_namespace_with_sim_time_when_accel
     analysis = includes["$(find-pkg-share rig_analysis)/launch/analysis.launch"]
     rig = includes["$(find-pkg-share rig_sim)/launch/rig.launch"]
     assert rig["ns"] == analysis["ns"] == "$(var ns)"
-    assert {k: rig[k] for k in ("preset", "config_file", "time_scale")} == {
-        k: f"$(var {k})" for k in ("preset", "config_file", "time_scale")}
+    passed = ("preset", "config_file", "identification_file", "time_scale")
+    assert {k: rig[k] for k in passed} == {k: f"$(var {k})" for k in passed}
     for time_scale, sim_time in (("10.0", "True"), ("1.0", "False"), ("1", "False"), ("0.5", "True")):
         arguments = launch_arguments(described, {"time_scale": time_scale})
         assert evaluate(analysis["use_sim_time"], arguments) == sim_time

@@ -56,6 +56,10 @@ def register(add) -> None:
     source = p.add_mutually_exclusive_group(required=True)
     source.add_argument("--cstar", type=float, metavar="VALUE", help="C* of the ground case at its spin rate")
     source.add_argument("--from-calibration", metavar="FILE", help="a file written by calibrate --out")
+    source.add_argument("--identification", metavar="FILE",
+                        help="the friction identified from a campaign (identify --loo --out): the target's C* from "
+                             "the model, its band with the posterior and the model error")
+    p.add_argument("--identification-model", metavar="NAME", help="that file's model NAME instead of its best")
     p.add_argument("--to", choices=("space", "ground"), default="space", help="target (default %(default)s)")
     p.add_argument("--spin-rps", type=float, metavar="W", help="target spin rate [rev/s] (C* scaled by Eq. 25)")
     _jobs(p, "parallel simulations")
@@ -173,6 +177,10 @@ def cmd_extrapolate(args: argparse.Namespace) -> int:
     from rig_analysis.studies.calibration import CalibrationError, load_calibration, require_same_system
     from rig_analysis.studies.extrapolation import extrapolate
 
+    if args.identification:
+        return _extrapolate_identified(args)
+    if args.identification_model:
+        raise CalibrationError("--identification-model names a model of --identification FILE")
     if args.from_calibration:
         if args.set or args.duration is not None:
             raise CalibrationError("--set and --duration would change the calibrated system; calibrate again with "
@@ -188,6 +196,31 @@ def cmd_extrapolate(args: argparse.Namespace) -> int:
         label = f"C* = {args.cstar:.4e} given"
     result = extrapolate(source, args.to, args.spin_rps, args.jobs, lambda run: note(f"run: {format_run(run)}"))
     emit(result.to_dict(), format_extrapolation(result, label), args.json)
+    return 0
+
+
+def _extrapolate_identified(args: argparse.Namespace) -> int:
+    """extrapolate --identification: the ground case in the target environment and spin, its C* from
+    the identified model, as ``spinrig predict`` reports it."""
+    from rig_analysis.cli.flight import format_prediction
+    from rig_analysis.identification.identified_friction import IdentifiedFriction
+    from rig_analysis.studies.batch import BatchOptions
+    from rig_analysis.studies.calibration import CalibrationError, require_ground
+    from rig_analysis.studies.predict import predict
+
+    if not args.config:
+        raise CalibrationError("--identification needs the ground case GROUND_PRESET_OR_TOML")
+    ground = load_config(args.config, parse_assignments(args.set, args.duration))
+    require_ground(ground)
+    spin = args.spin_rps or ground.run.spin_rps
+    if args.to == "ground" and spin == ground.run.spin_rps:
+        raise CalibrationError(f"the target equals the ground case ({spin:g} rps): give --spin-rps for another spin "
+                               "rate, or --to space")
+    identified = IdentifiedFriction.from_file(args.identification, args.identification_model)
+    target = ground.replace({"run.environment": args.to, "run.spin_rps": spin})
+    result = predict(target, None, None, BatchOptions(jobs=args.jobs), lambda run: note(f"run: {format_run(run)}"),
+                     note, identified=identified, orbit=False)
+    emit(result.to_dict(), format_prediction(result), args.json)
     return 0
 
 

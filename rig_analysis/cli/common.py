@@ -21,7 +21,7 @@ if TYPE_CHECKING:
 JSON_HELP = "print the result as one JSON document on stdout (its text goes to stderr)"
 
 
-INPUT_ARGUMENTS = ("config", "recording", "rig", "from_calibration")
+INPUT_ARGUMENTS = ("config", "recording", "rig", "from_calibration", "identification")
 """The arguments by which commands name files they read (a preset name is not a file)."""
 
 

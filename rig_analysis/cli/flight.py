@@ -17,6 +17,7 @@ from rig_analysis.progress import note
 from rig_analysis.text import format_interval
 
 if TYPE_CHECKING:
+    from rig_analysis.identification.identified_friction import IdentifiedFriction
     from rig_analysis.studies.predict import Prediction
     from rig_analysis.studies.sensitivity import SensitivityResult
     from rig_analysis.studies.transfer import RigCstar, Transfer
@@ -59,6 +60,10 @@ def _cstar_source(p: argparse.ArgumentParser, required: bool = True) -> None:
     source.add_argument("--cstar", metavar="C|LO..HI",
                         help="C* (or the interval it lies in, taken as bounds): the rig's with --rig, else the "
                              "flight's own")
+    source.add_argument("--identification", metavar="FILE",
+                        help="the friction model identified from a campaign (identify --loo --out): C* from the "
+                             "flight's own tanks, liquid and spin, with the posterior and the model error; no rule")
+    p.add_argument("--identification-model", metavar="NAME", help="that file's model NAME instead of its best")
     p.add_argument("--rig", metavar="GROUND_PRESET_OR_TOML", help="the ground rig of --cstar")
     p.add_argument("--rule", choices=("direct", "eq25", "plate_flow"), help=RULE_HELP)
 
@@ -83,6 +88,22 @@ def parse_cstar(text: str) -> tuple[float, tuple[float, float] | None]:
     if not all(math.isfinite(v) and v > 0.0 for v in (lo, hi)) or (sep and not lo < hi):
         raise TransferError(f"--cstar {text!r} must be positive (and LO < HI)")
     return (0.5 * (lo + hi), (lo, hi)) if sep else (lo, None)
+
+
+def identified_source(args: argparse.Namespace) -> IdentifiedFriction | None:
+    """The identified model of --identification (and --identification-model), or None."""
+    from rig_analysis.identification.identified_friction import IdentifiedFriction
+    from rig_analysis.studies.transfer import TransferError
+
+    if args.identification is None:
+        if args.identification_model is not None:
+            raise TransferError("--identification-model names a model of --identification FILE")
+        return None
+    for flag, value in (("--rule", args.rule), ("--rig", args.rig)):
+        if value is not None:
+            raise TransferError(f"{flag}: an identified model gives the flight its C* from the flight's own tanks, "
+                                "liquid and spin; no rule or rig applies")
+    return IdentifiedFriction.from_file(args.identification, args.identification_model)
 
 
 def rig_source(args: argparse.Namespace) -> tuple[RigCstar | None, tuple[float, tuple[float, float] | None] | None]:
@@ -121,17 +142,28 @@ def cmd_predict(args: argparse.Namespace) -> int:
     from rig_analysis.studies.uncertainty import load_case_with_uncertainty
 
     flight, _ = load_case_with_uncertainty(args.config, args.set, args.duration)  # [uncertainty] is for uq
+    identified = identified_source(args)
     rig, own = rig_source(args)
     if own is not None:
         flight = with_cstar(flight, own[0])
     result = predict(flight, rig, args.rule, batch_options(args), lambda run: note(f"run: {format_run(run)}"), note,
-                     own[1] if own else None)
+                     own[1] if own else None, identified)
     emit(result.to_dict(), format_prediction(result), args.json)
     return 0
 
 
 def format_transfer(t: Transfer, source: str | None) -> list[str]:
     """Rule, rig C*, flight C*, omega_p, assumptions, the campaign's error, caveat."""
+    from rig_analysis.identification.identified_friction import RULE as IDENTIFIED
+
+    if t.rule == IDENTIFIED:
+        assert t.error is not None
+        lines = [f"friction        {t.formula}  ({source})",
+                 f"flight C*       {format_interval(t.cstar, t.cstar_interval, '.4e')}",
+                 *(f"assumption      {a}" for a in t.assumptions),
+                 f"model error     log-normal sigma {t.error.sigma:.3g} of C*_flight (x {math.exp(t.error.sigma):.3g} "
+                 "at 1 sigma), from the campaign's leave-one-out residuals"]
+        return [*lines, *(f"extrapolation   {n}" for n in t.error.extrapolations)]
     lines = []
     if source is not None and t.rig_cstar is not None:
         lines.append(f"rig C*          {format_interval(t.rig_cstar, t.rig_cstar_interval, '.4e')}  ({source})")
@@ -169,15 +201,17 @@ def format_prediction(p: Prediction) -> str:
              format_time_constant(p.t_nut_s, p.t_nut_interval_s, "T_nut in orbit")]
     if p.t_nut_interval_s is not None:
         shares = p.shares
-        lines.append("band            5-95 %: the calibration's C* interval and the transfer error, log-normal sigmas "
+        parts = ("the identified C*'s posterior and the model error" if p.share_names[0] == "identification" else
+                 "the calibration's C* interval and the transfer error")
+        lines.append(f"band            5-95 %: {parts}, log-normal sigmas "
                      f"{p.sigma_calibration or 0.0:.3g} and {p.sigma_transfer or 0.0:.3g} in quadrature; shares of the "
                      "variance of ln C*: " + ", ".join(f"{k} {v:.2f}" for k, v in shares.items())
                      + "; spinrig uq adds the other inputs")
     if p.t_nut_cstar_interval_s is not None:
         lo, hi = p.t_nut_cstar_interval_s
         t, ends, what = (-p.t_nut_s, (-hi, -lo), "decay time") if p.decays else (p.t_nut_s, (lo, hi), "T_nut")
-        lines.append(f"C* interval     {what} {format_interval(t, ends, '.1f')} s at the calibration's C* interval "
-                     "ends alone")
+        interval = "posterior's C* interval" if p.share_names[0] == "identification" else "calibration's C* interval"
+        lines.append(f"C* interval     {what} {format_interval(t, ends, '.1f')} s at the {interval} ends alone")
     lines.append(f"runs            {len(p.runs)} simulations")
     return "\n".join(lines)
 
@@ -190,9 +224,11 @@ def cmd_uq(args: argparse.Namespace) -> int:
     from rig_analysis.studies.uq import output_paths, run_uq, write_outputs
 
     config, inputs = load_case_with_uncertainty(args.config, args.set, args.duration)
+    identified = identified_source(args)
     rig, own = rig_source(args)
     planned = output_paths(OutputFolder(args.out_dir, args.overwrite, inputs=input_paths(args)))
-    result = run_uq(config, inputs, args.samples, args.seed, rig, args.rule, own, batch_options(args), note)
+    result = run_uq(config, inputs, args.samples, args.seed, rig, args.rule, own, batch_options(args), note,
+                    identified)
     paths = write_outputs(result, planned)
     text = format_uq(result) + "\nwritten         " + ", ".join(str(p) for p in paths.values())
     emit({**result.to_dict(), "files": {k: str(v) for k, v in paths.items()}}, text, args.json)
@@ -245,13 +281,14 @@ def cmd_sensitivity(args: argparse.Namespace) -> int:
     from rig_analysis.studies.uncertainty import load_case_with_uncertainty
 
     config, _ = load_case_with_uncertainty(args.config, args.set, args.duration)  # [uncertainty] is for uq
+    identified = identified_source(args)
     rig, own = rig_source(args)
     if own is not None:
         config = with_cstar(config, own[0])
     keys = [k.strip() for k in args.keys.split(",") if k.strip()] if args.keys is not None else None
     folder = OutputFolder(args.out_dir, args.overwrite, inputs=input_paths(args))
     png = folder.file(f"sensitivity_{config.name}.png", "config name")
-    result = sensitivity(config, keys, args.step, batch_options(args), note, rig, args.rule)
+    result = sensitivity(config, keys, args.step, batch_options(args), note, rig, args.rule, identified)
     plot_sensitivity(result, png)
     emit({**result.to_dict(), "png": str(png)}, f"{format_sensitivity(result)}\nwritten {png}", args.json)
     return report_failures(result.failures, 2 * len(result.elasticities) + 1)

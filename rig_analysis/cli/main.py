@@ -37,7 +37,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 
     config = load_config(args.config, parse_assignments(args.set, args.duration))
     if args.identification:
-        from rig_analysis.identification.apply import apply_identification
+        from rig_sim.identification_file import apply_identification
 
         config = apply_identification(config, args.identification, args.identification_model)
     progress = ProgressLine(f"simulate {config.name}")

@@ -153,7 +153,7 @@ def cmd_pipeline(args: argparse.Namespace) -> int:
         raise SpinrigError(f"--time-scale = {args.time_scale:g} must lie in [0.01, 1000]")
     if args.view is None:
         result = run_pipeline(args.config, Path(args.out_dir), args.time_scale, args.timeout, args.set, args.target,
-                              overwrite=args.overwrite, clean_shm=args.clean_shm)
+                              overwrite=args.overwrite, clean_shm=args.clean_shm, identification=args.identification)
         emit(result.to_dict(), format_pipeline(result), args.json)
     else:
         result = _pipeline_with_viewer(args)
@@ -180,7 +180,8 @@ def _pipeline_with_viewer(args: argparse.Namespace) -> PipelineResult:
             watcher.wait_ready()
             note(f"pipeline: live Rerun viewer ({args.view}): {watcher.link}")
             result = run_pipeline(args.config, Path(args.out_dir), args.time_scale, args.timeout, args.set,
-                                  args.target, viewer.proxy_url(watcher.grpc_port), args.overwrite, args.clean_shm)
+                                  args.target, viewer.proxy_url(watcher.grpc_port), args.overwrite, args.clean_shm,
+                                  args.identification)
             emit(result.to_dict(), format_pipeline(result), args.json)
             if not result.interrupted:
                 note(f"pipeline: done; the viewer stays open ({watcher.link}); Ctrl-C ends it")
@@ -239,6 +240,8 @@ def register(add) -> None:
             "run the rig node and the analysis node (separate processes, localhost DDS) to T_nut convergence")
     p.add_argument("config", metavar="PRESET_OR_TOML", nargs="?", default="nominal")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="rig parameter override")
+    p.add_argument("--identification", metavar="FILE",
+                   help="the rig runs the friction identified by spinrig identify (its best model, at the median)")
     p.add_argument("--time-scale", type=float, default=10.0, metavar="X",
                    help="simulated seconds per wall second (10: both nodes keep up on 2 cores, no message lost)")
     p.add_argument("--out-dir", default="out", metavar="DIR", help="where the .mcap, .rrd and summary go")

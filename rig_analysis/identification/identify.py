@@ -11,10 +11,12 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from functools import cached_property
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from rig_analysis.identification.model_error import Residual, residual, sigma_model
 from rig_analysis.identification.models import IdModel, build_models
 from rig_analysis.identification.posterior import Fit, Posterior
 from rig_analysis.identification.surrogate import Surrogate, open_runner
@@ -41,6 +43,20 @@ class ModelResult:
     loo: list[Fit] = field(default_factory=list)
     check: list[dict[str, Any]] = field(default_factory=list)
     log_evidence: tuple[float, float] | None = None
+
+    @cached_property
+    def residuals(self) -> list[Residual]:
+        """Each test's leave-one-out residual."""
+        return [residual(self.posterior, fit, j) for j, fit in enumerate(self.loo)]
+
+    @property
+    def sigma_model(self) -> float | None:
+        """The model error sigma_c [ln C*] from every test's leave-one-out residual; None without LOO."""
+        return sigma_model(self.residuals) if self.loo else None
+
+    def sigma_model_without(self, i: int) -> float:
+        """sigma_c from the other tests' leave-one-out residuals (test i's own left out)."""
+        return sigma_model([r for r in self.residuals if r.test != i])
 
     @property
     def elpd_loo(self) -> float | None:

@@ -8,6 +8,7 @@ a curve T_nut(C*) per test, and a model is a map theta -> C* per test, evaluated
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
@@ -22,15 +23,13 @@ from rig_sim.friction_models import (
     physical_lever_factor,
     tank_offset_m,
 )
+from rig_sim.identification_file import REFERENCE_SPIN_RPS
 from rig_sim.liquid import EQ25_EXPONENT
 
 if TYPE_CHECKING:
     from rig_analysis.identification.campaign import Campaign, CampaignTest
     from rig_sim.config import RigConfig
 
-REFERENCE_SPIN_RPS = 2.0
-"""Spin rate at which the paper model's per-liquid C* is given (the paper's 2 rps); other spins
-follow Eq. (25), C* ~ spin^-1/2."""
 
 
 @dataclass(frozen=True)
@@ -184,10 +183,25 @@ def check_identical_tanks(test: CampaignTest) -> None:
                                           "needs identical tanks (one C* per test)")
 
 
+def check_same_conventions(campaign: Campaign) -> None:
+    """Every test must have the first one's [model] conventions and friction exponents: a model's
+    parameters hold in one set of conventions (identification_file.require_conventions)."""
+    first = campaign.tests[0]
+    for test in campaign.tests[1:]:
+        for key, a, b in (*((f"model.{f.name}", getattr(first.config.model, f.name), getattr(test.config.model, f.name))
+                            for f in dataclasses.fields(first.config.model)),
+                          ("friction.n_a", first.config.friction.n_a, test.config.friction.n_a),
+                          ("friction.n_s", first.config.friction.n_s, test.config.friction.n_s)):
+            if a != b:
+                raise IdentificationError(f"test {test.name!r}: {key}: {b} differs from test {first.name!r}'s {a}; "
+                                          "every test of a campaign needs the same conventions")
+
+
 def build_models(campaign: Campaign, names: list[str]) -> list[IdModel]:
     """The paper model and each named one, checked against the campaign."""
     for test in campaign.tests:
         check_identical_tanks(test)
+    check_same_conventions(campaign)
     models = []
     for name in ["paper", *[n for n in names if n != "paper"]]:
         if name not in MODELS:

@@ -3,17 +3,23 @@ lines, the JSON record (also the identification file), the corner and measured-v
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from rig_analysis.studies.transfer_error import coordinates
+from rig_sim.identification_file import FILE_FORMAT
+
 if TYPE_CHECKING:
+    from rig_analysis.identification.campaign import Campaign
     from rig_analysis.identification.identify import Identification, ModelResult
 
-FILE_FORMAT = "spinrig-identification/1"
 QUANTILES = (0.025, 0.5, 0.975)
+MODEL_ERROR_METHOD = ("log-normal sigma of the model's C*, maximum likelihood of the leave-one-out residuals "
+                      "(rig_analysis.identification.model_error)")
 PREDICTIVE_SEED = 7
 
 
@@ -37,10 +43,15 @@ def test_rows(ident: Identification, result: ModelResult) -> list[dict[str, Any]
             "loo_s": None, "loo_interval_s": None, "loo_within": None, "loo_median_within_measured": None,
         }
         if result.loo:
-            draws = result.posterior.predictive(result.loo[j], j, rng)
-            plo, pmid, phi = _band(draws)
+            fit, sigma_j = result.loo[j], result.posterior.sigma[j]
+            plain = _band(np.exp(fit.log_t[:, j] + sigma_j * rng.standard_normal(len(fit.log_t))))
+            scatter = math.hypot(sigma_j, result.residuals[j].slope * result.sigma_model_without(j))
+            plo, pmid, phi = _band(np.exp(fit.log_t[:, j] + scatter * rng.standard_normal(len(fit.log_t))))
             row.update(loo_s=pmid, loo_interval_s=[plo, phi], loo_within=bool(plo <= test.measured_s <= phi),
-                       loo_median_within_measured=bool(test.range_s[0] <= pmid <= test.range_s[1]))
+                       loo_median_within_measured=bool(test.range_s[0] <= pmid <= test.range_s[1]),
+                       loo_interval_without_model_error_s=[plain[0], plain[2]],
+                       loo_within_without_model_error=bool(plain[0] <= test.measured_s <= plain[2]),
+                       loo_model_error_sigma=result.sigma_model_without(j))
         rows.append(row)
     return rows
 
@@ -53,6 +64,10 @@ def model_record(ident: Identification, result: ModelResult) -> dict[str, Any]:
                           "prior": [p.low, p.high], "liquid": p.liquid}
     rows = test_rows(ident, result)
     errors = [c["rel_error"] for c in result.check]
+    names = [t.name for t in ident.campaign.tests]
+    model_error = None if not result.loo else {
+        "sigma_ln_cstar": result.sigma_model, "tests": len(result.loo), "method": MODEL_ERROR_METHOD,
+        "residuals": [r.to_dict(names) for r in result.residuals]}
     return {
         "name": result.model.name, "description": result.model.description, "parameters": params,
         "log_evidence": result.log_evidence[0] if result.log_evidence else None,
@@ -60,6 +75,9 @@ def model_record(ident: Identification, result: ModelResult) -> dict[str, Any]:
         "elpd_loo": result.elpd_loo,
         "within_measured": sum(r["within_measured"] for r in rows),
         "loo_within": sum(bool(r["loo_within"]) for r in rows) if result.loo else None,
+        "loo_within_without_model_error": (sum(bool(r["loo_within_without_model_error"]) for r in rows)
+                                           if result.loo else None),
+        "model_error": model_error,
         "surrogate_check": {"draws": len(errors), "max_abs_rel_error": max(map(abs, errors), default=None),
                             "runs": result.check},
         "samples": result.fit.samples[:: max(1, len(result.fit.samples) // 400)].tolist(),
@@ -81,16 +99,27 @@ def record(ident: Identification) -> dict[str, Any]:
                                                                        "loo_within")} for m in models}
         entry["config"] = test.config.name
         entry["notes"] = test.notes
+        entry["environment"] = test.config.run.environment
+        entry["coordinates"] = coordinates(test.config)
         tests.append(entry)
     return {
         "format": FILE_FORMAT, "campaign": ident.campaign.name, "campaign_source": ident.campaign.source,
         "best_model": best["name"], "tests": tests, "models": models,
+        "conventions": conventions(ident.campaign),
         "surrogate": {"runs": ident.surrogate.runs, "sigma_rel": ident.sigma_surrogate,
                       "run_wall_s": ident.surrogate.wall_s,
                       "nodes": {t.name: sorted(ident.surrogate.nodes[j].items()) for j, t in
                                 enumerate(ident.campaign.tests)}},
         "seed": ident.seed,
     }
+
+
+def conventions(campaign: Campaign) -> dict[str, dict[str, Any]]:
+    """The [model] conventions and friction exponents of the campaign's tests (build_models checks
+    that every test has the first one's)."""
+    first = campaign.tests[0].config
+    return {"model": dataclasses.asdict(first.model),
+            "friction": {"n_a": first.friction.n_a, "n_s": first.friction.n_s}}
 
 
 def _seconds(value: float) -> str:
@@ -103,7 +132,7 @@ def text(rec: dict[str, Any]) -> str:
     loo = any(m["loo_within"] is not None for m in models)
     head = ["test", "measured [s]"]
     for m in models:
-        head += [f"{m['name']}: fitted (95 %)", "z", "in"] + (["LOO (95 % predictive)", "in"] if loo else [])
+        head += [f"{m['name']}: fitted (95 %)", "z", "in"] + (["LOO (95 %, with model error)", "in"] if loo else [])
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for j, t in enumerate(rec["tests"]):
         lo, hi = t["measured_s"]
@@ -125,7 +154,10 @@ def text(rec: dict[str, Any]) -> str:
                            for k, v in m["parameters"].items())
         parts = [f"{m['within_measured']}/{n} inside the measured ranges"]
         if m["loo_within"] is not None:
-            parts.append(f"LOO {m['loo_within']}/{n} inside the predictive intervals")
+            sigma = m["model_error"]["sigma_ln_cstar"]
+            parts.append(f"LOO {m['loo_within']}/{n} inside the predictive intervals with the model error "
+                         f"({m['loo_within_without_model_error']}/{n} without); model error sigma_c = {sigma:.3f} of "
+                         f"ln C* (x {math.exp(sigma):.3f})")
         if m["log_evidence"] is not None:
             parts.append(f"ln Z = {m['log_evidence']:.2f} +- {m['log_evidence_error']:.2f}")
         if m["elpd_loo"] is not None:
@@ -173,13 +205,14 @@ def plot_measured_vs_predicted(rec: dict[str, Any], path: Path) -> None:
         offset = -0.3 + width * (i + 0.5)
         fitted = np.array([r["fitted_s"] for r in m["tests"]])
         band = np.array([r["fitted_interval_s"] for r in m["tests"]])
+        color = f"C{i}"
         ax.errorbar(x + offset, fitted, yerr=[fitted - band[:, 0], band[:, 1] - fitted], fmt="o", capsize=3,
-                    label=f"{m['name']} fitted")
+                    color=color, label=f"{m['name']} fitted")
         if m["loo_within"] is not None:
             loo = np.array([r["loo_s"] for r in m["tests"]])
             lband = np.array([r["loo_interval_s"] for r in m["tests"]])
             ax.errorbar(x + offset + width / 3, loo, yerr=[loo - lband[:, 0], lband[:, 1] - loo], fmt="x",
-                        capsize=2, alpha=0.7, label=f"{m['name']} LOO")
+                        capsize=2, alpha=0.6, color=color, label=f"{m['name']} LOO (with model error)")
     ax.set_yscale("log")
     ax.set_xticks(x, [t["name"] for t in tests], rotation=15)
     ax.set_ylabel("T_nut [s]")

@@ -154,7 +154,8 @@ class PipelineResult:
 
 def run_pipeline(source: str, out_dir: Path, time_scale: float, timeout_s: float,
                  assignments: Sequence[str] = (), target_rel: float = DEFAULT_TARGET_REL,
-                 rerun_connect: str = "", overwrite: bool = False, clean_shm: bool = False) -> PipelineResult:
+                 rerun_connect: str = "", overwrite: bool = False, clean_shm: bool = False,
+                 identification: str | None = None) -> PipelineResult:
     """Run the whole rig session (node logs and progress on stderr); returns what it found and wrote.
     ``rerun_connect``: the analysis node also streams its Rerun log to this viewer (gRPC proxy URL).
     The files are ``<name>.mcap``, ``.rrd`` and ``-summary.json`` in ``out_dir``; existing ones are
@@ -165,7 +166,7 @@ def run_pipeline(source: str, out_dir: Path, time_scale: float, timeout_s: float
     config = load_config(source, parse_assignments(assignments))  # validated here, before any process starts
     if config.is_space:
         raise PipelineError(f"{config.name} is a free-space case; the rig emulates the gas-bearing ground test")
-    folder = OutputFolder(out_dir, overwrite, inputs=[source] if Path(source).exists() else [])
+    folder = OutputFolder(out_dir, overwrite, inputs=[p for p in (source, identification) if p and Path(p).exists()])
     mcap, rrd, summary_path = (folder.file(f"{config.name}{suffix}", "config name")
                                for suffix in (".mcap", ".rrd", "-summary.json"))
     for path in (mcap, rrd, summary_path):  # replaced (overwrite): a stale summary must not pass for this run's
@@ -181,6 +182,8 @@ def run_pipeline(source: str, out_dir: Path, time_scale: float, timeout_s: float
     for key, value in config.flat().items():  # what --set changed (an alias changes several keys)
         if value != base_flat[key]:
             rig_args += ["-p", f"{key}:={_ros_value(value)}"]
+    if identification is not None:
+        rig_args += ["-p", f"identification_file:={Path(identification).resolve()}"]
     rig_args += ["-p", f"time_scale:={_ros_value(float(time_scale))}"]
     # the rig publishes /clock only at time_scale != 1: the analysis follows it exactly then
     analysis_args = ["-p", f"use_sim_time:={_ros_value(float(time_scale) != 1.0)}",

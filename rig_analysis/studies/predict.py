@@ -8,13 +8,16 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from statistics import NormalDist
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from rig_analysis.studies.batch import SERIAL, BatchOptions, Runner, Task
 from rig_analysis.studies.runs import RunRecord, simulate_run
 from rig_analysis.studies.transfer import RigCstar, Transfer, TransferError, flight_with_cstar, transfer
 from rig_analysis.studies.uncertainty import interval_distribution
 from rig_sim.config import RigConfig
+
+if TYPE_CHECKING:
+    from rig_analysis.identification.identified_friction import IdentifiedFriction
 
 BAND = (0.05, 0.95)
 """The quantiles of predict's band: 5 % and 95 %, as uq's."""
@@ -43,8 +46,12 @@ class Prediction:
     sigma_calibration: float | None
     """Log-normal sigma of C* from the calibration's interval (uniform bounds: ln(hi/lo) / 2 sqrt 3)."""
     sigma_transfer: float | None
-    """Log-normal sigma of C*_flight from the rule's error on the campaign (transfer_error)."""
+    """Log-normal sigma of C*_flight from the rule's error on the campaign (transfer_error), or the
+    identified model's own error (its leave-one-out sigma_c)."""
     runs: tuple[RunRecord, ...] = field(repr=False)
+    share_names: tuple[str, str] = ("calibration", "transfer")
+    """What sigma_calibration and sigma_transfer are: ``identification`` and ``model error`` for an
+    identified model."""
 
     @property
     def decays(self) -> bool:
@@ -62,8 +69,8 @@ class Prediction:
 
     @property
     def shares(self) -> dict[str, float]:
-        """Share of the variance of ln C*_flight: calibration and transfer."""
-        parts = {"calibration": self.sigma_calibration or 0.0, "transfer": self.sigma_transfer or 0.0}
+        """Share of the variance of ln C*_flight: calibration (or identification) and transfer (or model error)."""
+        parts = dict(zip(self.share_names, (self.sigma_calibration or 0.0, self.sigma_transfer or 0.0), strict=True))
         total = sum(v**2 for v in parts.values())
         return {k: v**2 / total for k, v in parts.items()} if total > 0.0 else {}
 
@@ -101,13 +108,29 @@ def calibration_sigma(rig: RigCstar | None, interval: tuple[float, float] | None
 
 def predict(flight: RigConfig, rig: RigCstar | None, rule: str | None, options: BatchOptions = SERIAL,
             on_run: Callable[[RunRecord], None] | None = None, note: Callable[[str], None] | None = None,
-            given_interval: tuple[float, float] | None = None) -> Prediction:
+            given_interval: tuple[float, float] | None = None, identified: IdentifiedFriction | None = None,
+            orbit: bool = True) -> Prediction:
     """Transfer C* to ``flight`` by ``rule`` and simulate it at C*, at its interval ends and at
     the ends of the 5-95 % band that adds the transfer's measured error (rig None: the flight's own
-    C*, within ``given_interval`` if known)."""
-    require_space(flight)
-    result = transfer(rig, flight, rule, given_interval=given_interval)
-    sigma_cal = calibration_sigma(rig, result.cstar_interval)
+    C*, within ``given_interval`` if known). With ``identified``: C* from the identified model
+    instead, its posterior's spread and its model error in the band. ``orbit``: refuse a ground
+    flight (``extrapolate`` predicts the rig itself on the ground at another spin)."""
+    if orbit:
+        require_space(flight)
+    if identified is not None:
+        result = identified.transfer(flight)
+        sigma_cal: float | None = identified.sigma_posterior(flight)
+        names = ("identification", "model error")
+
+        def configure(cstar: float) -> RigConfig:
+            return identified.configure(flight, cstar)
+    else:
+        result = transfer(rig, flight, rule, given_interval=given_interval)
+        sigma_cal = calibration_sigma(rig, result.cstar_interval)
+        names = ("calibration", "transfer")
+
+        def configure(cstar: float) -> RigConfig:
+            return flight_with_cstar(flight, rig, cstar)
     sigma_tr = result.error.sigma if result.error is not None else None
     total = math.hypot(sigma_cal or 0.0, sigma_tr or 0.0)
     cstars = {"point": result.cstar}
@@ -116,8 +139,7 @@ def predict(flight: RigConfig, rig: RigCstar | None, rule: str | None, options: 
     if total > 0.0:
         cstars |= {"band high": result.cstar * math.exp(Z_BAND * total),
                    "band low": result.cstar * math.exp(-Z_BAND * total)}
-    tasks = {key: Task(simulate_run, (flight_with_cstar(flight, rig, c), "target"), {"cstar": c})
-             for key, c in cstars.items()}
+    tasks = {key: Task(simulate_run, (configure(c), "target"), {"cstar": c}) for key, c in cstars.items()}
 
     def on_done(_key: str, run: RunRecord, _done: int, _total: int) -> None:
         if on_run is not None:
@@ -134,6 +156,6 @@ def predict(flight: RigConfig, rig: RigCstar | None, rule: str | None, options: 
 
     cstar_interval = ends("interval low", "interval high")
     band = ends("band low", "band high") or cstar_interval
-    return Prediction(flight_with_cstar(flight, rig, result.cstar), result, rig.source if rig else None,
-                      runs["point"].t_nut_s, band, cstar_interval, sigma_cal, sigma_tr,
-                      tuple(runs[k] for k in cstars))
+    source = identified.source if identified is not None else rig.source if rig else None
+    return Prediction(configure(result.cstar), result, source, runs["point"].t_nut_s, band, cstar_interval, sigma_cal,
+                      sigma_tr, tuple(runs[k] for k in cstars), names)

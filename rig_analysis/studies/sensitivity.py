@@ -9,8 +9,10 @@ default list. Named keys may be vector components (``KEY[i]``) and aliases.
 
 With a rig's C* and a rule, every run's C* is transferred from the rig to that run's
 configuration (as in uq), so a tank radius or fill moves C* as the rule says; the friction keys
-are then the rig's and ``rig_cstar`` (the rig's C*) stands for them. For a decay (T_nut < 0) the
-elasticities are those of its time constant tau = -T_nut.
+are then the rig's and ``rig_cstar`` (the rig's C*) stands for them. With an identified model,
+every run's C* is the model's for that run's tanks, liquid and spin, and ``identified_cstar`` (a
+factor 1 on it) stands for the friction keys. For a decay (T_nut < 0) the elasticities are those of
+its time constant tau = -T_nut.
 """
 
 from __future__ import annotations
@@ -19,7 +21,7 @@ import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from rig_analysis.studies.batch import SERIAL, BatchOptions, Failure, Runner, Task
 from rig_analysis.studies.runs import RunRecord, simulate_run
@@ -39,9 +41,12 @@ from rig_analysis.studies.uncertainty import (
     apply_values,
     check_key,
 )
-from rig_analysis.studies.uq import RIG_CSTAR, FlightCase
+from rig_analysis.studies.uq import IDENTIFIED_CSTAR, RIG_CSTAR, FlightCase
 from rig_sim.config import RigConfig
 from rig_sim.presets import NOT_PHYSICAL
+
+if TYPE_CHECKING:
+    from rig_analysis.identification.identified_friction import IdentifiedFriction
 
 DEFAULT_STEP = 0.01
 """Relative step h: T_nut changes by ~1 % for an elasticity of 1, far above the ~1e-5 the fit
@@ -130,11 +135,13 @@ def value_of(config: RigConfig, key: str) -> float:
     return float(flat[key])
 
 
-def default_keys(config: RigConfig, from_rig: bool = False) -> tuple[list[str], list[tuple[str, str]]]:
+def default_keys(config: RigConfig, stand_in: str | None = None) -> tuple[list[str], list[tuple[str, str]]]:
     """(every numeric physical key and vector component with a non-zero value, (key, why) of the
-    numeric ones left out). ``from_rig``: the friction keys are the rig's (replaced by the transfer
-    on every run), so RIG_CSTAR stands for them."""
-    keys, skipped = ([RIG_CSTAR], [("friction.*", "from the rig: rig_cstar")]) if from_rig else ([], [])
+    numeric ones left out). ``stand_in`` (RIG_CSTAR or IDENTIFIED_CSTAR): the friction keys come
+    from the rig or the identification on every run, and that input stands for them."""
+    from_rig = stand_in is not None
+    origin = "the rig" if stand_in == RIG_CSTAR else "the identification"
+    keys, skipped = ([stand_in], [("friction.*", f"from {origin}: {stand_in}")]) if stand_in else ([], [])
     for key, value in config.flat().items():
         if isinstance(value, str) or (isinstance(value, int) and not isinstance(value, float)):
             continue
@@ -152,42 +159,51 @@ def default_keys(config: RigConfig, from_rig: bool = False) -> tuple[list[str], 
 
 def sensitivity(config: RigConfig, keys: Sequence[str] | None = None, step: float = DEFAULT_STEP,
                 options: BatchOptions = SERIAL, note: Callable[[str], None] | None = None,
-                rig: RigCstar | None = None, rule: str | None = None) -> SensitivityResult:
+                rig: RigCstar | None = None, rule: str | None = None,
+                identified: IdentifiedFriction | None = None) -> SensitivityResult:
     """Elasticities of T_nut to ``keys`` (default_keys if None), see the module docstring. With
     ``rig``, every run's C* is the rig's transferred by ``rule`` to that run's configuration (as
-    in uq), and ``rig_cstar`` is the rig's C*."""
+    in uq), and ``rig_cstar`` is the rig's C*; with ``identified``, the model's C* of that run's
+    configuration, and ``identified_cstar`` a factor on it."""
     if not 0.0 < step <= MAX_STEP:
         raise UncertaintyError(f"--step {step:g} must lie in (0, {MAX_STEP:g}]")
     check_spin_axis(config)
     result_transfer = None
-    if rig is not None:
+    if identified is not None:
+        result_transfer = identified.transfer(config)
+        config = identified.configure(config, result_transfer.cstar)
+    elif rig is not None:
         result_transfer = transfer(rig, config, rule)
         config = flight_with_cstar(config, rig, result_transfer.cstar)
-    case = FlightCase(config, rig, rule, result_transfer.omega_p_hz[0] if result_transfer else None)
+    case = FlightCase(config, rig, rule, result_transfer.omega_p_hz[0] if rig and result_transfer else None,
+                      identified)
+    derived = result_transfer is not None
+    stand_in = IDENTIFIED_CSTAR if identified is not None else RIG_CSTAR
     skipped: list[tuple[str, str]] = []
     if keys is None:
-        keys, skipped = default_keys(config, rig is not None)
+        keys, skipped = default_keys(config, stand_in if derived else None)
     if not keys:
         raise UncertaintyError("no keys to vary")
-    base_config = case.configure({}) if rig is not None else config
+    base_config = case.configure({}) if derived else config
     tasks: dict[str, Task] = {"base": Task(simulate_run, (base_config, "base"), {})}
     values = {}
     for key in keys:
-        if key == RIG_CSTAR:
-            if rig is None:
-                raise UncertaintyError(f"{RIG_CSTAR}: the rig's C* needs --from-calibration or --rig with --cstar")
-            values[key] = rig.cstar
+        if key in (RIG_CSTAR, IDENTIFIED_CSTAR):
+            if key != stand_in or not derived:
+                need = ("--from-calibration or --rig with --cstar" if key == RIG_CSTAR else "--identification")
+                raise UncertaintyError(f"{key} needs {need}")
+            values[key] = rig.cstar if key == RIG_CSTAR and rig is not None else 1.0
         else:
-            if rig is not None and key in CSTAR_KEYS:
-                raise UncertaintyError(f"{key}: the flight's C* comes from the rig by --rule {rule}; vary "
-                                       f"{RIG_CSTAR} instead")
+            if derived and key in CSTAR_KEYS:
+                origin = f"the rig by --rule {rule}" if rig is not None else "the identification"
+                raise UncertaintyError(f"{key}: the flight's C* comes from {origin}; vary {stand_in} instead")
             check_key(key, config)
             values[key] = value_of(config, key)
         if values[key] == 0.0:
             raise UncertaintyError(f"{key} = 0: d ln T_nut / d ln p needs a non-zero value")
         for sign, name in ((-1.0, "minus"), (1.0, "plus")):
             v = values[key] * (1.0 + sign * step)
-            varied = case.configure({key: v}) if rig is not None else apply_values(config, {key: v})
+            varied = case.configure({key: v}) if derived else apply_values(config, {key: v})
             tasks[f"{key} {name}"] = Task(simulate_run, (varied, name), {key: v})
     with Runner(options, len(tasks), note) as runner:
         if note is not None:
@@ -206,8 +222,8 @@ def sensitivity(config: RigConfig, keys: Sequence[str] | None = None, step: floa
             e = math.log(plus.t_nut_s / minus.t_nut_s) / math.log((1.0 + step) / (1.0 - step))
         out.append(Elasticity(key, values[key], e, minus.t_nut_s if minus else None, plus.t_nut_s if plus else None))
     out.sort(key=lambda e: -abs(e.elasticity) if e.elasticity is not None else 0.0)
-    return SensitivityResult(config, step, base, tuple(out), tuple(skipped), batch.failures, result_transfer,
-                             rig.source if rig else None)
+    source = identified.source if identified is not None else rig.source if rig else None
+    return SensitivityResult(config, step, base, tuple(out), tuple(skipped), batch.failures, result_transfer, source)
 
 
 def _progress(note: Callable[[str], None] | None, total: int) -> Callable[[str, Any, int, int], None] | None:

@@ -25,7 +25,7 @@ import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -54,6 +54,9 @@ from rig_analysis.studies.uncertainty import (
 from rig_sim.config import RigConfig
 from rig_sim.errors import SpinrigError
 
+if TYPE_CHECKING:
+    from rig_analysis.identification.identified_friction import IdentifiedFriction
+
 RIG_CSTAR = "rig_cstar"
 """Input name of the rig's C*, sampled from its interval (calibration or --cstar with --rig)."""
 TRANSFER_ERROR = "transfer_error"
@@ -61,6 +64,12 @@ TRANSFER_ERROR = "transfer_error"
 sigma measured on the campaign of ground tests (rig_analysis.studies.transfer_error)."""
 SHARES_METHOD = ("squared standardized regression coefficients (SRC^2) of ln |T_nut| on the inputs (ln X for "
                  "log-normal inputs); they sum to the linear model's R^2")
+IDENTIFIED_CSTAR = "identified_cstar"
+"""Input name of the identified model's posterior: a factor on its median C*, log-normal about 1 with
+the sigma of ln C* over the posterior samples at the point case."""
+MODEL_ERROR = "model_error"
+"""Input name of the identified model's own error: a factor on C*, log-normal about 1 with its
+leave-one-out sigma_c (rig_analysis.identification.model_error)."""
 FLIGHT_CSTAR = "friction.cstar"
 """Input name of the flight's own C*, sampled from --cstar LO..HI without a rig."""
 BAND = (0.05, 0.95)
@@ -212,10 +221,17 @@ class FlightCase:
     rig: RigCstar | None
     rule: str | None
     omega_p_rig_hz: float | None
+    identified: IdentifiedFriction | None = None
+    """An identified model: each sample's C* from its own tanks, liquid and spin, times the factors
+    IDENTIFIED_CSTAR and MODEL_ERROR."""
 
     def configure(self, values: Mapping[str, float]) -> RigConfig:
         config = apply_values(self.base, {k: v for k, v in values.items()
-                                          if k not in (RIG_CSTAR, CSTAR_RATIO, TRANSFER_ERROR)})
+                                          if k not in (RIG_CSTAR, CSTAR_RATIO, TRANSFER_ERROR, IDENTIFIED_CSTAR,
+                                                       MODEL_ERROR)})
+        if self.identified is not None:
+            cstar = self.identified.cstar(config) * values.get(IDENTIFIED_CSTAR, 1.0) * values.get(MODEL_ERROR, 1.0)
+            return self.identified.configure(config, cstar)
         if self.rig is not None:
             if self.rule is None:
                 raise UncertaintyError("a C* from the rig needs a transfer rule")
@@ -245,10 +261,11 @@ def cstar_input(rig: RigCstar | None, flight_cstar: tuple[float, tuple[float, fl
 def run_uq(config: RigConfig, inputs: tuple[UncertainInput, ...], n_samples: int, seed: int = DEFAULT_SEED,
            rig: RigCstar | None = None, rule: str | None = None,
            flight_cstar: tuple[float, tuple[float, float] | None] | None = None,
-           options: BatchOptions = SERIAL, note: Callable[[str], None] | None = None) -> UQResult:
+           options: BatchOptions = SERIAL, note: Callable[[str], None] | None = None,
+           identified: IdentifiedFriction | None = None) -> UQResult:
     """Monte Carlo of ``config`` (module docstring). C*: the rig's (``rig``, transferred by
-    ``rule``), or ``flight_cstar`` = (C*, interval or None) for the configuration itself, or the
-    configuration's own."""
+    ``rule``), or ``flight_cstar`` = (C*, interval or None) for the configuration itself, or an
+    ``identified`` model's with its posterior and model error, or the configuration's own."""
     if isinstance(n_samples, bool) or not isinstance(n_samples, int) or not 1 <= n_samples <= MAX_SAMPLES:
         raise UncertaintyError(f"--samples {n_samples!r} must be an integer >= 1 and <= {MAX_SAMPLES} (each sample is "
                                "a simulation)")
@@ -257,20 +274,29 @@ def run_uq(config: RigConfig, inputs: tuple[UncertainInput, ...], n_samples: int
     check_spin_axis(config)
     say = note or (lambda _message: None)
     named_cstar = [i.key for i in inputs if i.key in CSTAR_KEYS]
-    if named_cstar and (rig is not None or flight_cstar is not None):
-        raise UncertaintyError(f"[uncertainty] {named_cstar[0]}: C* comes from "
-                               f"{'the rig' if rig else '--cstar'}; drop it from [uncertainty] or the C* option")
+    if named_cstar and (rig is not None or flight_cstar is not None or identified is not None):
+        source = "the rig" if rig else "--cstar" if flight_cstar else "the identification"
+        raise UncertaintyError(f"[uncertainty] {named_cstar[0]}: C* comes from {source}; drop it from [uncertainty] "
+                               "or the C* option")
     result_transfer = None
     if flight_cstar is not None:
         config = with_cstar(config, flight_cstar[0])
-    if rig is not None or flight_cstar is not None:
+    if identified is not None:
+        result_transfer = identified.transfer(config)
+        config = identified.configure(config, result_transfer.cstar)
+        inputs = (*inputs, UncertainInput(IDENTIFIED_CSTAR, Distribution("lognormal", 1.0,
+                                                                         identified.sigma_posterior(config))))
+        if identified.sigma_model > 0.0:
+            inputs = (*inputs, UncertainInput(MODEL_ERROR, Distribution("lognormal", 1.0, identified.sigma_model)))
+    elif rig is not None or flight_cstar is not None:
         result_transfer = transfer(rig, config, rule, given_interval=flight_cstar[1] if flight_cstar else None)
         config = flight_with_cstar(config, rig, result_transfer.cstar)
     extra = cstar_input(rig, flight_cstar)
     inputs = (*inputs, extra) if extra is not None else inputs
-    if result_transfer is not None and result_transfer.error is not None and result_transfer.error.sigma > 0.0:
+    if (identified is None and result_transfer is not None and result_transfer.error is not None
+            and result_transfer.error.sigma > 0.0):
         inputs = (*inputs, UncertainInput(TRANSFER_ERROR, Distribution("lognormal", 1.0, result_transfer.error.sigma)))
-    case = FlightCase(config, rig, rule, result_transfer.omega_p_hz[0] if result_transfer else None)
+    case = FlightCase(config, rig, rule, result_transfer.omega_p_hz[0] if result_transfer else None, identified)
     medians = {i.key: i.distribution.median for i in inputs}
     design = latin_hypercube(n_samples, len(inputs), seed)
     sample_values = [{i.key: i.distribution.ppf(float(u)) for i, u in zip(inputs, row, strict=True)}
@@ -317,7 +343,8 @@ def run_uq(config: RigConfig, inputs: tuple[UncertainInput, ...], n_samples: int
     swings = sorted((Swing(i.key, i.distribution.ppf(BAND[0]), i.distribution.ppf(BAND[1]),
                            t_nut(f"tornado {i.key} low"), t_nut(f"tornado {i.key} high")) for i in inputs),
                     key=lambda w: -w.width_s)
-    return UQResult(point, inputs, result_transfer, rig.source if rig else None, seed, tuple(samples),
+    source = identified.source if identified is not None else rig.source if rig else None
+    return UQResult(point, inputs, result_transfer, source, seed, tuple(samples),
                     t_nut("point"), tuple(swings), tuple(failures))
 
 

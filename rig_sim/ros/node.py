@@ -64,6 +64,7 @@ from rig_sim.emulator.phases import (
     release_time,
 )
 from rig_sim.errors import ConfigError, SpinrigError
+from rig_sim.identification_file import apply_identification
 from rig_sim.presets import load_config
 from rig_sim.ros.settings import NodeSettings
 
@@ -165,7 +166,10 @@ class RigNode(Node):
         super().__init__(NODE_NAME)
         parameters = NodeParameters(self)
         settings = parameters.section(NodeSettings)
-        config = parameters.config(load_config(settings.source))
+        base = load_config(settings.source)
+        if settings.identification_file is not None:
+            base = apply_identification(base, settings.identification_file, settings.identification_model or None)
+        config = parameters.config(base)
         self._publish_truth = settings.publish_truth
         self._config = self._pending_config = config
         self._pending_settings = settings

@@ -21,6 +21,10 @@ class NodeSettings(Section):
     preset: str = param("nominal", "", "preset to start from (ignored when config_file is set)", choices=tuple(PRESETS))
     config_file: OptionalPath = param(None, "", "TOML configuration file (it names its own base preset); "
                                       "empty: use preset")
+    identification_file: OptionalPath = param(None, "", "identification file (spinrig identify --out): the rig "
+                                              "runs its identified friction at the posterior median, over the "
+                                              "configuration's; empty: the configuration's own friction")
+    identification_model: str = param("", "", "model of identification_file to run (empty: the file's best)")
     time_scale: float = param(1.0, "1", "sim seconds per wall second; other than 1: the node publishes /clock",
                               ge=0.01, le=1000.0)
     release_delay_s: float = param(10.0, "s", "release this long after spin-up starts (not before the ramp ends); "
