@@ -116,10 +116,11 @@ class Posterior:
         results: Any = sampler.results
         return float(results.logz[-1]), float(results.logzerr[-1])
 
-    def predictive(self, fit: Fit, j: int, rng: np.random.Generator) -> np.ndarray:
+    def predictive(self, fit: Fit, j: int, rng: np.random.Generator, model_sigma_ln_t: float = 0.0) -> np.ndarray:
         """Draws of a measurement of test j [s]: the surrogate's T_j at the samples times the
-        measurement's and the surrogate's scatter."""
-        return np.exp(fit.log_t[:, j] + self.sigma[j] * rng.standard_normal(len(fit.log_t)))
+        measurement's and the surrogate's scatter, and a model error of ``model_sigma_ln_t`` in ln T."""
+        scatter = math.hypot(self.sigma[j], model_sigma_ln_t)
+        return np.exp(fit.log_t[:, j] + scatter * rng.standard_normal(len(fit.log_t)))
 
     def elpd_term(self, fit: Fit, j: int) -> float:
         """ln p(y_j | the fit's samples): ln of the mean likelihood of test j."""

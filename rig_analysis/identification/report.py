@@ -43,10 +43,9 @@ def test_rows(ident: Identification, result: ModelResult) -> list[dict[str, Any]
             "loo_s": None, "loo_interval_s": None, "loo_within": None, "loo_median_within_measured": None,
         }
         if result.loo:
-            fit, sigma_j = result.loo[j], result.posterior.sigma[j]
-            plain = _band(np.exp(fit.log_t[:, j] + sigma_j * rng.standard_normal(len(fit.log_t))))
-            scatter = math.hypot(sigma_j, result.residuals[j].slope * result.sigma_model_without(j))
-            plo, pmid, phi = _band(np.exp(fit.log_t[:, j] + scatter * rng.standard_normal(len(fit.log_t))))
+            plain = _band(result.posterior.predictive(result.loo[j], j, rng))
+            model_sigma = result.residuals[j].slope * result.sigma_model_without(j)  # in ln T of test j
+            plo, pmid, phi = _band(result.posterior.predictive(result.loo[j], j, rng, model_sigma))
             row.update(loo_s=pmid, loo_interval_s=[plo, phi], loo_within=bool(plo <= test.measured_s <= phi),
                        loo_median_within_measured=bool(test.range_s[0] <= pmid <= test.range_s[1]),
                        loo_interval_without_model_error_s=[plain[0], plain[2]],
