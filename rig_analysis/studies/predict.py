@@ -1,5 +1,7 @@
 """T_nut of a spacecraft in orbit: its own configuration with C* transferred from the rig
-(rig_analysis.studies.transfer), simulated at the transferred C* and at its interval ends."""
+(rig_analysis.studies.transfer) or given by an identified model
+(rig_analysis.identification.identified_friction), simulated at that C*, at its interval ends and
+at the ends of the band with the transfer's (or the model's) own error."""
 
 from __future__ import annotations
 

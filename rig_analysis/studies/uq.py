@@ -1,6 +1,7 @@
 """Monte Carlo of T_nut (``spinrig uq``): the inputs of ``[uncertainty]`` and the C* interval of
-the rig (transferred by the rule on every sample) sampled by a seeded Latin hypercube, every
-sample simulated on the batch runner; the median, the 5-95 % band, each input's share of the
+the rig (transferred by the rule on every sample), or an identified model's posterior and model
+error (its C* re-derived for every sample's configuration), sampled by a seeded Latin hypercube,
+every sample simulated on the batch runner; the median, the 5-95 % band, each input's share of the
 variance, a tornado of one-at-a-time swings, and every sample as CSV.
 
 Sampling: each input's range of probability is cut into N equal strata; each stratum gets one
