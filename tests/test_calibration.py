@@ -127,6 +127,16 @@ def test_search_needs_few_runs_and_maps_the_interval(power_law):
     assert roles == sorted(roles, key=("search", "interval").index) and "interval" in roles
 
 
+def test_a_narrow_measurement_keeps_its_interval(power_law):
+    """+-0.04 % measured (a gyro-only IMU's fit): the search resolves a tenth of it, so the C* interval
+    is the measurement's (about +-0.044 % for T ~ C*^-0.9), not collapsed by the 0.1 % tolerance."""
+    point, _ = cal.calibrate_point(PRESETS["nominal"], Measurement(300.0, sigma_s=0.12))
+    lo, hi = point.cstar_interval
+    assert lo < point.cstar < hi
+    assert hi / lo == pytest.approx((300.12 / 299.88) ** (1 / 0.9), rel=2e-5)
+    assert point.t_nut_interval_s == pytest.approx((299.88, 300.12), rel=2e-5)
+
+
 def test_interval_runs_are_labelled_interval(power_law):
     """An unreachable interval end: the C* range ends simulated to say so count as interval runs."""
     runs = []

@@ -44,8 +44,11 @@ CSTAR_RANGE = (1e-4, 0.1)
 ~15 600 s at 1e-4 to 33 s at 0.1, and has its minimum (~30 s) near C* = 0.25: beyond, the liquid
 starts to lock to its tank and dissipates less. Other N need another range (N = 2: C* ~ 1-100)."""
 TNUT_RTOL = 1e-3
-"""A run with |ln(T_nut / T_target)| <= TNUT_RTOL ends a search: 0.1 %, far inside any measured
-interval and 5x the difference between the default duration and a 900 s run."""
+"""A run with |ln(T_nut / T_target)| <= TNUT_RTOL ends a search: 0.1 %, inside the measured
+intervals of the paper's tests and 5x the difference between the default duration and a 900 s
+run; a narrower measured interval tightens it (:func:`search_rtol`)."""
+INTERVAL_RESOLUTION = 10
+"""A search resolves T_nut to at least 1/INTERVAL_RESOLUTION of the measured interval's half-width."""
 SLOPE_HINT = 1.0
 """-d ln T_nut / d ln C* assumed for the first step (T_nut roughly proportional to 1/C*; the
 nominal rig gives 0.70-1.00 over CSTAR_RANGE, 0.82 with N = 0.5, 1.06 with N = 2)."""
@@ -233,14 +236,14 @@ class CstarSearch:
         """Every run made, in order."""
         return list(self._runs.values())
 
-    def solve(self, t_target_s: float, role: str = "search") -> RunRecord:
-        """The run whose simulated T_nut is t_target_s within TNUT_RTOL; new runs get ``role``."""
+    def solve(self, t_target_s: float, role: str = "search", rtol: float = TNUT_RTOL) -> RunRecord:
+        """The run whose simulated T_nut is t_target_s within ``rtol`` (in ln T); new runs get ``role``."""
         target = math.log(t_target_s)
         lo, hi = (math.log(c) for c in self.cstar_range)
 
         def residual(x: float) -> float:
             r = self._log_t(x, role) - target
-            if abs(r) <= TNUT_RTOL:
+            if abs(r) <= rtol:
                 raise _Converged(x)
             return r
 
@@ -254,7 +257,7 @@ class CstarSearch:
                 too_slow = [x for x, y in points if y > target]
                 too_fast = [x for x, y in points if y < target]
                 if too_slow and too_fast:
-                    self._bracketed(residual, max(too_slow), min(too_fast), t_target_s)
+                    self._bracketed(residual, max(too_slow), min(too_fast), t_target_s, rtol)
                 x_next = min(max(self._secant(points, target), lo), hi)
                 if x_next in self._runs:
                     raise self._unreachable(t_target_s, role)
@@ -263,18 +266,20 @@ class CstarSearch:
             return self._runs[done.log_cstar]
         raise CalibrationError(f"no C* found for T_nut = {t_target_s:g} s after {MAX_SEARCH_RUNS} runs")
 
-    def _bracketed(self, residual: Callable[[float], float], a: float, b: float, t_target_s: float) -> NoReturn:
+    def _bracketed(self, residual: Callable[[float], float], a: float, b: float, t_target_s: float,
+                   rtol: float) -> NoReturn:
         """brentq between ln C* = a and b; ends by _Converged or fails (brentq returns only runs
-        outside TNUT_RTOL, residual having raised on the others)."""
+        outside ``rtol``, residual having raised on the others)."""
         try:
-            x = cast(float, brentq(residual, a, b, xtol=BRENTQ_XTOL, maxiter=MAX_SEARCH_RUNS))  # full_output=False
+            xtol = BRENTQ_XTOL * rtol / TNUT_RTOL
+            x = cast(float, brentq(residual, a, b, xtol=xtol, maxiter=MAX_SEARCH_RUNS))  # full_output=False
         except RuntimeError:  # maxiter reached
             raise CalibrationError(
                 f"no C* between {math.exp(a):.6g} and {math.exp(b):.6g} gives T_nut = {t_target_s:g} s within "
-                f"{100 * TNUT_RTOL:g} % after {MAX_SEARCH_RUNS} brentq iterations") from None
+                f"{100 * rtol:g} % after {MAX_SEARCH_RUNS} brentq iterations") from None
         raise CalibrationError(
             f"T_nut jumps across {t_target_s:g} s near C* = {math.exp(x):.6g} on {self.config.name!r}: "
-            f"no C* gives it within {100 * TNUT_RTOL:g} %")
+            f"no C* gives it within {100 * rtol:g} %")
 
     def _log_t(self, log_cstar: float, role: str) -> float:
         """ln T_nut at ln C* (simulated once per value); refuses a decaying nutation."""
@@ -329,6 +334,16 @@ class PointCalibration:
     """(lo, hi) [s]: simulated T_nut at cstar_interval's (hi, lo)."""
 
 
+def search_rtol(measurement: Measurement) -> float:
+    """The search tolerance in ln T_nut for ``measurement``: TNUT_RTOL, or a tenth
+    (INTERVAL_RESOLUTION) of its interval's half-width in ln T if that is smaller, so that the C*
+    interval never collapses below what the measurement resolves."""
+    if measurement.bounds_s is None:
+        return TNUT_RTOL
+    lo, hi = measurement.bounds_s
+    return min(TNUT_RTOL, math.log(hi / lo) / (2.0 * INTERVAL_RESOLUTION))
+
+
 def calibrate_point(config: RigConfig, measurement: Measurement, cstar_range: tuple[float, float] = CSTAR_RANGE,
                     progress: Progress | None = None, on_run: Callable[[RunRecord], None] | None = None,
                     ) -> tuple[PointCalibration, list[RunRecord]]:
@@ -339,11 +354,12 @@ def calibrate_point(config: RigConfig, measurement: Measurement, cstar_range: tu
         raise CalibrationError(f"measurement at {measurement.spin_rps:g} rps, configuration at {spin:g} rps")
     measurement = dataclasses.replace(measurement, spin_rps=spin)
     search = CstarSearch(config, cstar_range, progress, on_run)
-    best = search.solve(measurement.t_nut_s)
+    rtol = search_rtol(measurement)
+    best = search.solve(measurement.t_nut_s, rtol=rtol)
     cstar_interval = t_interval = None
     if measurement.bounds_s is not None:
         t_lo, t_hi = measurement.bounds_s
-        slow, fast = search.solve(t_hi, "interval"), search.solve(t_lo, "interval")
+        slow, fast = search.solve(t_hi, "interval", rtol), search.solve(t_lo, "interval", rtol)
         cstar_interval, t_interval = (slow.cstar, fast.cstar), (fast.t_nut_s, slow.t_nut_s)
     point = PointCalibration(measurement, spin, best.cstar, best.t_nut_s, cstar_interval, t_interval)
     return point, search.runs
