@@ -567,8 +567,10 @@ class RerunLog:
             self._queue("/plots/nutation/measured", lambda v: rr.Scalars.columns(scalars=v),
                         *_log10_deg(t, np.degrees([s.theta_rad for s in samples])))
 
-    def log_fit(self, stamp_s: float, fit: TnutEstimate, truth_t_nut_s: float | None) -> None:
-        """The running T_nut fit with its interval (and the truth fit), and a summary of it, at stamp_s."""
+    def log_fit(self, stamp_s: float, fit: TnutEstimate, truth_t_nut_s: float | None,
+                release_known: bool = True) -> None:
+        """The running T_nut fit with its interval (and the truth fit), and a summary of it, at stamp_s;
+        its window is relative to the release, or to the first sample if ``release_known`` is false."""
         lo, hi = fit.interval_s
         for name, value in (("estimate", fit.t_nut_s), ("lower", lo), ("upper", hi), ("truth", truth_t_nut_s)):
             if value is not None and math.isfinite(value):
@@ -576,7 +578,8 @@ class RerunLog:
         lines = [f"# Running T_nut fit: {fit.verdict}", "",
                  f"- {fit.message}",
                  f"- T_nut = {fit.t_nut_s:.1f} s, {100 * fit.confidence:.0f} % interval [{lo:.1f}, {hi:.1f}] s",
-                 f"- C = {fit.c_deg:.4f} deg, fit window {fit.fit_start_s:.0f} .. {fit.fit_end_s:.0f} s after release"]
+                 f"- C = {fit.c_deg:.4f} deg, fit window {fit.fit_start_s:.0f} .. {fit.fit_end_s:.0f} s after "
+                 + ("release" if release_known else "the first sample (the release is unknown)")]
         if truth_t_nut_s is not None:
             lines.append(f"- truth fit, same window: {truth_t_nut_s:.1f} s "
                          f"(error {100 * (fit.t_nut_s / truth_t_nut_s - 1):+.2f} %)")

@@ -49,7 +49,7 @@ import numpy as np
 from rig_analysis.body_rates import RateNutationEstimator, system_inertia
 from rig_analysis.gaps import Gap, GapLog, degraded
 from rig_analysis.nutation import DEFAULT_WINDOW_S, NutationEstimator, NutationSample
-from rig_analysis.release import Release, ReleaseDetector
+from rig_analysis.release import ONSET_RATIO, Release, ReleaseDetector
 from rig_analysis.text import summary_markdown
 from rig_analysis.tnut import DEFAULT_TARGET_REL, TnutEstimate, estimate_tnut
 from rig_ros.interface import RELEASE_STAMP_KEY, THETA_NUT_JOINT, CdrError, decode_truth_state, s_from_ns
@@ -189,6 +189,14 @@ class AnalysisSummary:
     longest_gaps: list[Gap] = field(default_factory=list)
     """The longest gaps between accepted attitude stamps, longest first (rig_analysis.gaps; no
     JSON key when there is no gap, so a clean run's file keeps the keys of earlier files)."""
+    first_sample_stamp_s: float | None = None
+    """With the release unknown, the stamp [s] of the first attitude sample used: the fit's t = 0
+    (its window and C are then relative to it, not to a release); None when the release is known
+    (and no JSON key)."""
+    release_detection: dict[str, float] | None = None
+    """For a release detected in the attitude: its evidence, the onset window's noise-power ratio
+    ``onset_ratio`` against ``threshold`` (rig_analysis.release.ONSET_RATIO) and the quiet windows'
+    ``quiet_ratio`` before it (about 1); None otherwise (and no JSON key)."""
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -204,6 +212,8 @@ class AnalysisSummary:
             "sensor_dropout_prob": self.sensor_dropout_prob,
             **({"time_base": self.time_base} if self.time_base is not None else {}),
             **({"longest_gaps": [gap.to_dict() for gap in self.longest_gaps]} if self.longest_gaps else {}),
+            **({"first_sample_stamp_s": self.first_sample_stamp_s} if self.first_sample_stamp_s is not None else {}),
+            **({"release_detection": self.release_detection} if self.release_detection else {}),
         }
 
     @classmethod
@@ -215,7 +225,8 @@ class AnalysisSummary:
         return cls(data["config"], fit, data["truth_t_nut_s"], data["error_vs_truth"], data["release_stamp_s"],
                    data["segments"], data["n_windows"], InputCounts(**data["inputs"]), data["missing_fraction"],
                    data["sensor_dropout_prob"], data.get("time_base"),
-                   [Gap(g["length_s"], g["start_s"]) for g in data.get("longest_gaps", [])])
+                   [Gap(g["length_s"], g["start_s"]) for g in data.get("longest_gaps", [])],
+                   data.get("first_sample_stamp_s"), data.get("release_detection"))
 
 
 @dataclass(frozen=True)
@@ -623,7 +634,7 @@ class AnalysisSession:
         if self.rerun is not None and self.fit is not None:
             now = new[-1].t_s
             truth = self.truth_fit()
-            self.rerun.log_fit(now, self.fit, truth.t_nut_s if truth else None)
+            self.rerun.log_fit(now, self.fit, truth.t_nut_s if truth else None, self.release_s is not None)
             if self.fit.verdict != previous:
                 self.rerun.log_event(now, f"T_nut fit: {self.fit.verdict} ({self.fit.message})",
                                      "INFO" if self.fit.verdict == "converged" else "WARN")
@@ -656,7 +667,16 @@ class AnalysisSession:
             sensor_dropout_prob=self.config.sensor.loss_fraction if self.config is not None else None,
             time_base=self.time_base,
             longest_gaps=self.gaps.longest(),
+            first_sample_stamp_s=self.fit_origin_s if self.release_s is None else None,
+            release_detection=self.release_evidence(),
         )
+
+    def release_evidence(self) -> dict[str, float] | None:
+        """AnalysisSummary.release_detection of the release in use, if it was detected."""
+        found = self.detected_release
+        if self.release_source != DETECTED or found is None:
+            return None
+        return {"onset_ratio": found.ratio, "threshold": ONSET_RATIO, "quiet_ratio": found.quiet_ratio}
 
     @property
     def missing_fraction(self) -> float | None:

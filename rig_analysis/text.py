@@ -48,7 +48,10 @@ def tnut_lines(summary: AnalysisSummary) -> Lines:
         ("estimated T_nut", f"{fit.t_nut_s:.1f} s, {100 * fit.confidence:.0f} % interval [{lo:.1f}, {hi:.1f}] s"),
         ("verdict", f"{fit.verdict} ({fit.message})"),
         ("C", f"{fit.c_deg:.4f} deg"),
-        ("fit window", f"{fit.fit_start_s:.0f} .. {fit.fit_end_s:.0f} s after release"),
+        ("fit window", f"{fit.fit_start_s:.0f} .. {fit.fit_end_s:.0f} s after "
+                       + ("release" if summary.release_stamp_s is not None else
+                          f"the first sample (stamp {summary.first_sample_stamp_s:.3f} s; the release is unknown, "
+                          "C is theta_nut there)")),
         ("half-window T_nut", f"{fit.t_nut_half_s[0]:.1f} s / {fit.t_nut_half_s[1]:.1f} s"),
     ]
     if summary.truth_t_nut_s is not None and summary.error_vs_truth is not None:

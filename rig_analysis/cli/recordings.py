@@ -66,8 +66,12 @@ def format_replay(result: ReplayResult, rrd: str | None) -> str:
     lines = [("recording", f"{result.path} ({summary.inputs.attitude} attitude samples, rig: {rig})")]
     if result.source is not None:
         lines.append(("input", result.source.describe()))
-    release = summary.release_stamp_s
-    lines.append(("release", f"{release:.3f} s ({result.release})" if release is not None
+    release, evidence = summary.release_stamp_s, summary.release_detection
+    how = result.release
+    if evidence:
+        how += (f": onset noise-power ratio {evidence['onset_ratio']:.1f} against {evidence['threshold']:g} needed, "
+                f"{evidence['quiet_ratio']:.2f} in the quiet windows before")
+    lines.append(("release", f"{release:.3f} s ({how})" if release is not None
                   else "unknown: the fit starts at the first sample (--release-time gives it)"))
     lines += tnut_lines(summary)
     if result.recorded_fit:
