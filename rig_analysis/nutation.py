@@ -25,10 +25,11 @@ dropouts and irregular stamps are fine: the fit uses whatever samples the window
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
+from rig_analysis.gross_frames import gross_mask
 from rig_analysis.spin_axis import SpinAxis, block_turn
 from rig_sim.quaternion import rotate
 
@@ -68,6 +69,8 @@ class NutationSample:
     """Coning rate of the spin axis in the sensor frame (signed: + counter-clockwise about the
     spin's own direction, the mean rate) [Hz]."""
     n_samples: int
+    n_gross: int = 0
+    """Gross frames of the window left out of the fit (rig_analysis.gross_frames)."""
 
 
 def spin_axis(quaternions: np.ndarray, axis_m: np.ndarray = BODY_Z) -> np.ndarray:
@@ -255,6 +258,9 @@ class NutationEstimator:
         return [sample for t_win, q_win in windows if (sample := self._window_sample(t_win, q_win)) is not None]
 
     def _window_sample(self, t_win: np.ndarray, q_win: np.ndarray) -> NutationSample | None:
+        gross = gross_mask(t_win, q_win)
+        if gross.any():
+            t_win, q_win = t_win[~gross], q_win[~gross]
         turn = block_turn(t_win, q_win)
         if turn.pairs and self._axis_span_s < AXIS_SPAN_S:
             self.spin_axis.add(turn)
@@ -265,7 +271,8 @@ class NutationEstimator:
         period = float(np.median(np.diff(t_win)))
         if len(t_win) < MIN_FILL * self.window_s / period:
             return None
-        return fit_window(t_win, spin_axis(q_win, axis), turn.rate_rad_s)
+        sample = fit_window(t_win, spin_axis(q_win, axis), turn.rate_rad_s)
+        return sample if sample is None or not gross.any() else replace(sample, n_gross=int(gross.sum()))
 
 
 def estimate_series(t_s: np.ndarray, quaternions: np.ndarray, window_s: float = DEFAULT_WINDOW_S,

@@ -193,6 +193,9 @@ class AnalysisSummary:
     """With the release unknown, the stamp [s] of the first attitude sample used: the fit's t = 0
     (its window and C are then relative to it, not to a release); None when the release is known
     (and no JSON key)."""
+    gross_frames: int = 0
+    """Attitude frames left out of the windows' fits as gross (rig_analysis.gross_frames: marker
+    swaps, flips, tracking jumps; no JSON key when there is none)."""
     release_detection: dict[str, float] | None = None
     """For a release detected in the attitude: its evidence, the onset window's noise-power ratio
     ``onset_ratio`` against ``threshold`` (rig_analysis.release.ONSET_RATIO) and the quiet windows'
@@ -213,6 +216,7 @@ class AnalysisSummary:
             **({"time_base": self.time_base} if self.time_base is not None else {}),
             **({"longest_gaps": [gap.to_dict() for gap in self.longest_gaps]} if self.longest_gaps else {}),
             **({"first_sample_stamp_s": self.first_sample_stamp_s} if self.first_sample_stamp_s is not None else {}),
+            **({"gross_frames": self.gross_frames} if self.gross_frames else {}),
             **({"release_detection": self.release_detection} if self.release_detection else {}),
         }
 
@@ -226,7 +230,7 @@ class AnalysisSummary:
                    data["segments"], data["n_windows"], InputCounts(**data["inputs"]), data["missing_fraction"],
                    data["sensor_dropout_prob"], data.get("time_base"),
                    [Gap(g["length_s"], g["start_s"]) for g in data.get("longest_gaps", [])],
-                   data.get("first_sample_stamp_s"), data.get("release_detection"))
+                   data.get("first_sample_stamp_s"), data.get("gross_frames", 0), data.get("release_detection"))
 
 
 @dataclass(frozen=True)
@@ -668,6 +672,7 @@ class AnalysisSession:
             time_base=self.time_base,
             longest_gaps=self.gaps.longest(),
             first_sample_stamp_s=self.fit_origin_s if self.release_s is None else None,
+            gross_frames=sum(sample.n_gross for sample in self.samples),
             release_detection=self.release_evidence(),
         )
 

@@ -71,6 +71,9 @@ def input_lines(summary: AnalysisSummary) -> Lines:
                  else f"; the sensor drops {100 * summary.sensor_dropout_prob:.1f} %")
         lines.append(("frames missing", f"{counts.missing} between stamps ({100 * summary.missing_fraction:.1f} %"
                                         f"{drops})"))
+    if summary.gross_frames:
+        lines.append(("gross frames", f"{summary.gross_frames} left out of the fit (marker swaps, flips, tracking "
+                                      "jumps: their body rate jumps in and out)"))
     refused = [f"{getattr(counts, name)} {name.removeprefix('refused_')}" for name in REFUSED
                if getattr(counts, name)]
     if refused:
