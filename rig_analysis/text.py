@@ -60,6 +60,14 @@ def tnut_lines(summary: AnalysisSummary) -> Lines:
     return lines
 
 
+def gross_lines(summary: AnalysisSummary) -> Lines:
+    """The gross frames left out of the fit, if any (rig_analysis.gross_frames)."""
+    if not summary.gross_frames:
+        return []
+    return [("gross frames", f"{summary.gross_frames} left out of the fit (marker swaps, flips, tracking jumps: "
+                             "their body rate jumps in and out)")]
+
+
 def input_lines(summary: AnalysisSummary) -> Lines:
     """Attitude messages used and dropped by reason; frames missing against the sensor's dropouts;
     the rig messages refused, if any."""
@@ -71,9 +79,7 @@ def input_lines(summary: AnalysisSummary) -> Lines:
                  else f"; the sensor drops {100 * summary.sensor_dropout_prob:.1f} %")
         lines.append(("frames missing", f"{counts.missing} between stamps ({100 * summary.missing_fraction:.1f} %"
                                         f"{drops})"))
-    if summary.gross_frames:
-        lines.append(("gross frames", f"{summary.gross_frames} left out of the fit (marker swaps, flips, tracking "
-                                      "jumps: their body rate jumps in and out)"))
+    lines += gross_lines(summary)
     refused = [f"{getattr(counts, name)} {name.removeprefix('refused_')}" for name in REFUSED
                if getattr(counts, name)]
     if refused:

@@ -14,7 +14,10 @@ their truth into recordings/foreign/truth.json (beside make_foreign_samples.py's
   untracked frames as NaN;
 - ``datastream_occluded.csv.gz``: a Vicon DataStream SDK logger's table of the tanks-inside rig
   at 100 Hz: frame, time, ``occluded`` and the helical angles [deg], 0, 0, 0 on the occluded
-  frames (about 1 %).
+  frames (about 1 %);
+- ``motive_swaps.csv.gz``: the Motive take of another run of the sensor with gross frames, as a
+  marker swap or a mislabelled rigid body gives them: SWAPS runs of 1-6 frames turned 15-40 deg
+  about random axes and FLIPS pairs of frames turned 180 deg (their count in the truth).
 
 Each run starts with the spin-up; the release is found in the data. The truth T_nut is the truth
 theta_nut fitted from FIT_START_S after the release to the end. Gzip-compressed (spinrig reads
@@ -25,6 +28,7 @@ scripts/make_lab_exports.py`` (seeded; a few minutes for the two simulations).
 
 from __future__ import annotations
 
+import dataclasses
 import gzip
 import io
 import json
@@ -52,7 +56,10 @@ SENSORS = {
                                    "sensor.dropout_prob": 0.005, "sensor.dropout_burst_prob": 0.001,
                                    "sensor.dropout_burst_frames": 4.0, "sensor.seed": 24},
 }
+SENSORS["motive_swaps.csv.gz"] = {**LAB_SENSOR, "sensor.marker_rotation_deg": [-2.0, 1.0, -160.0], "sensor.seed": 25}
 PRESET = {"datastream_occluded.csv.gz": "tanks_inside"}
+SWAPS, FLIPS, SWAP_SEED = 60, 15, 26
+"""Gross frames of motive_swaps.csv.gz."""
 QUALISYS_EVERY = 2
 """Qualisys at 50 Hz: every second frame of the 100 Hz run."""
 PIVOT_MM = np.array([12.0, -40.0, 350.0])
@@ -165,8 +172,30 @@ def write_datastream(path: Path, m: Measurements) -> None:
     _gzip_text(path, write)
 
 
+def with_swaps(m: Measurements) -> tuple[Measurements, int]:
+    """``m`` with SWAPS runs of 1-6 tracked frames turned 15-40 deg and FLIPS pairs turned 180 deg
+    (seeded); (measurements, gross frames)."""
+    rng = np.random.default_rng(SWAP_SEED)
+    quat = m.quat.copy()
+    gross = np.zeros(len(quat), bool)
+    turns = [(int(rng.integers(1, 7)), np.radians(rng.uniform(15.0, 40.0)) * _unit(rng.normal(size=3)))
+             for _ in range(SWAPS)] + [(2, np.array([np.pi, 0.0, 0.0]))] * FLIPS
+    for start, (length, rotvec) in zip(rng.choice(len(quat) - 10, size=len(turns), replace=False), turns,
+                                       strict=True):
+        rows = slice(start, start + length)
+        turned = Rotation.from_rotvec(rotvec) * Rotation.from_quat(quat[rows][:, [1, 2, 3, 0]])
+        quat[rows] = turned.as_quat()[:, [3, 0, 1, 2]]
+        gross[rows] = True
+    return dataclasses.replace(m, quat=quat), int(np.count_nonzero(gross & m.valid))
+
+
+def _unit(v: np.ndarray) -> np.ndarray:
+    return v / np.linalg.norm(v)
+
+
 WRITERS = {"motive_take.csv.gz": write_motive, "nexus_segments.csv.gz": write_nexus,
-           "qualisys_6d.tsv.gz": write_qualisys, "datastream_occluded.csv.gz": write_datastream}
+           "qualisys_6d.tsv.gz": write_qualisys, "datastream_occluded.csv.gz": write_datastream,
+           "motive_swaps.csv.gz": write_motive}
 TIME_OFFSET_S = {"nexus_segments.csv.gz": 1 / RATE_HZ, "qualisys_6d.tsv.gz": 0.0}
 """The file's time minus the run's: Nexus counts frames from 1 (t = frame / rate)."""
 
@@ -197,11 +226,15 @@ def main() -> None:
             runs[preset] = (frames, release)
         frames, release = runs[preset]
         m = measure_all(frames, name, overrides)
+        gross = None
+        if name == "motive_swaps.csv.gz":
+            m, gross = with_swaps(m)
         WRITERS[name](OUT / name, m)
         truth[name] = {"release_s": release + TIME_OFFSET_S.get(name, 0.0),
                        "truth_t_nut_s": truth_t_nut(frames, release), "truth_fit_start_s": FIT_START_S,
                        "preset": preset, "frames": len(m.frame),
-                       "untracked_frames": int(np.count_nonzero(~m.valid)), "sensor": overrides}
+                       "untracked_frames": int(np.count_nonzero(~m.valid)), "sensor": overrides,
+                       **({"gross_frames": gross} if gross is not None else {})}
         print(f"{OUT / name}: {len(m.frame)} frames ({np.count_nonzero(~m.valid)} untracked), "
               f"{(OUT / name).stat().st_size / 1e3:.0f} kB, truth T_nut {truth[name]['truth_t_nut_s']:.1f} s")
     truth_path.write_text(json.dumps(truth, indent=2) + "\n")

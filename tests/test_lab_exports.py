@@ -23,7 +23,8 @@ from rig_analysis.session import InputCounts
 
 FOREIGN = Path(__file__).resolve().parent.parent / "recordings" / "foreign"
 TRUTH = json.loads((FOREIGN / "truth.json").read_text())
-LAB_SAMPLES = ("motive_take.csv.gz", "nexus_segments.csv.gz", "qualisys_6d.tsv.gz", "datastream_occluded.csv.gz")
+LAB_SAMPLES = ("motive_take.csv.gz", "nexus_segments.csv.gz", "qualisys_6d.tsv.gz", "datastream_occluded.csv.gz",
+               "motive_swaps.csv.gz")
 RATE_HZ = 100.0
 
 
@@ -266,20 +267,22 @@ def test_new_counts_stay_out_of_a_clean_runs_json():
 @pytest.mark.parametrize("name", LAB_SAMPLES)
 def test_lab_sample_replayed_as_written_gives_the_truth(name, capsys):
     """``spinrig replay recordings/foreign/<file> --json``, no option: T_nut within 2 % of the truth
-    (1 % for the occluded recording), the truth inside the 95 % interval, the untracked frames
-    dropped and counted."""
+    (1 % for the occluded and the marker-swap recordings), the truth inside the 95 % interval, the
+    untracked frames dropped and counted, and the gross frames (marker swaps, flips) left out."""
     truth = TRUTH[name]
     assert (FOREIGN / name).stat().st_size < 1_000_000
     assert main(["replay", str(FOREIGN / name), "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
     fit = out["fit"]
-    tolerance = 0.01 if "occluded" in name else 0.02
+    tolerance = 0.01 if "occluded" in name or "swaps" in name else 0.02
     assert fit["t_nut_s"] == pytest.approx(truth["truth_t_nut_s"], rel=tolerance)
     assert fit["interval_s"][0] <= truth["truth_t_nut_s"] <= fit["interval_s"][1]
     inputs = out["inputs"]
     cause = {"motive": "empty_cells", "nexus": "empty_cells", "qualisys": "untracked", "datastream": "occluded"}
     assert inputs[cause[name.split("_")[0]]] == truth["untracked_frames"]
     assert inputs["attitude"] == truth["frames"] - truth["untracked_frames"]
+    gross = truth.get("gross_frames", 0)
+    assert gross <= out.get("gross_frames", 0) <= 1.2 * gross  # and good frames between close events
 
 
 @pytest.mark.parametrize("cells", ["motive", "nan_and_text"])

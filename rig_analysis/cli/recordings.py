@@ -21,7 +21,7 @@ from rig_analysis.cli.common import (
 from rig_analysis.outputs import output_file
 from rig_analysis.progress import ProgressLine, note
 from rig_analysis.recording.table import ANGLE_UNITS, TIME_UNITS, TableFormat, parse_columns
-from rig_analysis.text import plain, tnut_lines
+from rig_analysis.text import gross_lines, plain, tnut_lines
 from rig_analysis.tnut import DEFAULT_TARGET_REL
 from rig_ros.process import EXIT_INTERRUPTED
 from rig_sim.errors import SpinrigError
@@ -73,6 +73,7 @@ def format_replay(result: ReplayResult, rrd: str | None) -> str:
                 f"{evidence['quiet_ratio']:.2f} in the quiet windows before")
     lines.append(("release", f"{release:.3f} s ({how})" if release is not None
                   else "unknown: the fit starts at the first sample (--release-time gives it)"))
+    lines += gross_lines(summary)
     lines += tnut_lines(summary)
     if result.recorded_fit:
         lines.append(("live node", f"T_nut {float(result.recorded_fit['t_nut_s']):.1f} s "
