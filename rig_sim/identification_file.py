@@ -55,7 +55,7 @@ def model_record(rec: Mapping[str, Any], model: str | None = None) -> dict[str, 
     name = model or rec.get("best_model")
     found = [m for m in rec["models"] if isinstance(m, dict) and m.get("name") == name]
     if not found:
-        raise IdentificationFileError(f"the identification file has no model {name!r} (it has "
+        raise IdentificationFileError(f"no model {name!r} (it has "
                                       f"{', '.join(str(m.get('name', '?')) for m in rec['models'])})")
     if name != "paper" and name not in FAMILY_KEYS:
         raise IdentificationFileError(f"model {name!r} of the identification file is not known to this spinrig")
@@ -121,4 +121,8 @@ def require_conventions(rec: Mapping[str, Any], config: RigConfig) -> None:
 
 def apply_identification(config: RigConfig, path: str | Path, model: str | None = None) -> RigConfig:
     """``config`` with the identified friction of the file at ``path`` (its posterior median)."""
-    return config.replace(identified_overrides(read_identification(path), config, model))
+    rec = read_identification(path)
+    try:
+        return config.replace(identified_overrides(rec, config, model))
+    except IdentificationFileError as exc:
+        raise IdentificationFileError(f"identification file {path}: {exc}") from None

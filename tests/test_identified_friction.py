@@ -124,7 +124,7 @@ def test_predict_bands_the_posterior_and_the_model_error(identification):
 @pytest.mark.parametrize("args, message", [
     (["predict", "space", "--rule", "direct"], "--rule: an identified model gives the flight its C*"),
     (["predict", "space", "--set", "model.friction_torque=as_printed"], "model.friction_torque = paper_results"),
-    (["predict", "space", "--identification-model", "nope"], "has no model 'nope'"),
+    (["predict", "space", "--identification-model", "nope"], "paper.json: no model 'nope' (it has boundary_shear"),
     (["extrapolate", "nominal", "--to", "ground"], "the target equals the ground case"),
 ])
 def test_bad_identified_requests_exit_2(identification, capsys, args, message):
@@ -138,6 +138,8 @@ def test_an_identification_without_leave_one_out_is_refused_for_predictions(tmp_
     assert main(["predict", "space", "--identification", str(path)]) == 2
     assert "run spinrig identify with --loo" in capsys.readouterr().err
     assert main(["simulate", "nominal", "--identification", str(path), "--duration", "30"]) == 0  # the median only
+    assert main(["simulate", "nominal", "--identification", str(path), "--identification-model", "nope"]) == 2
+    assert f"identification file {path}: no model 'nope' (it has boundary_shear, paper)" in capsys.readouterr().err
 
 
 def test_rig_node_runs_the_identified_friction(tmp_path, ros_env, identification):

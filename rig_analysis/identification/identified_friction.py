@@ -62,7 +62,10 @@ class IdentifiedFriction:
         """The file's ``model`` (default: its best); IdentificationFileError unless it has the model's
         posterior samples and leave-one-out model error (``identify --loo``)."""
         rec = read_identification(path)
-        m = model_record(rec, model)
+        try:
+            m = model_record(rec, model)
+        except IdentificationFileError as exc:
+            raise IdentificationFileError(f"identification file {path}: {exc}") from None
         error = m.get("model_error")
         if not error or error.get("sigma_ln_cstar") is None:
             raise IdentificationFileError(
