@@ -1,5 +1,6 @@
 """`--json`: whatever the command, stdout is one JSON document and nothing else; the human text,
-progress and notes go to stderr (rig_analysis.cli.common.emit). `pipeline` is in test_pipeline.py.
+progress and notes go to stderr (rig_analysis.cli.common.emit). `pipeline` is in test_pipeline.py,
+`study paper` in test_paper.py.
 
 Each command runs as a console process, so that output of worker processes counts too."""
 
@@ -74,13 +75,3 @@ def test_report(ros_env, tmp_path):
     out, err = run_json(["report", "--duration", "60", "--jobs", "2", "--out-dir", str(tmp_path)], ros_env)
     assert Path(out["report"]).is_file() and len(out["experiments"]) == 5
     assert f"written {out['report']}" in err
-
-
-@pytest.mark.slow
-def test_study_paper(ros_env):
-    out, err = run_json(["study", "paper", "--jobs", "2"], ros_env)
-    rows = {r["quantity"]: r for r in out["rows"]}
-    assert rows["T_nut nominal"]["value"] == pytest.approx(309.9, rel=0.02)
-    assert list(out["cases"]["nominal"]) == SIMULATE_KEYS
-    n = len(out["cases"])
-    assert "| quantity | paper section |" in err and f"[{n}/{n}]" in err
