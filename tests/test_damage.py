@@ -37,7 +37,10 @@ SEED = 10
 """The random offsets and flip values: the same damage on every run."""
 DURATION_S = 150.0
 """Simulated time after release: about 30 cone-fit windows, enough for a T_nut fit."""
-CHUNK_MESSAGES = 1500
+RATE_HZ = 25.0
+"""The sensor's frame rate [Hz]: a quarter of the nominal rig's (12.5 frames per spin turn, 100 per
+4 s cone-fit window), so that each of the 70 replays costs a quarter as much."""
+CHUNK_MESSAGES = 375
 """Attitude messages per chunk (ten chunks): each chunk is what a damaged byte can cost."""
 ATTITUDE = interface.ATTITUDE.resolve("/")
 
@@ -47,7 +50,7 @@ Message = tuple[str, str, bytes, int]
 
 def rig_messages() -> list[list[Message]]:
     """The rig's configuration, a release status and its attitude, in chunks."""
-    config = PRESETS["nominal"]
+    config = PRESETS["nominal"].replace({"sensor.rate_hz": RATE_HZ})
     result = simulate_for_sensor(config, DURATION_S)
     sensor = VisualSensor(config.sensor)
     m = sensor.measure(np.arange(len(result.t_s)), result.main_quaternion)
