@@ -17,6 +17,7 @@ xdist group (the fixture then runs once, on one worker); the longest modules are
 from __future__ import annotations
 
 import datetime
+import functools
 import inspect
 import os
 import shutil
@@ -103,9 +104,14 @@ def pytest_report_header(config: pytest.Config) -> str:
 def _test_side(obj: object) -> bool:
     """Whether a function or class is defined under tests/ (not pytest's, not the product's)."""
     try:
-        return Path(inspect.getfile(obj)).resolve().is_relative_to(TESTS_DIR)  # type: ignore[arg-type]
+        return _under_tests(inspect.getfile(obj))  # type: ignore[arg-type]
     except (TypeError, OSError):
         return False
+
+
+@functools.cache
+def _under_tests(filename: str) -> bool:
+    return Path(filename).resolve().is_relative_to(TESTS_DIR)
 
 
 def _code_names(code: types.CodeType) -> set[str]:
