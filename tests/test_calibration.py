@@ -27,8 +27,9 @@ from rig_sim.aliases import with_cstar
 from rig_sim.liquid import scale_cstar_to_spin
 from rig_sim.presets import PAPER_TNUT_S, PRESETS
 
-SHORT = {"run.duration_s": 600.0}
-"""Synthetic round trips are self-consistent at any duration; 600 s keeps them quick."""
+SHORT = {"run.duration_s": 300.0}
+"""Synthetic round trips are self-consistent at any duration; 300 s (as the command-line tests
+below) keeps them quick: the fit then spans about 20..300 s."""
 NOMINAL_RECORDING = Path(__file__).resolve().parents[1] / "recordings" / "nominal.mcap"
 
 
