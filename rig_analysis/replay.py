@@ -16,12 +16,14 @@ from __future__ import annotations
 import heapq
 import math
 import tomllib
+from contextlib import ExitStack
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, TypedDict
 
 import numpy as np
 
+from rig_analysis.outputs import atomic_output
 from rig_analysis.recording import attitude_types
 from rig_analysis.recording.mcap_metadata import CLOCK_METADATA, SPINRIG_METADATA
 from rig_analysis.recording.records import Recording, RecordingError
@@ -288,12 +290,13 @@ def analyse_recording(path: str | Path, rrd_path: str | Path | None = None,
         source = open_source(path, options.table)
     except RecordingError as exc:
         raise ReplayError(str(exc)) from None
-    rerun = None
-    if rrd_path:
-        from rig_analysis.rerun_log import RerunLog  # loads rerun: only when asked for an .rrd
+    with ExitStack() as stack:  # the .rrd is renamed into place only when written to its end
+        rerun = None
+        if rrd_path:
+            from rig_analysis.rerun_log import RerunLog  # loads rerun: only when asked for an .rrd
 
-        rerun = RerunLog(rrd_path, recording_id=f"replay:{path.name}")
-    try:
+            rerun = RerunLog(stack.enter_context(atomic_output(rrd_path)), recording_id=f"replay:{path.name}")
+            stack.callback(rerun.close)
         if isinstance(source, Table):
             session, recorded_fit, described, warnings = _analyse_table(source, options, rerun)
         else:
@@ -301,9 +304,6 @@ def analyse_recording(path: str | Path, rrd_path: str | Path | None = None,
         origin = session.fit_origin_s
         if rerun is not None and session.fit is not None and origin is not None:  # a fit has an origin
             rerun.log_final(session.fit, origin, session.summary_markdown())
-    finally:
-        if rerun is not None:
-            rerun.close()
     return _result(path, session, recorded_fit, described, warnings)
 
 

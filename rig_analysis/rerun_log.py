@@ -28,6 +28,7 @@ Time series are decimated to ``max_rate_hz``, the 3D and tilt views to SPATIAL_R
 # ruff: noqa: E402 - rerun is imported after RUST_LOG is set (below)
 from __future__ import annotations
 
+import errno
 import math
 import os
 from collections.abc import Callable
@@ -37,9 +38,11 @@ from typing import Any
 
 import numpy as np
 
-os.environ.setdefault("RUST_LOG", "warn,re_log_encoding::rrd::file_sink=error")
+os.environ.setdefault("RUST_LOG", "warn,re_log_encoding::rrd=off,re_sdk::recording_stream=off")
 """Set before rerun loads (it reads RUST_LOG once): hides the file sink's warning that a file
-without manifest is slower to seek (RerunLog(manifest=False) chooses that); a user's RUST_LOG wins."""
+without manifest is slower to seek (RerunLog(manifest=False) chooses that) and the lines its
+writer thread logs when a write fails (a full disk), which :meth:`RerunLog.close` reports as one
+error instead; a user's RUST_LOG wins."""
 
 import rerun as rr
 import rerun.blueprint as rrb
@@ -64,6 +67,11 @@ BATCH_S = 5.0
 """Buffered rows are sent in chunks spanning at least this much sim time (a live viewer lags by it)."""
 FLUSH_TIMEOUT_S = 10.0
 """Longest wait at close for a live viewer to take the rest of the data."""
+FOOTER_MAGIC = b"RRF2FOOT"
+"""Rerun's .rrd footer (written with the manifest): the magic, then a 4-byte version, end the file."""
+FOOTER_TAIL_BYTES = len(FOOTER_MAGIC) + 4
+FILE_WRITER_GONE = "File-writer"
+"""How Rerun's flush error starts when its file writer thread has died (a write failed)."""
 
 MAGNIFIED_TILT_DEG = 5.0
 """The initial nutation is drawn about this large in the 3D view (see :func:`magnification`)."""
@@ -600,14 +608,49 @@ class RerunLog:
                   rr.TextDocument(summary_markdown, media_type=rr.MediaType.MARKDOWN))
 
     def close(self) -> None:
-        """Write everything still buffered (taking the first stamp as origin if no release came)."""
+        """Write everything still buffered (taking the first stamp as origin if no release came)
+        and close the file; an OSError if the file could not be written to its end."""
         if self.origin_s is None:
             first = self._first_s if math.isfinite(self._first_s) else 0.0
             self._open(self._release_s if self._release_s is not None else first)
         for path in list(self._buffers):
             self._send(path)
+        file_failed = False
         try:
             self.rec.flush(timeout_sec=FLUSH_TIMEOUT_S)
-        except RuntimeError as exc:  # the live viewer is gone; the file sink has everything
-            note(f"rerun: {exc}")
-        self.rec.disconnect()
+        except RuntimeError as exc:
+            file_failed = str(exc).startswith(FILE_WRITER_GONE)
+            if not file_failed:  # the live viewer is gone; the file sink has everything
+                note(f"rerun: {exc}")
+        self.rec.disconnect()  # the file sink writes the footer (with the manifest) and closes
+        if file_failed or (self.manifest and not _has_footer(self.path)):
+            raise _write_error(self.path)
+
+
+def _has_footer(path: Path) -> bool:
+    """Whether the .rrd file ends with Rerun's footer: written to its end."""
+    try:
+        with path.open("rb") as stream:
+            stream.seek(0, os.SEEK_END)
+            size = stream.tell()
+            stream.seek(max(0, size - FOOTER_TAIL_BYTES))
+            return stream.read().startswith(FOOTER_MAGIC)
+    except OSError:
+        return False
+
+
+def _write_error(path: Path) -> OSError:
+    """Why Rerun's file writer stopped (it logs the reason only): the OSError of appending one byte
+    to the file now, which is then undone (a full disk or ``ulimit -f`` fails it alike)."""
+    try:
+        size = path.stat().st_size
+        try:
+            with path.open("ab") as stream:
+                stream.write(b"\0")
+                stream.flush()
+                os.fsync(stream.fileno())
+        finally:
+            os.truncate(path, size)
+    except OSError as exc:
+        return exc
+    return OSError(errno.EIO, "the Rerun file writer stopped before the end")

@@ -9,7 +9,7 @@ from typing import TYPE_CHECKING
 from rig_analysis.cli.batch import DEFAULT_JOBS, add_batch_options, batch_options, jobs_count, report_failures
 from rig_analysis.cli.common import JSON_HELP, add_overwrite, emit, format_done, input_paths
 from rig_analysis.cli.recordings import add_input_arguments, input_options
-from rig_analysis.outputs import OutputFolder, output_file
+from rig_analysis.outputs import OutputFolder, output_file, write_text
 from rig_analysis.progress import ProgressLine, note
 from rig_analysis.text import format_interval
 from rig_sim.aliases import with_cstar
@@ -132,7 +132,7 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
     progress.close()
     record = calibration.to_dict()
     if out is not None:
-        out.write_text(json.dumps(record, indent=2, allow_nan=False) + "\n")
+        write_text(out, json.dumps(record, indent=2, allow_nan=False) + "\n")
     emit(record, format_calibration(calibration, args.out), args.json)
     return 0
 

@@ -12,7 +12,7 @@ from typing import TYPE_CHECKING
 
 from rig_analysis.cli.batch import add_batch_options, batch_options, report_failures
 from rig_analysis.cli.common import JSON_HELP, add_overwrite, emit, input_paths
-from rig_analysis.outputs import OutputFolder
+from rig_analysis.outputs import OutputFolder, atomic_output
 from rig_analysis.progress import note
 from rig_analysis.text import format_interval
 
@@ -289,7 +289,8 @@ def cmd_sensitivity(args: argparse.Namespace) -> int:
     folder = OutputFolder(args.out_dir, args.overwrite, inputs=input_paths(args))
     png = folder.file(f"sensitivity_{config.name}.png", "config name")
     result = sensitivity(config, keys, args.step, batch_options(args), note, rig, args.rule, identified)
-    plot_sensitivity(result, png)
+    with atomic_output(png) as staged:
+        plot_sensitivity(result, staged)
     emit({**result.to_dict(), "png": str(png)}, f"{format_sensitivity(result)}\nwritten {png}", args.json)
     return report_failures(result.failures, 2 * len(result.elasticities) + 1)
 

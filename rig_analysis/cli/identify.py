@@ -4,11 +4,10 @@ from __future__ import annotations
 
 import argparse
 import json
-from pathlib import Path
 
 from rig_analysis.cli.batch import add_batch_options, batch_options
 from rig_analysis.cli.common import JSON_HELP, add_overwrite, emit, json_default
-from rig_analysis.outputs import output_file
+from rig_analysis.outputs import StagedOutputs, output_file
 from rig_analysis.progress import ProgressLine, note
 
 DEFAULT_OUT = "out/identify/{campaign}.json"
@@ -50,11 +49,14 @@ def cmd_identify(args: argparse.Namespace) -> int:
                       note=lambda text: note(f"identify: {text}"))
     bar.close()
     rec = report.record(result)
-    Path(out).parent.mkdir(parents=True, exist_ok=True)
-    Path(out).write_text(json.dumps(rec, indent=1, default=json_default) + "\n")
-    for model_result in result.results:
-        report.plot_corner(result, model_result, pngs[f"corner_{model_result.model.name}"])
-    report.plot_measured_vs_predicted(rec, pngs["measured_vs_predicted"])
+    with StagedOutputs() as files:  # all or none: a write that fails leaves the old files
+        with files.write(out) as staged:
+            staged.write_text(json.dumps(rec, indent=1, default=json_default) + "\n", encoding="utf-8")
+        for model_result in result.results:
+            with files.write(pngs[f"corner_{model_result.model.name}"]) as staged:
+                report.plot_corner(result, model_result, staged)
+        with files.write(pngs["measured_vs_predicted"]) as staged:
+            report.plot_measured_vs_predicted(rec, staged)
     written = ", ".join(str(p) for p in [out, *pngs.values()])
     emit({k: v for k, v in rec.items()}, report.text(rec) + f"\nwritten            {written}", args.json)
     return 0

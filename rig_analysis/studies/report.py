@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 from matplotlib.figure import Figure
 
-from rig_analysis.outputs import OutputFolder
+from rig_analysis.outputs import OutputFolder, StagedOutputs
 from rig_analysis.studies.batch import BatchOptions, Runner, Task
 from rig_analysis.studies.calibration import Calibration, Measurement, calibrate
 from rig_analysis.studies.extrapolation import Extrapolation, extrapolate
@@ -263,17 +263,23 @@ def output_paths(folder: OutputFolder) -> dict[str, Path]:
 
 def write_report(data: ReportData, paths: dict[str, Path]) -> Path:
     """Write the PNG figures and report.md (embedding them) at ``paths`` (from
-    :func:`output_paths`); returns report.md."""
-    plot_nutation(data.ground, paths["nutation_ground"], "Nominal rig on the gas bearing (cf. Fig. 6a)")
-    plot_liquids(data.ground, paths["liquids_ground"], "Liquid motions, ground (cf. Fig. 6b)")
-    plot_nutation(data.space, paths["nutation_space"], "Nominal system in free space (cf. Fig. 7a)")
-    plot_liquids(data.space, paths["liquids_space"], "Liquid motions, free space (cf. Fig. 7b)")
-    plot_table2(data.cases, paths["table2"])
+    :func:`output_paths`), all or none (:class:`rig_analysis.outputs.StagedOutputs`: a write
+    that fails leaves the old files); returns report.md."""
     glycerin = data.experiments[0]
-    plot_calibration_curve(data.curve, glycerin[1], glycerin[2], paths["calibration_curve"])
-    report = paths["report"]
-    report.write_text(markdown(data))
-    return report
+    writers: dict[str, Callable[[Path], None]] = {
+        "nutation_ground": lambda p: plot_nutation(data.ground, p, "Nominal rig on the gas bearing (cf. Fig. 6a)"),
+        "liquids_ground": lambda p: plot_liquids(data.ground, p, "Liquid motions, ground (cf. Fig. 6b)"),
+        "nutation_space": lambda p: plot_nutation(data.space, p, "Nominal system in free space (cf. Fig. 7a)"),
+        "liquids_space": lambda p: plot_liquids(data.space, p, "Liquid motions, free space (cf. Fig. 7b)"),
+        "table2": lambda p: plot_table2(data.cases, p),
+        "calibration_curve": lambda p: plot_calibration_curve(data.curve, glycerin[1], glycerin[2], p),
+        "report": lambda p: p.write_text(markdown(data), encoding="utf-8"),
+    }
+    with StagedOutputs() as out:
+        for name, writer in writers.items():
+            with out.write(paths[name]) as staged:
+                writer(staged)
+    return paths["report"]
 
 
 def markdown(data: ReportData) -> str:

@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 from matplotlib.figure import Figure
 
-from rig_analysis.outputs import OutputFolder
+from rig_analysis.outputs import OutputFolder, StagedOutputs
 from rig_analysis.studies.batch import BatchOptions, Failure, Runner, Task
 from rig_sim.aliases import ALIASES, apply_overrides
 from rig_sim.config import RigConfig
@@ -167,10 +167,14 @@ def output_paths(folder: OutputFolder, key: str) -> tuple[Path, Path]:
 
 
 def write_outputs(result: SweepResult, paths: tuple[Path, Path]) -> None:
-    """The CSV and the PNG at ``paths`` (from :func:`output_paths`)."""
+    """The CSV and the PNG at ``paths`` (from :func:`output_paths`), both or neither
+    (:class:`rig_analysis.outputs.StagedOutputs`: a write that fails leaves the old files)."""
     csv_path, png_path = paths
-    write_csv(result, csv_path)
-    plot_sweep(result, png_path)
+    with StagedOutputs() as out:
+        with out.write(csv_path) as staged:
+            write_csv(result, staged)
+        with out.write(png_path) as staged:
+            plot_sweep(result, staged)
 
 
 def _cell(value: Any) -> str:

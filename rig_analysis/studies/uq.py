@@ -29,7 +29,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from rig_analysis.outputs import OutputFolder
+from rig_analysis.outputs import OutputFolder, StagedOutputs
 from rig_analysis.studies.batch import SERIAL, BatchOptions, Failure, Runner, Task
 from rig_analysis.studies.calibration import with_cstar
 from rig_analysis.studies.runs import RunRecord, simulate_run
@@ -430,16 +430,18 @@ def output_paths(folder: OutputFolder) -> dict[str, Path]:
 
 def write_outputs(result: UQResult, paths: dict[str, Path]) -> dict[str, Path]:
     """uq_samples.csv, uq_histogram.png (if a run succeeded) and uq_tornado.png (with inputs) at
-    ``paths`` (from :func:`output_paths`); returns those written."""
-    written = {"csv": paths["csv"]}
-    write_csv(result, paths["csv"])
+    ``paths`` (from :func:`output_paths`), all or none (:class:`rig_analysis.outputs.StagedOutputs`:
+    a write that fails leaves the old files); returns those written."""
+    writers: dict[str, Callable[[UQResult, Path], None]] = {"csv": write_csv}
     if len(result.t_nut_s):
-        written["histogram"] = paths["histogram"]
-        plot_histogram(result, paths["histogram"])
+        writers["histogram"] = plot_histogram
     if result.swings:
-        written["tornado"] = paths["tornado"]
-        plot_tornado(result, paths["tornado"])
-    return written
+        writers["tornado"] = plot_tornado
+    with StagedOutputs() as out:
+        for name, writer in writers.items():
+            with out.write(paths[name]) as staged:
+                writer(result, staged)
+    return {name: paths[name] for name in writers}
 
 
 def _cell(value: Any) -> str:
