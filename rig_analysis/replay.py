@@ -31,7 +31,7 @@ from rig_analysis.recording.sources import choose_attitude_topic, open_source
 from rig_analysis.recording.table import Table, TableFormat
 from rig_analysis.session import AnalysisSession, AnalysisSummary, InputKind, ReleaseTime
 from rig_analysis.text import dropped_counts
-from rig_analysis.tnut import TnutEstimate
+from rig_analysis.tnut import MIN_WINDOWS, TnutEstimate
 from rig_ros import interface
 from rig_ros.interface import (
     CONFIG,
@@ -125,6 +125,15 @@ class ReplayResult:
     release: str = ""
     """Where the release came from (AnalysisSession.release_source: ``given``, ``rig diagnostics``
     or ``detected``), or '' (unknown: the fit's t = 0 is the first sample)."""
+
+    @property
+    def no_fit_reason(self) -> str:
+        """Why there is no T_nut fit ('' if there is one)."""
+        if self.fit is not None:
+            return ""
+        return (f"no T_nut fit: {self.summary.n_windows} nutation windows in {self.summary.inputs.attitude} attitude "
+                f"samples of {self.path.name}, too few (a fit needs {MIN_WINDOWS} after the release and its first "
+                "transient: a longer recording of the spinning, nutating rig)")
 
     def to_dict(self) -> dict[str, Any]:
         """The analysis as JSON-ready values (``spinrig replay --json`` adds the .rrd written):
@@ -440,8 +449,6 @@ def _result(path: Path, session: AnalysisSession, recorded_fit: dict | None, sou
     if session.counts.refused_configs:
         warnings.append(f"refused {session.counts.refused_configs} changed rig configurations (after attitude "
                         "samples were used with the first)")
-    if session.fit is None:
-        warnings.append("too few nutation windows for a T_nut fit")
     return ReplayResult(path, session.fit, session.rig, summary, recorded_fit, warnings, source,
                         session.config is not None, session.release_source or "")
 

@@ -20,6 +20,7 @@ from scipy.spatial.transform import Rotation
 from rig_analysis.cli.main import main
 from rig_analysis.recording.table import TableError, TableFormat, parse_columns, read_table
 from rig_analysis.session import InputCounts
+from rig_sim.errors import EXIT_NO_RESULT
 
 FOREIGN = Path(__file__).resolve().parent.parent / "recordings" / "foreign"
 TRUTH = json.loads((FOREIGN / "truth.json").read_text())
@@ -324,7 +325,7 @@ def test_table_options_from_the_command_line(tmp_path, capsys):
     path.write_text("\n".join(lines) + "\n")
     args = ["replay", str(path), "--header-row", "3", "--rate", "100", "--body", "rig", "--columns",
             "rx=#3,ry=#4,rz=#5", "--json"]
-    assert main(args) == 0
+    assert main(args) == EXIT_NO_RESULT  # read in full; 2 s of data hold no T_nut fit
     out = json.loads(capsys.readouterr().out)
     assert out["input"]["container"] == "CSV table (helical angles [rad])"
     assert out["input"]["columns"] == {"frame": "Frame", "rx": "A", "ry": "B", "rz": "C"}

@@ -1,5 +1,6 @@
 """``spinrig``: the command line. Every SpinrigError becomes a one-line message and its exit code: 2 for
-bad input (as argparse's), 1 for a run that failed (:mod:`rig_sim.errors`)."""
+bad input (as argparse's), 1 for a run that failed, 3 for a run with no result (:mod:`rig_sim.errors`);
+0 only with a result."""
 
 from __future__ import annotations
 
@@ -16,7 +17,7 @@ from rig_analysis.cli import recordings as recording_cli
 from rig_analysis.cli.batch import add_batch_options, batch_options
 from rig_analysis.cli.common import JSON_HELP, emit, format_done
 from rig_analysis.progress import ProgressLine, note
-from rig_sim.errors import SpinrigError
+from rig_sim.errors import EXIT_NO_RESULT, SpinrigError
 from rig_sim.presets import PRESET_DESCRIPTIONS, load_config
 from rig_sim.toml_input import parse_assignments
 
@@ -254,7 +255,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # Python flushes stdout again as it exits
         return EXIT_BROKEN_PIPE
     except SpinrigError as exc:
-        print(f"spinrig {args.command}: error: {exc}", file=sys.stderr)
+        label = "no result" if exc.exit_code == EXIT_NO_RESULT else "error"
+        print(f"spinrig {args.command}: {label}: {exc}", file=sys.stderr)
         return exc.exit_code
     except KeyboardInterrupt:
         print(f"spinrig {args.command}: interrupted", file=sys.stderr)

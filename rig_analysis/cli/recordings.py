@@ -24,7 +24,7 @@ from rig_analysis.recording.table import ANGLE_UNITS, TIME_UNITS, TableFormat, p
 from rig_analysis.text import plain, tnut_lines
 from rig_analysis.tnut import DEFAULT_TARGET_REL
 from rig_ros.process import EXIT_INTERRUPTED
-from rig_sim.errors import SpinrigError
+from rig_sim.errors import NoResult, SpinrigError
 from rig_sim.presets import load_config
 
 if TYPE_CHECKING:
@@ -53,6 +53,8 @@ def cmd_replay(args: argparse.Namespace) -> int:
     for warning in result.warnings:
         note(f"spinrig replay: warning: {warning}")
     emit({**result.to_dict(), "rrd": args.rrd}, format_replay(result, args.rrd), args.json)
+    if result.fit is None:  # ran, no result: exit code 3 (the output above says what was read)
+        raise NoResult(result.no_fit_reason)
     return 0
 
 

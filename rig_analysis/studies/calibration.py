@@ -31,7 +31,7 @@ from rig_analysis.studies.batch import BatchOptions, Task, run_tasks
 from rig_analysis.studies.runs import RunRecord, simulate_run
 from rig_sim.aliases import with_cstar
 from rig_sim.config import CSTAR_MAX, RigConfig
-from rig_sim.errors import SpinrigError
+from rig_sim.errors import NoResult, SpinrigError
 from rig_sim.liquid import EQ25_EXPONENT, scale_cstar_to_spin
 from rig_sim.presets import physical_differences
 from rig_sim.simulation import Progress
@@ -143,7 +143,7 @@ def measurement_from_recording(path: str, ground: RigConfig | None = None,
             raise CalibrationError(f"{path} was recorded on another system than {ground.name!r}: {difference}")
     fit = analysis.fit
     if fit is None:
-        raise CalibrationError(f"{path} holds no T_nut fit to calibrate to")
+        raise NoResult(f"{analysis.no_fit_reason}; nothing to calibrate to")
     if fit.verdict != "converged":
         raise CalibrationError(f"the T_nut fit of {path} is {fit.verdict} ({fit.message}): "
                                "calibrate only to a converged fit")
