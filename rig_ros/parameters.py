@@ -19,10 +19,17 @@ list for a double list) is converted to the double, both ways in:
 
 Every other type is refused (at run time by rclpy's type check), and a refused value never changes
 the parameter's type: ``ros2 param describe`` still reports a double.
+
+Unknown names are errors: a ``-p`` / ``--params-file`` parameter that the node does not declare
+(``tank9.radius_m`` on a rig of two tanks, ``sensor.rate_hz_typo``) is refused at start-up with the
+closest declared name (:meth:`NodeParameters.refuse_undeclared`); rclpy would ignore it and the node
+would run without it. ROS's own stay accepted: those rclpy declares (``use_sim_time``,
+``start_type_description_service``) and ``qos_overrides.*`` (rclpy's QoS overrides of a topic).
 """
 
 from __future__ import annotations
 
+import difflib
 import sys
 from collections.abc import Iterable, Sequence
 from typing import Any, TypeVar
@@ -32,6 +39,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from rig_sim.config import RigConfig
+from rig_sim.errors import ConfigError
 from rig_sim.parameter_tables import markdown_table
 from rig_sim.schema import Entry, Section, Vector3, plain_value, validate
 
@@ -40,6 +48,9 @@ FLOAT_LIMIT = sys.float_info.max
 INT_LIMIT = 2**63 - 1
 """Open end of a ROS IntegerRange (int64)."""
 HELP_FLAGS = ("-h", "--help")
+ROS_OWN_PREFIXES = ("qos_overrides.",)
+"""Parameters of rclpy's own beyond those a node declares at creation: a topic's QoS overrides,
+declared by rclpy only for an endpoint created with QoSOverridingOptions (else ignored by it)."""
 ROS_ARGS = "--ros-args"
 
 S = TypeVar("S", bound=Section)
@@ -93,6 +104,21 @@ class NodeParameters:
     def config(self, base: RigConfig) -> RigConfig:
         """Declare every configuration key with ``base``'s value as default; the validated config."""
         return base.replace(self.declare(base.entries()))
+
+    def refuse_undeclared(self) -> None:
+        """ConfigError naming every ``-p`` / ``--params-file`` parameter that the node has not
+        declared (call it after every declaration), each with the closest declared name."""
+        declared = self._node.list_parameters([], 0).names  # depth 0: every name
+        unknown = sorted(name for name in self._node._parameter_overrides  # see declare()
+                         if not self._node.has_parameter(name) and not name.startswith(ROS_OWN_PREFIXES))
+        if not unknown:
+            return
+        parts = []
+        for name in unknown:
+            close = difflib.get_close_matches(name, declared, n=1)
+            parts.append(f"{name!r}" + (f" (did you mean {close[0]!r}?)" if close else ""))
+        raise ConfigError(f"unknown parameter{'s' if len(unknown) > 1 else ''} {', '.join(parts)}: "
+                          f"{self._node.get_name()} declares no such parameter (--help lists its parameters)")
 
     def _integers_as_doubles(self, parameters: list[Parameter]) -> list[Parameter]:
         """Pre-set callback: an INTEGER (list) for a parameter declared DOUBLE (list) becomes one."""

@@ -188,7 +188,9 @@ the recording keeps one clock.
 
 {markdown_table(AnalysisSettings().entries())}
 
-Invalid values at start-up: one error log line naming parameter, value and rule, exit code 2.
+Invalid values at start-up: one error log line naming parameter, value and rule, exit code 2. So
+is a `-p` or `--params-file` parameter that the node does not declare (with the closest declared
+name; rclpy alone would ignore it); ROS's own (`use_sim_time`, `qos_overrides.*`) are accepted.
 ROS ranges are inclusive: an exclusive bound (`> 0`) is advertised as its end and the model
 refuses the end itself; a number without bounds has the range ±1.8e308 (any finite value).
 """

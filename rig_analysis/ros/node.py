@@ -112,7 +112,9 @@ class AnalysisNode(Node):
 
     def __init__(self, files: ExitStack) -> None:
         super().__init__(NODE_NAME)
-        p = NodeParameters(self).section(AnalysisSettings)
+        parameters = NodeParameters(self)
+        p = parameters.section(AnalysisSettings)
+        parameters.refuse_undeclared()
         check_outputs(p)
         given = load_config(str(p.rig_config)) if p.rig_config is not None else None
         release = ReleaseTime(p.release_time_s) if p.release_time_s >= 0.0 else None

@@ -170,6 +170,7 @@ class RigNode(Node):
         if settings.identification_file is not None:
             base = apply_identification(base, settings.identification_file, settings.identification_model or None)
         config = parameters.config(base)
+        parameters.refuse_undeclared()
         self._publish_truth = settings.publish_truth
         self._config = self._pending_config = config
         self._pending_settings = settings
