@@ -301,12 +301,19 @@ class RerunLog:
     runs"). Without it the file is a valid .rrd that the viewer opens alike, as Rerun advises for
     long-running streams (``rerun rrd optimize`` adds the footer afterwards). The analysis node,
     which runs until stopped, writes without; bounded runs (replay) with.
+
+    A write that fails (a full disk) stops Rerun's file writer, which says so only in its own log:
+    :meth:`close` finds out and raises the OSError, or, with ``on_failure`` (the analysis node's
+    error log, whose file streams and is written in place), reports it there once; the file then
+    holds what was written before.
     """
 
     def __init__(self, path: str | Path, recording_id: str, max_rate_hz: float = DEFAULT_MAX_RATE_HZ,
-                 connect: str | None = None, manifest: bool = True) -> None:
+                 connect: str | None = None, manifest: bool = True,
+                 on_failure: Callable[[str], None] | None = None) -> None:
         self.path = Path(path)
         self.manifest = manifest
+        self._on_failure = on_failure
         try:
             self.path.parent.mkdir(parents=True, exist_ok=True)
             self.path.touch()
@@ -624,7 +631,11 @@ class RerunLog:
                 note(f"rerun: {exc}")
         self.rec.disconnect()  # the file sink writes the footer (with the manifest) and closes
         if file_failed or (self.manifest and not _has_footer(self.path)):
-            raise _write_error(self.path)
+            error = _write_error(self.path)
+            if self._on_failure is None:
+                raise error
+            self._on_failure(f"cannot write {self.path}: {error.strerror or error}; the recording ended where the "
+                             "write failed (the file holds what was written before)")
 
 
 def _has_footer(path: Path) -> bool:

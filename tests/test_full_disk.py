@@ -137,3 +137,77 @@ def test_a_new_file_gets_the_mode_of_the_umask_and_a_link_stays_a_link(tmp_path)
 def test_a_folder_that_refuses_the_temporary_file_is_a_write_failure(tmp_path):
     with pytest.raises(WriteFailure, match=r"cannot write .*: No such file or directory"):
         write_text(tmp_path / "gone" / "out.json", "x")
+
+
+# ---- streaming writers: the analysis node's MCAP and .rrd ------------------------------------------
+
+STREAMS = """
+import sys
+import numpy as np
+from rig_analysis.recording.mcap_writer import Ros2McapWriter
+from rig_analysis.rerun_log import RerunLog
+from rig_ros import interface
+
+def error(line):
+    print(line, file=sys.stderr)
+
+mcap = Ros2McapWriter(sys.argv[1], flush_period_s=0.0, on_failure=error)
+mcap.add_topic("/rig/attitude", interface.ATTITUDE.type_name)
+rng = np.random.default_rng(1)
+for i in range(2000):  # incompressible payloads: the file outgrows the limit
+    mcap.write("/rig/attitude", rng.bytes(500), 10**9 + i * 10**7)
+mcap.close()
+rerun = RerunLog(sys.argv[2], recording_id="full-disk", manifest=False, on_failure=error)
+rerun.mark_release(0.0)
+for k in range(400):  # 0.5 s batches of 100 Hz samples, as the node feeds them
+    t = k * 0.5 + np.arange(50) * 0.01
+    rerun.log_attitude(t, np.column_stack([np.cos(t), np.sin(t), rng.random(len(t)), rng.random(len(t))]))
+rerun.close()
+print("ended")
+"""
+"""The analysis node's writers as it uses them (``on_failure``: its error log), past a file limit."""
+
+
+def test_a_full_disk_ends_a_streamed_recording_with_one_error_line_each(tmp_path):
+    """They stream, so they are written in place: the run goes on, each file reports its failure
+    once and keeps what reached it (the MCAP readable up to its last whole chunk)."""
+    from rig_analysis.recording.mcap_reader import read_recording
+
+    mcap, rrd = tmp_path / "live.mcap", tmp_path / "live.rrd"
+
+    def limit() -> None:
+        resource.setrlimit(resource.RLIMIT_FSIZE, (200_000, 200_000))
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])}
+    result = subprocess.run([sys.executable, "-c", STREAMS, str(mcap), str(rrd)], env=env, preexec_fn=limit,
+                            capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0 and result.stdout == "ended\n", result.stderr
+    assert result.stderr.splitlines() == [
+        f"cannot write {mcap}: {TOO_LARGE}; the recording ends here (the file holds what was written before)",
+        f"cannot write {rrd}: {TOO_LARGE}; the recording ended where the write failed (the file holds what was "
+        "written before)"], result.stderr
+    recording = read_recording(mcap)
+    assert not recording.complete and 0 < recording.count("/rig/attitude") < 2000
+    assert mcap.stat().st_size <= 200_000 and rrd.stat().st_size <= 200_000
+
+
+def test_a_streamed_recording_without_a_failure_handler_raises_one_write_failure():
+    from rig_analysis.recording.mcap_writer import Ros2McapWriter
+
+    with pytest.raises(WriteFailure, match="cannot write /dev/full: No space left on device"):
+        writer = Ros2McapWriter("/dev/full", flush_period_s=0.0)
+        writer.flush()
+    writer.flush()  # the recording has ended: nothing more is written, nothing more raised
+    writer.close()
+    assert writer.closed
+
+
+def test_a_full_stdout_is_one_error_line(tmp_path):
+    """``spinrig presets > /dev/full``: the result cannot be written, exit 1, no traceback."""
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])}
+    with open("/dev/full", "w") as full:
+        result = subprocess.run([sys.executable, "-m", "rig_analysis.cli.main", "presets"], env=env, stdout=full,
+                                stderr=subprocess.PIPE, text=True, timeout=60)
+    assert result.returncode == 1
+    assert result.stderr.splitlines() == ["spinrig presets: error: cannot write the output: No space left on device"]

@@ -5,6 +5,7 @@ bad input (as argparse's), 1 for a run that failed, 3 for a run with no result (
 from __future__ import annotations
 
 import argparse
+import errno
 import os
 import sys
 from collections.abc import Callable, Sequence
@@ -17,7 +18,7 @@ from rig_analysis.cli import recordings as recording_cli
 from rig_analysis.cli.batch import add_batch_options, batch_options
 from rig_analysis.cli.common import JSON_HELP, emit, format_done
 from rig_analysis.progress import ProgressLine, note
-from rig_sim.errors import EXIT_NO_RESULT, SpinrigError
+from rig_sim.errors import EXIT_NO_RESULT, EXIT_RUN_FAILED, SpinrigError
 from rig_sim.presets import PRESET_DESCRIPTIONS, load_config
 from rig_sim.toml_input import parse_assignments
 
@@ -28,6 +29,9 @@ if TYPE_CHECKING:
 EXIT_INTERRUPTED = 130
 EXIT_BROKEN_PIPE = 141
 """Stdout closed by its reader: the shell's code for a process ended by SIGPIPE (128 + 13)."""
+DISK_FULL = frozenset({errno.ENOSPC, errno.EFBIG, errno.EDQUOT})
+"""Write errors of a full disk, a file size limit or a quota: for stdout (``> /dev/full``) and
+scratch files; the command's own files fail as rig_analysis.outputs.WriteFailure."""
 
 
 # ---- simulate ------------------------------------------------------------------------------
@@ -256,6 +260,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     except BrokenPipeError:  # the reader left (spinrig params | head): nothing more to say
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # Python flushes stdout again as it exits
         return EXIT_BROKEN_PIPE
+    except OSError as exc:
+        if exc.errno not in DISK_FULL:
+            raise
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # as above: stdout may be what is full
+        print(f"spinrig {args.command}: error: cannot write {exc.filename or 'the output'}: {exc.strerror}",
+              file=sys.stderr)
+        return EXIT_RUN_FAILED
     except SpinrigError as exc:
         label = "no result" if exc.exit_code == EXIT_NO_RESULT else "error"
         print(f"spinrig {args.command}: {label}: {exc}", file=sys.stderr)

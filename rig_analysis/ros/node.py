@@ -47,7 +47,7 @@ from std_srvs.srv import Trigger
 from rig_analysis.gaps import DEGRADED
 from rig_analysis.log_clock import LogClock, stamp_mismatch
 from rig_analysis.nutation import NutationSample
-from rig_analysis.outputs import OutputError, output_file
+from rig_analysis.outputs import OutputError, WriteFailure, output_file, write_text
 from rig_analysis.recording.mcap_metadata import CLOCK_METADATA, SPINRIG_METADATA, qos_profile
 from rig_analysis.recording.mcap_writer import Ros2McapWriter
 from rig_analysis.replay import Batcher
@@ -84,8 +84,6 @@ PROCESS_PERIOD_S = 0.1
 """Wall-clock period of the batch that moves received messages into the session."""
 FLUSH_PERIOD_S = 0.5
 EXECUTOR_SHUTDOWN_S = 1.0
-PARTIAL_SUFFIX = ".partial"
-"""The summary is written under its name plus this, then renamed."""
 LEVELS = {"converged": Level.OK, "not_yet": Level.WARN, DEGRADED: Level.WARN, "not_exponential": Level.ERROR}
 OVERWRITE_HINT = "set -p overwrite:=true to replace it"
 MATCHED_MARK = "publishers matched on"
@@ -134,7 +132,7 @@ class AnalysisNode(Node):
         self.mcap: Ros2McapWriter | None = None
         if p.mcap_path is not None:
             self.mcap = Ros2McapWriter(p.mcap_path, compression=p.mcap_compression, metadata={SPINRIG_METADATA: {
-                "window_s": repr(p.window_s), "target_rel": repr(p.target_rel)}})
+                "window_s": repr(p.window_s), "target_rel": repr(p.target_rel)}}, on_failure=self.get_logger().error)
             files.callback(self.mcap.close)
             self.get_logger().info(f"recording to {p.mcap_path}")
         if p.rerun_connect and p.rrd_path is None:
@@ -142,7 +140,8 @@ class AnalysisNode(Node):
                                "(the .rrd is written too)")
         if p.rrd_path is not None:
             self.session.rerun = RerunLog(p.rrd_path, recording_id=f"live:{p.rrd_path.stem}:{time.time_ns()}",
-                                          connect=p.rerun_connect or None, manifest=False)
+                                          connect=p.rerun_connect or None, manifest=False,
+                                          on_failure=self.get_logger().error)
             files.callback(self.session.rerun.close)
             euler_xyz_series(np.array([[1.0, 0.0, 0.0, 0.0]]))  # load its compiled kernel (~0.6 s) before callbacks
             self.get_logger().info(f"logging to {p.rrd_path}"
@@ -344,10 +343,10 @@ class AnalysisNode(Node):
         if rerun is not None and session.fit is not None and origin is not None:  # a fit has an origin
             rerun.log_final(session.fit, origin, session.summary_markdown())
         if self.summary_path is not None:
-            self.summary_path.parent.mkdir(parents=True, exist_ok=True)
-            partial = self.summary_path.with_name(self.summary_path.name + PARTIAL_SUFFIX)
-            partial.write_text(json.dumps(session.summary().to_dict(), indent=2, default=str) + "\n")
-            partial.replace(self.summary_path)  # atomic: a kill leaves the whole summary or none
+            try:  # whole or not at all: a kill or a full disk leaves the old summary or none
+                write_text(self.summary_path, json.dumps(session.summary().to_dict(), indent=2, default=str) + "\n")
+            except WriteFailure as exc:
+                self.get_logger().error(str(exc))
 
 
 def check_outputs(settings: AnalysisSettings) -> None:
