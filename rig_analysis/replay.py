@@ -16,12 +16,14 @@ from __future__ import annotations
 import heapq
 import math
 import tomllib
+from contextlib import ExitStack
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, TypedDict
 
 import numpy as np
 
+from rig_analysis.outputs import atomic_output
 from rig_analysis.recording import attitude_types
 from rig_analysis.recording.mcap_metadata import CLOCK_METADATA, SPINRIG_METADATA
 from rig_analysis.recording.records import Recording, RecordingError
@@ -29,7 +31,7 @@ from rig_analysis.recording.sources import choose_attitude_topic, open_source
 from rig_analysis.recording.table import Table, TableFormat
 from rig_analysis.session import AnalysisSession, AnalysisSummary, InputKind, ReleaseTime
 from rig_analysis.text import dropped_counts
-from rig_analysis.tnut import TnutEstimate
+from rig_analysis.tnut import MIN_WINDOWS, TnutEstimate
 from rig_ros import interface
 from rig_ros.interface import (
     CONFIG,
@@ -123,6 +125,15 @@ class ReplayResult:
     release: str = ""
     """Where the release came from (AnalysisSession.release_source: ``given``, ``rig diagnostics``
     or ``detected``), or '' (unknown: the fit's t = 0 is the first sample)."""
+
+    @property
+    def no_fit_reason(self) -> str:
+        """Why there is no T_nut fit ('' if there is one)."""
+        if self.fit is not None:
+            return ""
+        return (f"no T_nut fit: {self.summary.n_windows} nutation windows in {self.summary.inputs.attitude} attitude "
+                f"samples of {self.path.name}, too few (a fit needs {MIN_WINDOWS} after the release and its first "
+                "transient: a longer recording of the spinning, nutating rig)")
 
     def to_dict(self) -> dict[str, Any]:
         """The analysis as JSON-ready values (``spinrig replay --json`` adds the .rrd written):
@@ -288,12 +299,13 @@ def analyse_recording(path: str | Path, rrd_path: str | Path | None = None,
         source = open_source(path, options.table)
     except RecordingError as exc:
         raise ReplayError(str(exc)) from None
-    rerun = None
-    if rrd_path:
-        from rig_analysis.rerun_log import RerunLog  # loads rerun: only when asked for an .rrd
+    with ExitStack() as stack:  # the .rrd is renamed into place only when written to its end
+        rerun = None
+        if rrd_path:
+            from rig_analysis.rerun_log import RerunLog  # loads rerun: only when asked for an .rrd
 
-        rerun = RerunLog(rrd_path, recording_id=f"replay:{path.name}")
-    try:
+            rerun = RerunLog(stack.enter_context(atomic_output(rrd_path)), recording_id=f"replay:{path.name}")
+            stack.callback(rerun.close)
         if isinstance(source, Table):
             session, recorded_fit, described, warnings = _analyse_table(source, options, rerun)
         else:
@@ -301,9 +313,6 @@ def analyse_recording(path: str | Path, rrd_path: str | Path | None = None,
         origin = session.fit_origin_s
         if rerun is not None and session.fit is not None and origin is not None:  # a fit has an origin
             rerun.log_final(session.fit, origin, session.summary_markdown())
-    finally:
-        if rerun is not None:
-            rerun.close()
     return _result(path, session, recorded_fit, described, warnings)
 
 
@@ -440,8 +449,6 @@ def _result(path: Path, session: AnalysisSession, recorded_fit: dict | None, sou
     if session.counts.refused_configs:
         warnings.append(f"refused {session.counts.refused_configs} changed rig configurations (after attitude "
                         "samples were used with the first)")
-    if session.fit is None:
-        warnings.append("too few nutation windows for a T_nut fit")
     return ReplayResult(path, session.fit, session.rig, summary, recorded_fit, warnings, source,
                         session.config is not None, session.release_source or "")
 
