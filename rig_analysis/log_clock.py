@@ -32,7 +32,8 @@ WALL_NO_CLOCK = "wall (use_sim_time, but no /clock)"
 FALLBACK_WARNING = (
     "use_sim_time is true but no /clock has arrived {grace:g} s after the first message: recording on wall "
     "time from now on. use_sim_time and the rig's time_scale go together: use_sim_time:=true only when the "
-    "rig runs at time_scale != 1 (it publishes /clock then); at time_scale 1 set use_sim_time:=false")
+    "rig runs at time_scale != 1 (it publishes /clock then; a rig in a namespace publishes <ns>/clock, followed "
+    "with -r /clock:=clock); at time_scale 1 set use_sim_time:=false")
 LATE_CLOCK_WARNING = ("a /clock arrived after the recording fell back to wall time: the MCAP stays on wall "
                       "time (restart the node with use_sim_time:=false, or start it after the rig)")
 

@@ -9,9 +9,12 @@ templates that rosbags serialized, so the bytes are the same).
 
 Names: the rig's and the analysis node's topics are relative to the node's namespace
 (``rig/attitude`` is ``/rig/attitude`` at the root, ``/lab/rig_a/rig/attitude`` under
-``__ns:=/lab/rig_a``); ``/diagnostics`` and ``/clock`` are global, per ROS convention, so the rig
-status carries its node's namespace (key ``namespace``). Frame ``rig_world`` is inertial (Z up,
-against gravity; origin at the bearing); attitudes are the main body's (rig_body) in it.
+``__ns:=/lab/rig_a``). So is the rig's sim clock, ``clock``: ``/clock`` at the root, where rclpy's
+use_sim_time nodes read it, and ``/lab/rig_a/clock`` in a namespace, so that two rigs keep two
+clocks (a node there follows its rig with the remap :data:`CLOCK_REMAP`). ``/diagnostics`` is
+global, per ROS convention, so the rig status carries its node's namespace (key ``namespace``).
+Frame ``rig_world`` is inertial (Z up, against gravity; origin at the bearing); attitudes are the
+main body's (rig_body) in it.
 Quaternions are (w, x, y, z) in every function here. Stamps are integer nanoseconds of ROS time.
 """
 
@@ -150,14 +153,23 @@ TRUTH_MOMENTUM = Topic("rig/truth/angular_momentum", VECTOR3_STAMPED, SENSOR_QOS
 CONFIG = Topic("rig/config", STRING, LATCHED_QOS)
 """The active configuration, TOML."""
 DIAGNOSTICS = Topic("/diagnostics", DIAGNOSTIC_ARRAY, DIAGNOSTICS_QOS)
-CLOCK_TOPIC = Topic("/clock", CLOCK, CLOCK_QOS, subscriber_qos=CLOCK_SUBSCRIBER_QOS)
+CLOCK_TOPIC = Topic("clock", CLOCK, CLOCK_QOS, subscriber_qos=CLOCK_SUBSCRIBER_QOS)
+"""The rig's sim clock (published when time_scale != 1) and ``spinrig play``'s: relative, so
+``/clock`` at the root and ``<ns>/clock`` under a namespace."""
+TIME_SOURCE_CLOCK = replace(CLOCK_TOPIC, name="/clock")
+"""What rclpy's TimeSource of a use_sim_time node reads (a remap of ``/clock`` moves it): the
+analysis node records this name, so its MCAP holds the clock its log times follow."""
+CLOCK_REMAP = f"{TIME_SOURCE_CLOCK.name}:={CLOCK_TOPIC.name}"
+"""``-r /clock:=clock``: a node on sim time follows the clock of the rig in its own namespace
+(nothing changes at the root)."""
 NUTATION = Topic("analysis/nutation", VECTOR3_STAMPED, NUTATION_QOS)
 """One message per window: x = theta_nut [rad], y = its 1-sigma [rad], z = coning rate [Hz]."""
 FIT = Topic("analysis/tnut", DIAGNOSTIC_ARRAY, FIT_QOS)
 """The current T_nut fit, status :data:`FIT_STATUS_NAME`."""
 
 RIG_TOPICS = (ATTITUDE, TRUTH_ATTITUDE, TRUTH_STATE, TRUTH_MOMENTUM, CONFIG)
-"""The rig node's topics under its namespace (it also publishes /diagnostics and /clock)."""
+"""The rig node's topics under its namespace (it also publishes /diagnostics and, when time_scale
+!= 1, ``clock``)."""
 TRUTH_TOPICS = (TRUTH_ATTITUDE, TRUTH_STATE, TRUTH_MOMENTUM)
 """In the order of :func:`truth_messages`."""
 FRAME_TOPICS = (ATTITUDE, *TRUTH_TOPICS)

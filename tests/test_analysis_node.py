@@ -91,7 +91,7 @@ def play(tmp_path, source, ros_env, node, rate=PLAY_RATE, wait=True):
     """``spinrig play --start-paused``, resumed once the node has logged that its readers match a
     publisher on every played topic and /clock, so that it gets every message from the first (a
     reader that matches a publisher late misses what was sent before)."""
-    topics = {*read_recording(source).messages, interface.CLOCK_TOPIC.name}
+    topics = {*read_recording(source).messages, interface.TIME_SOURCE_CLOCK.name}
     player = NodeProcess([sys.executable, "-m", "rig_analysis.cli.main", "play", str(source), "--rate", str(rate),
                           "--start-paused"], ros_env, tmp_path / f"play{len(_started)}.log")
     _started.append(player)

@@ -11,6 +11,7 @@ and remappings. ``ros2 launch`` itself was checked by hand (docs/ros2-workspace.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import re
 import runpy
@@ -22,10 +23,17 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 from rcl_interfaces.msg import ParameterType
 from rclpy.parameter import parameter_value_to_python
 
+from rig_analysis.log_clock import SIM
+from rig_analysis.recording.mcap_metadata import CLOCK_METADATA
+from rig_analysis.recording.mcap_reader import read_recording
+from rig_analysis.recording.records import RecordingError
+from rig_analysis.session import READY_MARK
+from rig_ros.interface import DIAGNOSTIC_ARRAY, NAMESPACE_KEY, decode, decode_attitude
 from rig_sim.ros.settings import NodeSettings
 
 from ros_helpers import NodeProcess, RosProbe, ament_executable, wait_until
@@ -260,8 +268,9 @@ def test_analysis_launch_records_to_out_dir_and_remaps_the_attitude():
              for name in ("mcap_path", "rrd_path", "summary_path")}
     assert paths == {"mcap_path": "/data/run7/glycerin.mcap", "rrd_path": "/data/run7/glycerin.rrd",
                      "summary_path": "/data/run7/glycerin-summary.json"}
-    assert analysis.remappings == [("rig/attitude", "$(var attitude_topic)")]
+    assert analysis.remappings == [("rig/attitude", "$(var attitude_topic)"), ("/clock", "$(var clock_topic)")]
     assert described.arguments["attitude_topic"][0] == "rig/attitude"  # by default, no remapping
+    assert described.arguments["clock_topic"][0] == "clock"  # the rig's clock in ns: /clock at the root
     assert analysis.shutdown_on_exit
 
 
@@ -318,3 +327,85 @@ def test_nodes_started_as_the_launch_files_say_take_their_names_parameters_and_r
         assert analysis.stop(signal.SIGINT).returncode == 0
     assert (tmp_path / "out" / "t.mcap").is_file() and (tmp_path / "out" / "t-summary.json").is_file()
 
+
+
+TWO_RIGS = {"/lab/rig_a": "4.0", "/lab/rig_b": "16.0"}
+"""namespace: time_scale of two pipelines launched at once (issue 21, item 5); the second clock
+runs away from the first, so a node that followed both would log its messages out of order."""
+SMALL_RIG = ["-p", "sensor.rate_hz:=20.0", "-p", "publish_truth:=false"]
+"""Appended to each rig's command: few frames per wall second (the test needs a few dozen)."""
+FRAMES_WANTED = 60
+"""Attitude messages in each MCAP before the test stops the nodes (3 s of sim time)."""
+DIAGNOSTICS_WANTED = 2
+ARRIVAL_TIMEOUT_S = 120.0
+
+
+def pipeline_commands(namespace: str, time_scale: str, out_dir: Path) -> dict[str, list[str]]:
+    """The rig's and the analysis node's commands as pipeline.launch.xml starts them (through its
+    includes) with ``ns``, ``time_scale``, ``out_dir`` and ``run_name`` (the namespace's last part)."""
+    pipeline = describe_xml(launch_path("rig_analysis", "pipeline.launch", "xml"))
+    arguments = launch_arguments(pipeline, {"ns": namespace, "time_scale": time_scale, "out_dir": str(out_dir),
+                                            "run_name": namespace.rsplit("/", 1)[1], "exit_on_converged": "false"})
+    commands = {}
+    for file, passed in pipeline.includes:
+        package, stem = re.fullmatch(r"\$\(find-pkg-share (\w+)\)/launch/(.+)", file).groups()
+        included = describe_xml(launch_path(package, stem, "xml"))
+        values = launch_arguments(included, {k: evaluate(v, arguments) for k, v in passed.items()})
+        [node] = included.nodes
+        params_file = out_dir / f"{stem}-{arguments['run_name']}.yaml"
+        commands[package] = node_command(node, values, params_file)[0]
+    return commands
+
+
+def mcap_counts(path: Path, topics: list[str]) -> dict[str, int]:
+    """Messages of each topic in the MCAP on disk so far (none before its channels are flushed)."""
+    try:
+        recording = read_recording(path, topics=topics)
+    except RecordingError:
+        return dict.fromkeys(topics, 0)
+    return {topic: recording.count(topic) for topic in topics}
+
+
+def test_two_pipelines_in_two_namespaces_keep_two_clocks_and_two_recordings(tmp_path, ros_env):
+    """Each rig publishes its clock in its namespace and each analysis node, remapped there by
+    analysis.launch, follows its own: its log times run with its own rig's stamps (before, both
+    followed the one /clock of whichever rig published last: log times jumped back and forth), and
+    its MCAP holds its own rig's topics and /diagnostics status only (before, both rigs')."""
+    out = tmp_path / "out"
+    out.mkdir()
+    commands = {ns: pipeline_commands(ns, time_scale, out) for ns, time_scale in TWO_RIGS.items()}
+    mcaps = {ns: out / f"{ns.rsplit('/', 1)[1]}.mcap" for ns in TWO_RIGS}
+    with contextlib.ExitStack() as nodes:
+        analyses = {ns: nodes.enter_context(NodeProcess(command["rig_analysis"], ros_env, tmp_path / f"an{i}.log"))
+                    for i, (ns, command) in enumerate(commands.items())}
+        assert wait_until(lambda: all(READY_MARK in a.output() or not a.running() for a in analyses.values()),
+                          START_TIMEOUT_S)
+        rigs = {ns: nodes.enter_context(NodeProcess(command["rig_sim"] + SMALL_RIG, ros_env, tmp_path / f"rig{i}.log"))
+                for i, (ns, command) in enumerate(commands.items())}
+
+        def enough() -> bool:
+            for ns, mcap in mcaps.items():
+                counts = mcap_counts(mcap, [f"{ns}/rig/attitude", "/diagnostics"])
+                if counts[f"{ns}/rig/attitude"] < FRAMES_WANTED or counts["/diagnostics"] < DIAGNOSTICS_WANTED:
+                    return False
+            return True
+
+        logs = lambda: "".join(n.output() for n in (*analyses.values(), *rigs.values()))  # noqa: E731
+        assert wait_until(lambda: enough() or not all(n.running() for n in (*analyses.values(), *rigs.values())),
+                          ARRIVAL_TIMEOUT_S), logs()
+        for node in (*rigs.values(), *analyses.values()):
+            assert node.stop(signal.SIGINT).returncode == 0, node.output()
+    for ns, mcap in mcaps.items():
+        recording = read_recording(mcap)
+        assert recording.complete and recording.metadata[CLOCK_METADATA]["time_base"] == SIM
+        assert set(recording.topic_types) == {f"{ns}/{name}" for name in (
+            "rig/attitude", "rig/config", "clock", "analysis/nutation", "analysis/tnut")} | {"/diagnostics"}
+        reports = [decode(m.data, DIAGNOSTIC_ARRAY) for m in recording.messages["/diagnostics"]]
+        assert {value.value for report in reports for status in report.status for value in status.values
+                if value.key == NAMESPACE_KEY} == {ns}
+        assert all(len(report.status) == 1 for report in reports)
+        attitude = recording.messages[f"{ns}/rig/attitude"]
+        stamps = decode_attitude([m.data for m in attitude]).stamp_ns
+        log_ns = np.array([m.log_time_ns for m in attitude])
+        assert np.all(np.diff(stamps) > 0) and np.all(np.diff(log_ns) >= 0)  # one clock: never back
+        assert log_ns[-1] < 1e12  # sim time (seconds since the rig started), not wall time

@@ -1,5 +1,6 @@
 """A whole rig moved by a namespace: the rig node and the analysis node both started with
-``__ns:=/lab/rig_a`` and no remapping run end to end (issue: the ROS citizen)."""
+``__ns:=/lab/rig_a`` run end to end, the analysis node remapped to its rig's clock only
+(``-r /clock:=clock``, as analysis.launch does; issue: the ROS citizen)."""
 
 from __future__ import annotations
 
@@ -28,7 +29,8 @@ RUN_TIMEOUT_S = 240.0
 
 def test_a_namespaced_pipeline_runs_end_to_end(tmp_path, ros_env):
     mcap, summary_path = tmp_path / "rig_a.mcap", tmp_path / "rig_a.json"
-    analysis = module_command("rig_analysis.ros.node", "-r", f"__ns:={NAMESPACE}", "-p", "use_sim_time:=true",
+    analysis = module_command("rig_analysis.ros.node", "-r", f"__ns:={NAMESPACE}", "-r", "/clock:=clock",
+                              "-p", "use_sim_time:=true",
                               "-p", f"mcap_path:={mcap}", "-p", f"summary_path:={summary_path}",
                               "-p", "exit_on_converged:=true", "-p", f"target_rel:={TARGET_REL}")
     rig = module_command("rig_sim.ros.node", "-r", f"__ns:={NAMESPACE}",
@@ -52,7 +54,7 @@ def test_a_namespaced_pipeline_runs_end_to_end(tmp_path, ros_env):
     rig_topics = {f"{NAMESPACE}/rig/{name}" for name in ("attitude", "truth/attitude", "truth/state",
                                                           "truth/angular_momentum", "config")}
     outputs = {f"{NAMESPACE}/analysis/nutation", f"{NAMESPACE}/analysis/tnut"}
-    assert set(recording.topic_types) == rig_topics | outputs | {"/diagnostics", "/clock"}
+    assert set(recording.topic_types) == rig_topics | outputs | {"/diagnostics", f"{NAMESPACE}/clock"}
     assert recording.count(f"{NAMESPACE}/rig/attitude") == summary["inputs"]["attitude"]
     replay = analyse_recording(mcap)
     assert replay.fit.t_nut_s == fit["t_nut_s"]

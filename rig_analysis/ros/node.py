@@ -8,7 +8,8 @@ attitude may be any topic of an attitude-like type remapped onto ``rig/attitude`
 (:mod:`rig_analysis.ros.attitude_input`); without the rig, the release is ``release_time_s``, or
 ``~/set_release``, or found in the data (the session's). Names
 (:mod:`rig_ros.interface`) are relative to the node's namespace, so ``__ns:=/lab/rig_a`` follows
-the rig of that namespace (and only its status on the global /diagnostics).
+the rig of that namespace: of the global /diagnostics it records and reads only the arrays with
+that rig's status, and with ``-r /clock:=clock`` (the launch files') its sim time is that rig's.
 SIGINT, SIGTERM and SIGHUP finalize both files (see ``main``). The EventsExecutor (rclpy.experimental) takes ~3x the
 message rate of the SingleThreadedExecutor here.
 """
@@ -62,6 +63,7 @@ from rig_analysis.ros.attitude_input import (
 from rig_analysis.session import READY_MARK, AnalysisSession, ReleaseTime
 from rig_analysis.settings import AnalysisSettings
 from rig_ros import interface, wire
+from rig_ros.cdr import CdrError
 from rig_ros.dds import configure_dds
 from rig_ros.interface import Level, Status, Topic, ns_from_s
 from rig_ros.parameters import NodeParameters, help_text, wants_help
@@ -93,8 +95,9 @@ MATCHED_MARK = "publishers matched on"
 topic change: what it receives from then on (``spinrig play --start-paused`` waits for this)."""
 
 SUBSCRIBED = (*(t for t in interface.RIG_TOPICS if t != interface.ATTITUDE), interface.DIAGNOSTICS,
-              interface.CLOCK_TOPIC)
-"""The rig's topics besides its attitude (rig_analysis.ros.attitude_input subscribes to that)."""
+              interface.TIME_SOURCE_CLOCK)
+"""The rig's topics besides its attitude (rig_analysis.ros.attitude_input subscribes to that), and
+the clock the node's time follows (``/clock``, or where a remap of it points)."""
 USE_SIM_TIME = "use_sim_time"
 SIM_TIME_READ_ONLY = ("use_sim_time is read-only once the node runs: its recording keeps one clock "
                       "(restart the node with the other value)")
@@ -222,9 +225,12 @@ class AnalysisNode(Node):
 
     def _handler(self, topic: Topic, name: str) -> Callable[[bytes], None]:
         registered = False
+        foreign = self._foreign_diagnostics if topic == interface.DIAGNOSTICS else None
 
         def on_message(data: bytes) -> None:
             nonlocal registered
+            if foreign is not None and foreign(data):
+                return
             if self.mcap is not None:
                 if not registered:
                     self.mcap.add_topic(name, topic.type_name, self._offered_qos(name))
@@ -233,6 +239,14 @@ class AnalysisNode(Node):
             self.batcher.on_message(topic, data)
 
         return on_message
+
+    def _foreign_diagnostics(self, data: bytes) -> bool:
+        """A /diagnostics array without the status of this node's rig (the rig node of its
+        namespace; /diagnostics is global): another rig's, neither recorded nor read."""
+        try:
+            return interface.decode_status_values(data, interface.RIG_STATUS_NAME, self.get_namespace()) is None
+        except CdrError:  # whose it is cannot be told: recorded, and counted as undecodable
+            return False
 
     def _record(self, mcap: Ros2McapWriter, topic: str, data: bytes) -> None:
         """Write with the receive time on the recording's one time base (:class:`LogClock`)."""

@@ -185,8 +185,9 @@ def run_pipeline(source: str, out_dir: Path, time_scale: float, timeout_s: float
     if identification is not None:
         rig_args += ["-p", f"identification_file:={Path(identification).resolve()}"]
     rig_args += ["-p", f"time_scale:={_ros_value(float(time_scale))}"]
-    # the rig publishes /clock only at time_scale != 1: the analysis follows it exactly then
-    analysis_args = ["-p", f"use_sim_time:={_ros_value(float(time_scale) != 1.0)}",
+    # the rig publishes its clock only at time_scale != 1: the analysis follows it exactly then
+    analysis_args = ["-r", interface.CLOCK_REMAP,  # the rig's clock, where the rig publishes it
+                     "-p", f"use_sim_time:={_ros_value(float(time_scale) != 1.0)}",
                      "-p", f"mcap_path:={mcap}", "-p", f"rrd_path:={rrd}",
                      "-p", f"summary_path:={summary_path}", "-p", "exit_on_converged:=true",
                      "-p", f"target_rel:={_ros_value(float(target_rel))}",

@@ -18,9 +18,9 @@ Topics (names, types, QoS and frames: :mod:`rig_ros.interface`; relative to the 
 ``rig/attitude`` (the measurement, sent latency_s after its exposure), ``rig/truth/attitude``,
 ``rig/truth/state`` (phi, psi, lambda, theta_nut, each tank's q_x, q_y, q_z [rad]),
 ``rig/truth/angular_momentum`` [N m s], ``rig/config`` (TOML, latched), ``/diagnostics``,
-``/clock``. Stamps are exposure times (the attitude's plus the sensor's ``stamp_jitter_s``):
-sim time from 0 at node start when time_scale != 1 (the node then publishes /clock), else the
-node's clock at start plus sim time.
+``clock`` (``/clock`` at the root). Stamps are exposure times (the attitude's plus the sensor's
+``stamp_jitter_s``): sim time from 0 at node start when time_scale != 1 (the node then publishes
+its clock), else the node's clock at start plus sim time.
 """
 
 from __future__ import annotations
@@ -213,7 +213,9 @@ class RigNode(Node):
         self._kernels.wait_unless_compiling()  # a warm start runs as before: kernels ready at t = 0
         gc.freeze()  # what start-up built lives on: keep it out of the collector's passes (shorter pauses)
         self._sim_clock.start()
-        if not self._sim_mode:
+        if self._pub_clock is not None:  # before the configuration: a sim-time subscriber has a time for it
+            self._pub_clock.publish(interface.clock_message(max(1, self._stamp_ns(self._sim_clock.now()))))
+        else:
             self._origin_ns = self.get_clock().now().nanoseconds
         self._pub_config.publish(interface.string_message(self._config.to_toml()))
         for thread in self._threads:

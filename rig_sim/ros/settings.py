@@ -25,8 +25,8 @@ class NodeSettings(Section):
                                               "runs its identified friction at the posterior median, over the "
                                               "configuration's; empty: the configuration's own friction")
     identification_model: str = param("", "", "model of identification_file to run (empty: the file's best)")
-    time_scale: float = param(1.0, "1", "sim seconds per wall second; other than 1: the node publishes /clock",
-                              ge=0.01, le=1000.0)
+    time_scale: float = param(1.0, "1", "sim seconds per wall second; other than 1: the node publishes its sim "
+                              "clock on <ns>/clock (/clock at the root)", ge=0.01, le=1000.0)
     release_delay_s: float = param(10.0, "s", "release this long after spin-up starts (not before the ramp ends); "
                                    "negative: wait for ~/release", le=RELEASE_DELAY_MAX_S, runtime=True)
     spin_up_s: float = param(5.0, "s", "duration of the spin ramp from rest to run.spin_rps", ge=0.0, le=3600.0,

@@ -1,12 +1,15 @@
 """The analysis alone: ``ros2 launch rig_analysis analysis.launch.py [ns:=/lab/rig_a]
 [out_dir:=out] [run_name:=live] [use_sim_time:=false] [exit_on_converged:=false]
-[attitude_topic:=rig/attitude] [attitude_type:=]`` (docs/ros2-workspace.md; analysis.launch.xml is the same).
+[attitude_topic:=rig/attitude] [attitude_type:=] [clock_topic:=clock]`` (docs/ros2-workspace.md;
+analysis.launch.xml is the same).
 
 Records ``<out_dir>/<run_name>.mcap`` and ``.rrd`` and writes ``<out_dir>/<run_name>-summary.json``
 at exit. Its names are relative to ``ns``; ``attitude_topic`` remaps the measured attitude
 (relative to ``ns``, or absolute), e.g. to a camera that publishes elsewhere; ``attitude_type``
 names its message type (empty: the rig's own on rig/attitude, else the type its publisher
-announces). The launch ends when the node does (``exit_on_converged``, or an error).
+announces). With ``use_sim_time`` it follows ``clock_topic``: by default ``<ns>/clock``, where a
+rig in ``ns`` publishes its clock (``/clock`` at the root). The launch ends when the node does
+(``exit_on_converged``, or an error).
 """
 
 from launch import LaunchDescription
@@ -24,6 +27,8 @@ ARGUMENTS = {
     "attitude_topic": ("rig/attitude", "measured attitude to analyse, relative to ns or absolute"),
     "attitude_type": ("", "its message type, e.g. geometry_msgs/msg/PoseStamped (empty: the rig's own on "
                           "rig/attitude, else the type its publisher announces)"),
+    "clock_topic": ("clock", "the clock followed with use_sim_time, relative to ns or absolute (default: the "
+                             "rig's in ns, /clock at the root)"),
 }
 """Launch argument: (default, description)."""
 
@@ -47,7 +52,7 @@ def generate_launch_description() -> LaunchDescription:
             "exit_on_converged": ParameterValue(arg("exit_on_converged"), value_type=bool),
             "attitude_type": ParameterValue(arg("attitude_type"), value_type=str),
         }],
-        remappings=[("rig/attitude", arg("attitude_topic"))],
+        remappings=[("rig/attitude", arg("attitude_topic")), ("/clock", arg("clock_topic"))],
         output="screen",
         on_exit=Shutdown(),
     )

@@ -4,7 +4,8 @@
 (docs/ros2-workspace.md; pipeline.launch.xml is the same). Like ``spinrig pipeline``: by default the launch ends when the T_nut fit has converged.
 
 It includes rig_sim's rig.launch.py and this package's analysis.launch.py; the analysis follows
-/clock (use_sim_time) whenever time_scale is not 1.
+the rig's clock, ``<ns>/clock`` (use_sim_time), whenever time_scale is not 1: two pipelines in two
+namespaces keep two clocks.
 """
 
 from launch import LaunchDescription
@@ -19,7 +20,7 @@ ARGUMENTS = {
     "config_file": ("", "TOML configuration file (it names its own base preset); empty: use preset"),
     "identification_file": ("", "identification file (spinrig identify --out): run its identified friction; "
                                 "empty: the configuration's own"),
-    "time_scale": ("10.0", "sim seconds per wall second, 0.01..1000; other than 1: the rig publishes /clock"),
+    "time_scale": ("10.0", "sim seconds per wall second, 0.01..1000; other than 1: the rig publishes its clock on <ns>/clock"),
     "out_dir": ("out", "directory of the recording (.mcap, .rrd) and the summary (-summary.json)"),
     "run_name": (LaunchConfiguration("preset"),
                  "file name stem of the recording and the summary (default: the preset)"),

@@ -4,13 +4,14 @@
      (docs/ros2-workspace.md; pipeline.launch.py is the same). Like `spinrig pipeline`: by default
      the launch ends when the T_nut fit has converged.
      It includes rig_sim's rig.launch.xml and this package's analysis.launch.xml; the analysis
-     follows /clock (use_sim_time) whenever time_scale is not 1. -->
+     follows the rig's clock, <ns>/clock (use_sim_time), whenever time_scale is not 1: two pipelines
+     in two namespaces keep two clocks. -->
 <launch>
   <arg name="ns" default="" description="namespace of both nodes, e.g. /lab/rig_a (empty: the root namespace)"/>
   <arg name="preset" default="nominal" description="preset to start from (`spinrig presets` lists them); ignored when config_file is set"/>
   <arg name="config_file" default="" description="TOML configuration file (it names its own base preset); empty: use preset"/>
   <arg name="identification_file" default="" description="identification file (spinrig identify --out): run its identified friction; empty: the configuration&apos;s own"/>
-  <arg name="time_scale" default="10.0" description="sim seconds per wall second, 0.01..1000; other than 1: the rig publishes /clock"/>
+  <arg name="time_scale" default="10.0" description="sim seconds per wall second, 0.01..1000; other than 1: the rig publishes its clock on &lt;ns&gt;/clock"/>
   <arg name="out_dir" default="out" description="directory of the recording (.mcap, .rrd) and the summary (-summary.json)"/>
   <arg name="run_name" default="$(var preset)" description="file name stem of the recording and the summary (default: the preset)"/>
   <arg name="exit_on_converged" default="true" description="end the launch once the T_nut fit has converged"/>

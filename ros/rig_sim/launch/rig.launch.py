@@ -3,7 +3,8 @@
 rig.launch.xml is the same).
 
 The rig's topics are relative to ``ns`` (``<ns>/rig/attitude`` ...); with time_scale other than 1
-it publishes ``/clock``, which the analysis then follows with ``use_sim_time``.
+it publishes its clock on ``<ns>/clock`` (``/clock`` at the root), which the analysis then follows
+with ``use_sim_time`` (analysis.launch.py remaps its ``/clock`` there).
 """
 
 from launch import LaunchDescription
@@ -18,7 +19,7 @@ ARGUMENTS = {
     "config_file": ("", "TOML configuration file (it names its own base preset); empty: use preset"),
     "identification_file": ("", "identification file (spinrig identify --out): run its identified friction; "
                                 "empty: the configuration's own"),
-    "time_scale": ("1.0", "sim seconds per wall second, 0.01..1000; other than 1: the rig publishes /clock"),
+    "time_scale": ("1.0", "sim seconds per wall second, 0.01..1000; other than 1: the rig publishes its clock on <ns>/clock"),
 }
 """Launch argument: (default, description)."""
 
