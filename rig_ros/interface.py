@@ -257,7 +257,9 @@ RIG_STATUS_KEYS = {
     "release_stamp": "ROS time of the release [s] (decimal, nanosecond digits); '' before it",
     "theta_nut_deg": "theta_nut [deg]",
     "config": "the configuration's name",
-    "time_scale": "sim seconds per wall second",
+    "time_scale": "sim seconds per wall second asked for",
+    "time_scale_achieved": "sim seconds per wall second since the last report: less than time_scale when the rig "
+                           "could not keep up and slowed its clock (the status is then WARN)",
     "stop_reason": "why the run stopped ('' while running)",
     "publish_delay_max_ms": "largest delay of a message past its due time since the last report [ms]",
     "namespace": "the rig node's namespace ('/' at the root)",

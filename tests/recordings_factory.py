@@ -26,8 +26,8 @@ def rig_status(config: RigConfig, release_s: float, namespace: str = "/") -> Sta
     return Status(name=interface.RIG_STATUS_NAME, level=Level.OK, message="released", hardware_id="rig_node", values={
         "phase": "released", "sim_time_s": f"{release_s:.3f}", "spin_rps": f"{config.run.spin_rps:.4f}",
         "release_stamp": interface.stamp_text(ns_from_s(release_s)), "theta_nut_deg": "0.0000",
-        "config": config.name, "time_scale": "1", "stop_reason": "", "publish_delay_max_ms": "0.000",
-        "namespace": namespace})
+        "config": config.name, "time_scale": "1", "time_scale_achieved": "1", "stop_reason": "",
+        "publish_delay_max_ms": "0.000", "namespace": namespace})
 
 
 def simulate_for_sensor(config: RigConfig, duration_s: float) -> SimulationResult:

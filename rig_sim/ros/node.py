@@ -7,7 +7,9 @@ A thin adapter around :class:`rig_sim.emulator.phases.RigRun`, with four threads
   clock (``LEAD_WALL_S``) and queues them;
   and builds their messages (CDR bytes, :mod:`rig_ros.interface`);
 - the publisher: sleeps until the next frame falls due and publishes its messages, with
-  ``/clock`` and ``/diagnostics``. Nothing is integrated there;
+  ``/clock`` and ``/diagnostics``. Nothing is integrated there. When it (or the physics) cannot
+  keep up with time_scale, the sim clock slows down rather than let the frames pile up
+  (:mod:`rig_sim.ros.sim_clock`): the node says so once and reports the time scale achieved;
 - the kernel loader: loads the compiled kernels from Numba's cache (or compiles them, on a first
   start after an install) while the spin-up is already published; a release waits for it.
 
@@ -67,6 +69,7 @@ from rig_sim.errors import ConfigError, SpinrigError
 from rig_sim.identification_file import apply_identification
 from rig_sim.presets import load_config
 from rig_sim.ros.settings import NodeSettings
+from rig_sim.ros.sim_clock import SimClock
 
 try:
     from rclpy._rclpy_pybind11 import RCLError, UnknownROSArgsError
@@ -89,7 +92,12 @@ when frames are closer than two gaps, or when only half its lead is left."""
 AFTER_PUBLISH_S = 0.0005
 """... otherwise it waits until this long after the next publication [s, wall]."""
 CLOCK_PERIOD_WALL_S = 0.01
-"""/clock is published at least this often [s, wall] (and with every batch of messages)."""
+"""The publisher wakes at least this often [s, wall]: it publishes /clock (when time_scale != 1;
+also with every batch of messages) and tells the sim clock what it has not sent yet
+(:meth:`SimClock.keep_up_with`: the clock waits for a publisher or physics that falls behind)."""
+BATCH_MAX = 100
+"""Frames of each queue published per round of the publisher at most: a publisher that has fallen
+behind sends /clock and /diagnostics between batches of a few ms, not after seconds of backlog."""
 DIAGNOSTICS_PERIOD_S = 1.0
 """/diagnostics period [s, sim time] ..."""
 DIAGNOSTICS_MIN_WALL_S = 0.1
@@ -102,24 +110,9 @@ JOIN_TIMEOUT_S = 2.0
 (a daemon) is left behind, and the process exits anyway."""
 EXECUTOR_SHUTDOWN_S = 1.0
 WAIT_REASON = "Numba is compiling them (first start after an install; later starts load them from its cache)"
-
-
-class SimClock:
-    """Sim time t = time_scale * (monotonic wall time since ``start()``) [s]."""
-
-    def __init__(self, time_scale: float) -> None:
-        self.time_scale = time_scale
-        self._start = time.monotonic()
-
-    def start(self) -> None:
-        self._start = time.monotonic()
-
-    def now(self) -> float:
-        return self.time_scale * (time.monotonic() - self._start)
-
-    def wall(self, t_s: float) -> float:
-        """Monotonic wall time [s] at which sim time reaches t_s."""
-        return self._start + t_s / self.time_scale
+BEHIND_WARNING = ("this machine cannot publish at time_scale {scale:g}: the sim clock now runs slower, so that no "
+                  "message waits more than {lag:g} s of wall time (the time scale achieved is in /diagnostics, "
+                  "time_scale_achieved; a lower time_scale or sensor.rate_hz, or publish_truth:=false, keeps up)")
 
 
 class Outbox:
@@ -144,11 +137,11 @@ class Outbox:
     def next_due_s(self) -> float:
         return min((q[0][0] for q in (self.truth, self.sensor) if q), default=math.inf)
 
-    def pop_due(self, t_s: float) -> tuple[list, list]:
-        """(truth items, measurement items) due at t_s."""
+    def pop_due(self, t_s: float, limit: int = sys.maxsize) -> tuple[list, list]:
+        """(truth items, measurement items) due at t_s, at most ``limit`` of each (the oldest)."""
         due = ([], [])
         for queue, items in zip((self.truth, self.sensor), due, strict=True):
-            while queue and queue[0][0] <= t_s:
+            while queue and queue[0][0] <= t_s and len(items) < limit:
                 items.append(queue.popleft())
         return due
 
@@ -384,24 +377,31 @@ class RigNode(Node):
 
     def _publish_loop(self) -> None:
         context, outbox, clock = self.context, self._outbox, self._sim_clock
-        next_clock_wall = time.monotonic() if self._sim_mode else math.inf
+        next_clock_wall = time.monotonic()
         next_diagnostics_s = 0.0
+        behind_logged = False
         while not self._stop.is_set() and context.ok():
             with outbox.lock:
+                # the oldest message not sent yet, or frame not produced: the clock waits for it
+                clock.keep_up_with(min(outbox.next_due_s(), self._run.next_frame_s))
                 now = time.monotonic()
                 wake = min(clock.wall(outbox.next_due_s()), clock.wall(next_diagnostics_s), next_clock_wall)
                 if wake > now:
                     outbox.lock.wait(wake - now)
                     continue
                 t = clock.now()
-                truth, sensor = outbox.pop_due(t)
+                if clock.slowed and not behind_logged:
+                    behind_logged = True
+                    self.get_logger().warning(BEHIND_WARNING.format(scale=clock.time_scale,
+                                                                    lag=clock.max_lag_s / clock.time_scale))
+                truth, sensor = outbox.pop_due(t, BATCH_MAX)
             for items in (truth, sensor):
                 if items:
                     self._delay_max_s = max(self._delay_max_s, now - clock.wall(items[0][0]))
             try:
                 if self._pub_clock is not None:
                     self._pub_clock.publish(interface.clock_message(self._stamp_ns(t)))
-                    next_clock_wall = now + CLOCK_PERIOD_WALL_S
+                next_clock_wall = now + CLOCK_PERIOD_WALL_S
                 for _, _, data in sensor:  # first: the sensor's timing is what it emulates
                     self._pub_attitude.publish(data)
                 for _, _, messages, theta_deg, spin_rps in truth:
@@ -422,6 +422,7 @@ class RigNode(Node):
         segment = phase_at(schedule, t_s)
         released_s = release_time(schedule, t_s)
         theta_deg, spin_rps = self._status
+        achieved = self._sim_clock.achieved_scale()
         values = {
             "phase": segment.phase.value,
             "sim_time_s": f"{t_s:.3f}",
@@ -430,13 +431,18 @@ class RigNode(Node):
             "theta_nut_deg": f"{theta_deg:.4f}",
             "config": self._config.name,
             "time_scale": f"{self._sim_clock.time_scale:g}",
+            "time_scale_achieved": f"{achieved:.4g}",
             "stop_reason": segment.reason,
             "publish_delay_max_ms": f"{1e3 * self._delay_max_s:.3f}",
             "namespace": self.get_namespace(),
         }
         failed = bool(segment.reason) and segment.reason not in NORMAL_STOPS
-        status = Status(name=interface.RIG_STATUS_NAME, level=Level.ERROR if failed else Level.OK,
-                        message=segment.phase.value + (f": {segment.reason}" if segment.reason else ""),
+        slowed = achieved < self._sim_clock.time_scale
+        level = Level.ERROR if failed else Level.WARN if slowed else Level.OK
+        message = segment.phase.value + (f": {segment.reason}" if segment.reason else "")
+        if slowed:
+            message += f" (slowed to time_scale {achieved:.4g}: this machine cannot keep up)"
+        status = Status(name=interface.RIG_STATUS_NAME, level=level, message=message,
                         hardware_id=self.get_name(), values=values)
         return interface.diagnostics_message(self._stamp_ns(t_s), [status])
 
