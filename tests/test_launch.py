@@ -257,6 +257,7 @@ def test_rig_launch_starts_rig_node_with_its_own_parameters():
     assert set(rig.parameters) <= {entry.key for entry in NodeSettings().entries()}
     assert {name: default for name, (default, _) in described.arguments.items()} == {
         "ns": "", "preset": "nominal", "config_file": "", "identification_file": "", "time_scale": "1.0"}
+    assert rig.shutdown_on_exit  # a rig that dies (a bad identification_file) ends a pipeline launch too
 
 
 def test_analysis_launch_records_to_out_dir_and_remaps_the_attitude():

@@ -8,7 +8,7 @@ with ``use_sim_time`` (analysis.launch.py remaps its ``/clock`` there).
 """
 
 from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument
+from launch.actions import DeclareLaunchArgument, Shutdown
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 from launch_ros.parameter_descriptions import ParameterValue
@@ -37,6 +37,7 @@ def generate_launch_description() -> LaunchDescription:
             "time_scale": ParameterValue(arg("time_scale"), value_type=float),
         }],
         output="screen",
+        on_exit=Shutdown(),  # a rig that stops (or never starts: bad input) ends the launch, a pipeline too
     )
     declared = [DeclareLaunchArgument(name, default_value=default, description=text)
                 for name, (default, text) in ARGUMENTS.items()]

@@ -11,7 +11,7 @@
   <arg name="identification_file" default="" description="identification file (spinrig identify --out): run its identified friction; empty: the configuration&apos;s own"/>
   <arg name="time_scale" default="1.0" description="sim seconds per wall second, 0.01..1000; other than 1: the rig publishes its clock on &lt;ns&gt;/clock"/>
 
-  <node pkg="rig_sim" exec="rig_node" namespace="$(var ns)" output="screen">
+  <node pkg="rig_sim" exec="rig_node" namespace="$(var ns)" output="screen" on_exit="shutdown">
     <param name="preset" value="$(var preset)" type="str"/>
     <param name="config_file" value="$(var config_file)" type="str"/>
     <param name="identification_file" value="$(var identification_file)" type="str"/>
