@@ -23,6 +23,7 @@ from typing import Any, TypedDict
 
 import numpy as np
 
+from rig_analysis.nutation import NutationSample
 from rig_analysis.outputs import atomic_output
 from rig_analysis.recording import attitude_types
 from rig_analysis.recording.mcap_metadata import CLOCK_METADATA, SPINRIG_METADATA
@@ -125,6 +126,10 @@ class ReplayResult:
     release: str = ""
     """Where the release came from (AnalysisSession.release_source: ``given``, ``rig diagnostics``
     or ``detected``), or '' (unknown: the fit's t = 0 is the first sample)."""
+    windows: tuple[NutationSample, ...] = field(default=(), repr=False)
+    """The window estimates of theta_nut since the release in use (or the first sample)."""
+    fit_origin_s: float | None = None
+    """The fit's t = 0 (stamp time base) [s]: the release, else the first sample."""
 
     @property
     def no_fit_reason(self) -> str:
@@ -450,7 +455,8 @@ def _result(path: Path, session: AnalysisSession, recorded_fit: dict | None, sou
         warnings.append(f"refused {session.counts.refused_configs} changed rig configurations (after attitude "
                         "samples were used with the first)")
     return ReplayResult(path, session.fit, session.rig, summary, recorded_fit, warnings, source,
-                        session.config is not None, session.release_source or "")
+                        session.config is not None, session.release_source or "", tuple(session.samples),
+                        session.fit_origin_s)
 
 
 def _transport_loss(session: AnalysisSession) -> str | None:

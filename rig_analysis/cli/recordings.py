@@ -48,17 +48,28 @@ def cmd_replay(args: argparse.Namespace) -> int:
 
     if args.rrd:
         output_file(args.rrd, args.overwrite, "--rrd", inputs=input_paths(args))  # before the analysis
+    if args.plot:
+        from rig_analysis.nutation_plot import FORMATS
+
+        if Path(args.plot).suffix not in FORMATS:
+            raise SpinrigError(f"--plot {args.plot}: the suffix gives the file type, one of {', '.join(FORMATS)}")
+        output_file(args.plot, args.overwrite, "--plot", inputs=input_paths(args))
     rig = load_config(args.rig) if args.rig else None
     result = analyse_recording(args.recording, args.rrd, input_options(args, rig))
+    if args.plot:
+        from rig_analysis.nutation_plot import plot_nutation
+
+        plot_nutation(result, args.plot)
     for warning in result.warnings:
         note(f"spinrig replay: warning: {warning}")
-    emit({**result.to_dict(), "rrd": args.rrd}, format_replay(result, args.rrd), args.json)
+    emit({**result.to_dict(), "rrd": args.rrd, "plot": args.plot}, format_replay(result, args.rrd, args.plot),
+         args.json)
     if result.fit is None:  # ran, no result: exit code 3 (the output above says what was read)
         raise NoResult(result.no_fit_reason)
     return 0
 
 
-def format_replay(result: ReplayResult, rrd: str | None) -> str:
+def format_replay(result: ReplayResult, rrd: str | None, plot: str | None = None) -> str:
     """The recording, its input, the release, the T_nut lines (rig_analysis.text), the live node's
     last fit, the .rrd written."""
     summary = result.summary
@@ -82,6 +93,8 @@ def format_replay(result: ReplayResult, rrd: str | None) -> str:
                                    f"({result.recorded_fit['verdict']})"))
     if rrd:
         lines.append(("rerun", f"{rrd}   (open: spinrig view {rrd})"))
+    if plot:
+        lines.append(("plot", plot))
     return plain(lines)
 
 
@@ -220,6 +233,8 @@ def register(add) -> None:
                         "its inertia)")
     add_input_arguments(p)
     p.add_argument("--rrd", metavar="OUT.rrd", help="also write the analysis to a Rerun file")
+    p.add_argument("--plot", metavar="OUT.png|svg|pdf",
+                   help="also draw theta_nut with its T_nut fit and interval (for a report; the type by the suffix)")
     add_overwrite(p)
     p.add_argument("--json", action="store_true", help=JSON_HELP)
 
