@@ -77,10 +77,13 @@ def test_sweep_over_a_vector_key(tmp_path, capsys):
 
 @pytest.mark.slow
 def test_report_writes_figures_and_markdown(tmp_path, capsys):
-    assert main(["report", "--out-dir", str(tmp_path), "--duration", "120", "--jobs", "2", "--json"]) == 0
+    assert main(["report", "--out-dir", str(tmp_path), "--duration", "120", "--jobs", "2", "--formats", "png,svg",
+                 "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
     for name in FIGURES.values():
         assert (tmp_path / name).read_bytes()[:8] == PNG_MAGIC
+        assert (tmp_path / name).with_suffix(".svg").read_text().startswith("<?xml")
+    assert "the paper: T_nut = " in (tmp_path / "nutation_ground.svg").read_text()  # text kept as text
     text = (tmp_path / "report.md").read_text()
     assert all(f"]({name})" in text for name in FIGURES.values())
     assert "from 20 s until θ_nut passes 15° or 120 s have been simulated" in text

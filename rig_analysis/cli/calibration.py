@@ -14,6 +14,7 @@ from rig_analysis.progress import ProgressLine, note
 from rig_analysis.text import format_interval
 from rig_sim.aliases import with_cstar
 from rig_sim.config import RigConfig
+from rig_sim.errors import SpinrigError
 from rig_sim.presets import load_config
 from rig_sim.toml_input import parse_assignments
 
@@ -81,6 +82,8 @@ def register(add) -> None:
 
     p = add("report", cmd_report, "PNG figures (Figs. 6-7, Table 2, calibration curve) and a Markdown summary")
     p.add_argument("--out-dir", default="out/report", metavar="DIR", help="default %(default)s")
+    p.add_argument("--formats", default="png", metavar="png,svg,pdf",
+                   help="the figures' file types (PNG always: report.md embeds them; default %(default)s)")
     add_overwrite(p)
     add_batch_options(p)
     p.add_argument("--duration", type=float, metavar="S", help="cap every run at S simulated seconds (quick look)")
@@ -285,9 +288,13 @@ def format_sweep(result: SweepResult) -> str:
 
 
 def cmd_report(args: argparse.Namespace) -> int:
-    from rig_analysis.studies.report import collect, output_paths, summary_dict, write_report
+    from rig_analysis.studies.report import FORMATS, collect, output_paths, summary_dict, write_report
 
-    paths = output_paths(OutputFolder(args.out_dir, args.overwrite))
+    formats = tuple(dict.fromkeys(f.strip().lower() for f in args.formats.split(",") if f.strip()))
+    unknown = [f for f in formats if f not in FORMATS]
+    if unknown or not formats:
+        raise SpinrigError(f"--formats {args.formats!r}: the types are {', '.join(FORMATS)}")
+    paths = output_paths(OutputFolder(args.out_dir, args.overwrite), formats)
     data = collect(batch_options(args), args.duration, note)
     path = write_report(data, paths)
     emit(summary_dict(data, path), f"written {path} and its figures in {path.parent}", args.json)

@@ -25,7 +25,7 @@ from rig_analysis.studies.sweep import DPI
 from rig_analysis.text import format_interval
 from rig_sim.aliases import with_cstar
 from rig_sim.config import RigConfig
-from rig_sim.presets import PAPER_TABLE2, PAPER_TNUT_S, PRESETS
+from rig_sim.presets import PAPER_TABLE2, PAPER_TNUT_S, PRESETS, paper_t_nut_s
 from rig_sim.simulation import SimulationResult, simulate
 from rig_sim.study import CaseSummary, summarize
 
@@ -133,7 +133,8 @@ def collect(options: BatchOptions, duration_s: float | None = None,
 
 
 def plot_nutation(result: SimulationResult, path: Path, title: str) -> None:
-    """Fig. 6a/7a: theta_nut(t) (log scale) with the fitted C exp(t/T_nut); main body phi, psi."""
+    """Fig. 6a/7a: theta_nut(t) (log scale) with the fitted C exp(t/T_nut) and the paper's T_nut;
+    main body phi, psi."""
     fit = result.fit()
     t = result.t_s
     fig = Figure(figsize=(7.0, 6.0))
@@ -141,12 +142,15 @@ def plot_nutation(result: SimulationResult, path: Path, title: str) -> None:
     top.semilogy(t, np.degrees(result.theta_nut_rad), lw=0.8, label="θ_nut (simulated)")
     top.semilogy(t, fit.c_deg * np.exp(t / fit.t_nut_s), "--", color="tab:red",
                  label=f"C·exp(t/T_nut): C = {fit.c_deg:.3f}°, T_nut = {fit.t_nut_s:.1f} s")
+    paper = paper_t_nut_s(result.config)
+    if paper is not None:
+        top.plot([], [], " ", label=f"the paper: T_nut = {paper:g} s")
     top.axvline(fit.window_s[0], color="grey", lw=0.6, ls=":")
     top.set_ylabel("θ_nut [deg]")
     top.legend(loc="lower right", fontsize=8)
     top.set_title(title)
-    for column, name in ((0, "φ"), (1, "ψ")):
-        bottom.plot(t, np.degrees(result.main_euler_rad[:, column]), lw=0.5, label=name)
+    for column, name, style in ((1, "ψ", {"lw": 1.6, "alpha": 0.45}), (0, "φ", {"lw": 0.5})):  # φ drawn over ψ
+        bottom.plot(t, np.degrees(result.main_euler_rad[:, column]), label=name, **style)
     bottom.set_ylabel("main body tilt [deg]")
     bottom.set_xlabel("t [s]")
     bottom.legend(loc="upper left", fontsize=8)
@@ -166,8 +170,9 @@ def plot_liquids(result: SimulationResult, path: Path, title: str) -> None:
     for column, label in enumerate(labels):
         for number in range(result.liquid_euler_rad.shape[1]):
             angle = np.degrees(np.unwrap(result.liquid_euler_rad[:, number, column]))
-            for ax, keep in zip(axes[column], (slice(None), zoom), strict=True):
-                ax.plot(t[keep], angle[keep], lw=0.4 if keep is not zoom else 0.8, label=f"liquid {number + 2}")
+            for ax, keep in zip(axes[column], (slice(None), zoom), strict=True):  # mirror tanks coincide: dashed over
+                ax.plot(t[keep], angle[keep], lw=0.4 if keep is not zoom else 0.8, label=f"liquid {number + 2}",
+                        ls="-" if number == 0 else "--")
         axes[column, 0].set_ylabel(f"{label} [deg]", fontsize=8)
     for ax in axes.flat:
         ax.grid(True, alpha=0.3)
@@ -237,8 +242,12 @@ def _error_bar(value: float, interval: tuple[float, float] | None) -> list[list[
 
 
 def _save(fig: Figure, path: Path) -> None:
+    """PNG at DPI, or SVG/PDF (by the suffix) with their text kept as text."""
+    import matplotlib
+
     fig.tight_layout()
-    fig.savefig(path, dpi=DPI)
+    with matplotlib.rc_context({"svg.fonttype": "none", "pdf.fonttype": 42}):
+        fig.savefig(path, dpi=DPI)
 
 
 # ---- Markdown ------------------------------------------------------------------------------
@@ -254,11 +263,19 @@ FIGURES = {
 
 
 REPORT_NAME = "report.md"
+FORMATS = ("png", "svg", "pdf")
+"""The figures' file types: PNG always (report.md embeds them), SVG and PDF as well on request."""
 
 
-def output_paths(folder: OutputFolder) -> dict[str, Path]:
-    """The figures and report.md in the folder, checked before the runs (rig_analysis.outputs)."""
-    return {k: folder.file(v) for k, v in {**FIGURES, "report": REPORT_NAME}.items()}
+def output_paths(folder: OutputFolder, formats: tuple[str, ...] = ("png",)) -> dict[str, Path]:
+    """The figures (PNG, and each of ``formats`` besides) and report.md in the folder, checked
+    before the runs (rig_analysis.outputs); a figure's other types are keyed ``name.svg`` etc."""
+    paths = {k: folder.file(v) for k, v in {**FIGURES, "report": REPORT_NAME}.items()}
+    for kind in formats:
+        if kind != "png":
+            paths |= {f"{name}.{kind}": folder.file(str(Path(file).with_suffix(f".{kind}"))) for name, file in
+                      FIGURES.items()}
+    return paths
 
 
 def write_report(data: ReportData, paths: dict[str, Path]) -> Path:
@@ -276,9 +293,9 @@ def write_report(data: ReportData, paths: dict[str, Path]) -> Path:
         "report": lambda p: p.write_text(markdown(data), encoding="utf-8"),
     }
     with StagedOutputs() as out:
-        for name, writer in writers.items():
-            with out.write(paths[name]) as staged:
-                writer(staged)
+        for key, path in paths.items():
+            with out.write(path) as staged:
+                writers[key.partition(".")[0]](staged)
     return paths["report"]
 
 
