@@ -20,6 +20,7 @@ Standard library only: the CLI loads it before any ROS import. Child processes g
 
 from __future__ import annotations
 
+import atexit
 import contextlib
 import ctypes
 import fcntl
@@ -31,7 +32,7 @@ import time
 from collections.abc import Callable, Mapping
 from pathlib import Path
 from types import FrameType, TracebackType
-from typing import Any
+from typing import Any, NoReturn
 
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 """Signals that ask a process to stop cleanly."""
@@ -149,6 +150,21 @@ class Shutdown:
     def __exit__(self, _type: type[BaseException] | None, _value: BaseException | None,
                  _traceback: TracebackType | None) -> None:
         self.restore()
+
+
+def exit_now(code: int) -> NoReturn:
+    """End the process with exit ``code`` once its files are finalized and ROS is torn down: the
+    atexit handlers run and stdout and stderr are flushed, but the interpreter's teardown of its
+    modules is skipped (``os._exit``). That teardown was most of a node's exit (measured after the
+    last atexit handler on a loaded 2-core machine: 0.3 s for rclpy alone, 0.9-2.0 s for the
+    analysis node's rclpy, NumPy, SciPy, Numba and Rerun; all of ROS's own teardown, executor,
+    node and context, took under 0.1 s), and it grows with the load. The nodes' console scripts
+    end so; their threads are daemons and hold nothing that must be released."""
+    atexit._run_exitfuncs()
+    for stream in (sys.stdout, sys.stderr):
+        with contextlib.suppress(Exception):  # closed, or a broken pipe: nothing more to say
+            stream.flush()
+    os._exit(code)
 
 
 def die_with_parent(signum: int = signal.SIGTERM, hold_stop_signals: bool = False) -> Callable[[], None]:

@@ -10,12 +10,14 @@ only once its imports (rclpy, SciPy, Rerun: a few seconds on a loaded machine) a
 
 from __future__ import annotations
 
+from typing import NoReturn
 
-def analysis_node() -> int:
-    """Console script ``analysis_node``."""
-    from rig_ros.process import Shutdown
+
+def analysis_node() -> NoReturn:
+    """Console script ``analysis_node``: ends the process with main's exit code (``exit_now``)."""
+    from rig_ros.process import Shutdown, exit_now
 
     shutdown = Shutdown.install()
     from rig_analysis.ros.node import main
 
-    return main(shutdown=shutdown)
+    exit_now(main(shutdown=shutdown))

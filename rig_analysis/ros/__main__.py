@@ -1,8 +1,6 @@
 """``python -m rig_analysis.ros``: ``analysis_node``, the signals taken before its imports (see
 rig_analysis.ros)."""
 
-import sys
-
 from rig_analysis.ros import analysis_node
 
-sys.exit(analysis_node())
+analysis_node()

@@ -11,12 +11,14 @@ imports (rclpy, NumPy, the model: a few seconds on a loaded machine) are done.
 
 from __future__ import annotations
 
+from typing import NoReturn
 
-def rig_node() -> int:
-    """Console script ``rig_node``."""
-    from rig_ros.process import Shutdown
+
+def rig_node() -> NoReturn:
+    """Console script ``rig_node``: ends the process with main's exit code (``exit_now``)."""
+    from rig_ros.process import Shutdown, exit_now
 
     shutdown = Shutdown.install()
     from rig_sim.ros.node import main
 
-    return main(shutdown=shutdown)
+    exit_now(main(shutdown=shutdown))
