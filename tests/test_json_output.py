@@ -43,7 +43,7 @@ def test_replay(ros_env, tmp_path):
     assert out["fit"]["verdict"] == "converged" and out["rrd"] == str(tmp_path / "replay.rrd")
     assert f"estimated T_nut    {out['fit']['t_nut_s']:.1f} s" in err
     api = json.loads(json.dumps(rig_analysis.analyse(RECORDING).to_dict(), default=json_default))
-    assert api == {k: v for k, v in out.items() if k != "rrd"}  # the Python API's record is the CLI's
+    assert api == {k: v for k, v in out.items() if k not in ("rrd", "plot")}  # the Python API's record is the CLI's
 
 
 def test_calibrate(ros_env, tmp_path):

@@ -135,7 +135,7 @@ class AnalysisNode(Node):
         self.mcap: Ros2McapWriter | None = None
         if p.mcap_path is not None:
             self.mcap = Ros2McapWriter(p.mcap_path, compression=p.mcap_compression, metadata={SPINRIG_METADATA: {
-                "window_s": repr(p.window_s), "target_rel": repr(p.target_rel)}}, on_failure=self.get_logger().error)
+                "window_s": repr(p.window_s), "target_rel": repr(p.target_rel)}}, on_failure=self._log_error)
             files.callback(self.mcap.close)
             self.get_logger().info(f"recording to {p.mcap_path}")
         if p.rerun_connect and p.rrd_path is None:
@@ -144,7 +144,7 @@ class AnalysisNode(Node):
         if p.rrd_path is not None:
             self.session.rerun = RerunLog(p.rrd_path, recording_id=f"live:{p.rrd_path.stem}:{time.time_ns()}",
                                           connect=p.rerun_connect or None, manifest=False,
-                                          on_failure=self.get_logger().error)
+                                          on_failure=self._log_error)
             files.callback(self.session.rerun.close)
             euler_xyz_series(np.array([[1.0, 0.0, 0.0, 0.0]]))  # load its compiled kernel (~0.6 s) before callbacks
             self.get_logger().info(f"logging to {p.rrd_path}"
@@ -204,6 +204,10 @@ class AnalysisNode(Node):
         if type_name is not None:
             self._subscribe_attitude(type_name)
             self.get_logger().info(f"following {self.attitude_name} ({type_name})")
+
+    def _log_error(self, message: str) -> None:
+        """One error line in the node's log (a recording that failed: rig_analysis.outputs)."""
+        self.get_logger().error(message)
 
     def _input_error(self, message: str) -> None:
         """Log an input problem once."""

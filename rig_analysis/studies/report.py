@@ -290,13 +290,17 @@ def write_report(data: ReportData, paths: dict[str, Path]) -> Path:
         "liquids_space": lambda p: plot_liquids(data.space, p, "Liquid motions, free space (cf. Fig. 7b)"),
         "table2": lambda p: plot_table2(data.cases, p),
         "calibration_curve": lambda p: plot_calibration_curve(data.curve, glycerin[1], glycerin[2], p),
-        "report": lambda p: p.write_text(markdown(data), encoding="utf-8"),
+        "report": lambda p: _write_markdown(p, data),
     }
     with StagedOutputs() as out:
         for key, path in paths.items():
             with out.write(path) as staged:
                 writers[key.partition(".")[0]](staged)
     return paths["report"]
+
+
+def _write_markdown(path: Path, data: ReportData) -> None:
+    path.write_text(markdown(data), encoding="utf-8")
 
 
 def markdown(data: ReportData) -> str:

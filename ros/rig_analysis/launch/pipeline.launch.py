@@ -1,7 +1,8 @@
 """The pipeline, rig and analysis in one namespace: ``ros2 launch rig_analysis pipeline.launch.py
 [ns:=/lab/rig_a] [preset:=nominal] [config_file:=rig.toml] [identification_file:=paper.json]
 [time_scale:=10.0] [out_dir:=out] [run_name:=<preset>] [exit_on_converged:=true]``
-(docs/ros2-workspace.md; pipeline.launch.xml is the same). Like ``spinrig pipeline``: by default the launch ends when the T_nut fit has converged.
+(docs/ros2-workspace.md; pipeline.launch.xml is the same). Like ``spinrig pipeline``: by default
+the launch ends when the T_nut fit has converged.
 
 It includes rig_sim's rig.launch.py and this package's analysis.launch.py; the analysis follows
 the rig's clock, ``<ns>/clock`` (use_sim_time), whenever time_scale is not 1: two pipelines in two
@@ -20,7 +21,8 @@ ARGUMENTS = {
     "config_file": ("", "TOML configuration file (it names its own base preset); empty: use preset"),
     "identification_file": ("", "identification file (spinrig identify --out): run its identified friction; "
                                 "empty: the configuration's own"),
-    "time_scale": ("10.0", "sim seconds per wall second, 0.01..1000; other than 1: the rig publishes its clock on <ns>/clock"),
+    "time_scale": ("10.0", "sim seconds per wall second, 0.01..1000; other than 1: the rig publishes its clock "
+                          "on <ns>/clock"),
     "out_dir": ("out", "directory of the recording (.mcap, .rrd) and the summary (-summary.json)"),
     "run_name": (LaunchConfiguration("preset"),
                  "file name stem of the recording and the summary (default: the preset)"),

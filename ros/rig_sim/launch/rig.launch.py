@@ -19,7 +19,8 @@ ARGUMENTS = {
     "config_file": ("", "TOML configuration file (it names its own base preset); empty: use preset"),
     "identification_file": ("", "identification file (spinrig identify --out): run its identified friction; "
                                 "empty: the configuration's own"),
-    "time_scale": ("1.0", "sim seconds per wall second, 0.01..1000; other than 1: the rig publishes its clock on <ns>/clock"),
+    "time_scale": ("1.0", "sim seconds per wall second, 0.01..1000; other than 1: the rig publishes its clock "
+                          "on <ns>/clock"),
 }
 """Launch argument: (default, description)."""
 
