@@ -5,7 +5,8 @@ an identified model at its posterior median (``simulate --identification``, the 
 The file is JSON (format FILE_FORMAT); what it holds is described in docs/identification.md.
 This module reads only its ``models`` (``name``, ``parameters`` with each ``median``,
 ``samples``), ``best_model`` and ``conventions`` (the campaign's [model] conventions and friction
-exponents ``n_a``, ``n_s``, which the identified friction carries); it imports nothing outside the physics core.
+exponents ``n_a``, ``n_s``, which the identified friction carries); it imports nothing outside
+the physics core.
 """
 
 from __future__ import annotations
@@ -101,8 +102,12 @@ def identified_overrides(rec: Mapping[str, Any], config: RigConfig, model: str |
     campaign's."""
     record = model_record(rec, model)
     require_conventions(rec, config)
-    exponents = {f"friction.{k}": float(v) for k, v in rec.get("conventions", {}).get("friction", {}).items()}
-    return {**exponents, **friction_overrides(record["name"], median_parameters(record), config)}
+    return {**friction_exponents(rec), **friction_overrides(record["name"], median_parameters(record), config)}
+
+
+def friction_exponents(rec: Mapping[str, Any]) -> dict[str, float]:
+    """``friction.n_a`` and ``friction.n_s`` of the campaign (empty if the file does not say)."""
+    return {f"friction.{k}": float(v) for k, v in rec.get("conventions", {}).get("friction", {}).items()}
 
 
 def require_conventions(rec: Mapping[str, Any], config: RigConfig) -> None:

@@ -24,8 +24,8 @@ from rig_analysis.studies.transfer_error import TransferUncertainty, coordinates
 from rig_sim.config import RigConfig
 from rig_sim.identification_file import (
     IdentificationFileError,
+    friction_exponents,
     identified_cstar,
-    identified_overrides,
     median_parameters,
     model_record,
     read_identification,
@@ -99,9 +99,7 @@ class IdentifiedFriction:
 
     def configure(self, config: RigConfig, cstar: float) -> RigConfig:
         """``config`` with C*_a = C*_s = ``cstar`` (friction.model = paper) and the campaign's exponents."""
-        keys = identified_overrides(self.record, config, self.model)
-        exponents = {k: v for k, v in keys.items() if k in ("friction.n_a", "friction.n_s")}
-        return config.replace({**exponents, "friction.model": "paper", "friction.cstar_a": cstar,
+        return config.replace({**friction_exponents(self.record), "friction.model": "paper", "friction.cstar_a": cstar,
                                "friction.cstar_s": cstar})
 
     def extrapolations(self, config: RigConfig) -> tuple[tuple[str, ...], dict[str, float]]:

@@ -23,7 +23,7 @@ from rig_sim.friction_models import (
     physical_lever_factor,
     tank_offset_m,
 )
-from rig_sim.identification_file import REFERENCE_SPIN_RPS
+from rig_sim.identification_file import REFERENCE_SPIN_RPS, friction_overrides
 from rig_sim.liquid import EQ25_EXPONENT
 
 if TYPE_CHECKING:
@@ -60,8 +60,10 @@ class IdModel:
         raise NotImplementedError
 
     def overrides(self, theta: np.ndarray, config: RigConfig) -> dict[str, Any]:
-        """Configuration keys that give ``config`` this model with ``theta`` (one parameter vector)."""
-        raise NotImplementedError
+        """Configuration keys that give ``config`` this model with ``theta`` (one parameter vector),
+        as an identification file gives them (rig_sim.identification_file.friction_overrides)."""
+        return friction_overrides(self.name, {p.name: float(v) for p, v in zip(self.parameters, theta, strict=True)},
+                                  config)
 
     def check_counts(self) -> None:
         """IdentificationError unless each parameter is constrained by more tests than parameters."""
@@ -99,15 +101,6 @@ class PaperModel(IdModel):
     def cstar(self, theta: np.ndarray) -> np.ndarray:
         return np.atleast_2d(theta) @ self._matrix
 
-    def overrides(self, theta: np.ndarray, config: RigConfig) -> dict[str, Any]:
-        names = [p.liquid for p in self.parameters]
-        if config.liquid.name not in names:
-            raise IdentificationError(f"liquid.name: {config.liquid.name!r} has no C* in the paper model "
-                                      f"identified for {', '.join(n for n in names if n)}")
-        value = float(theta[names.index(config.liquid.name)])
-        cstar = value * (REFERENCE_SPIN_RPS / config.run.spin_rps) ** EQ25_EXPONENT
-        return {"friction.model": "paper", "friction.cstar_a": cstar, "friction.cstar_s": cstar}
-
 
 class BoundaryInternalModel(IdModel):
     """friction.model = boundary_internal: c_b and c_i shared by every liquid (rig_sim.friction_models)."""
@@ -127,10 +120,6 @@ class BoundaryInternalModel(IdModel):
 
     def cstar(self, theta: np.ndarray) -> np.ndarray:
         return np.atleast_2d(theta) @ self._matrix
-
-    def overrides(self, theta: np.ndarray, config: RigConfig) -> dict[str, Any]:
-        return {"friction.model": "boundary_internal", "friction.boundary_gain": float(theta[0]),
-                "friction.internal_gain": float(theta[1])}
 
 
 class BoundaryShearModel(IdModel):
@@ -158,10 +147,6 @@ class BoundaryShearModel(IdModel):
         theta = np.atleast_2d(theta)
         return (theta[:, :1] * self._boundary
                 + theta[:, 1:2] * self._internal * np.exp(theta[:, 2:3] * self._log_ekman))
-
-    def overrides(self, theta: np.ndarray, config: RigConfig) -> dict[str, Any]:
-        return {"friction.model": "boundary_shear", "friction.boundary_gain": float(theta[0]),
-                "friction.internal_gain": float(theta[1]), "friction.internal_ekman_exponent": float(theta[2])}
 
 
 MODELS: dict[str, type[IdModel]] = {"paper": PaperModel, "boundary_internal": BoundaryInternalModel,
